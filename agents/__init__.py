@@ -1,0 +1,1 @@
+"""Experts, datasets and policies (``nerfgym.agents``). They arrive with issue 5."""

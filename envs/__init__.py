@@ -1,0 +1,1 @@
+"""Gymnasium environments (``nerfgym.envs``). NerfCity-v0 arrives with issue 4."""

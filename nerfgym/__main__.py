@@ -1,0 +1,5 @@
+import sys
+
+from nerfgym.cli import main
+
+sys.exit(main())

@@ -1,0 +1,113 @@
+"""Where the cameras go: the drone's flight plan and the car camera's poses along the roads."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from nerfgym.cameras import look_at, pose_from_xyyaw, rotation_from_axis_angle
+from nerfgym.errors import ConfigError
+from nerfgym.town.layout import Town
+from nerfgym.town.roads import lane_indices
+
+
+@dataclass(frozen=True)
+class CaptureConfig:
+    """Both captures of a town: the drone's aerial images and the car camera's ground images."""
+
+    seed: int = 0
+    """Seed of the ground poses and of the pose noise."""
+    aerial_width: int = 256
+    """Aerial image width [px]."""
+    aerial_height: int = 192
+    """Aerial image height [px]."""
+    aerial_hfov: float = 70.0
+    """Aerial horizontal field of view [deg]."""
+    lawnmower: int = 8
+    """The lawnmower pass is lawnmower x lawnmower views."""
+    orbit: int = 36
+    """Views on the orbit around the town centre."""
+    altitude: float = 2.5
+    """Drone altitude of the lawnmower pass [m]; the orbit flies 0.3 m higher."""
+    pitch: float = 55.0
+    """How far the lawnmower camera looks below the horizon [deg] (90 would be nadir)."""
+    pose_noise_m: float = 0.0
+    """Std of the noise added to each aerial camera position [m] (true poses are kept)."""
+    pose_noise_deg: float = 0.0
+    """Std of the noise added to each aerial camera orientation, per axis [deg]."""
+    ground_images: int = 200
+    """Number of car camera views along the roads."""
+    ground_width: int = 128
+    """Ground image width [px]."""
+    ground_height: int = 96
+    """Ground image height [px]."""
+    ground_hfov: float = 90.0
+    """Car camera horizontal field of view [deg]."""
+    camera_height: float = 0.2
+    """Car camera height above the ground [m]."""
+    camera_pitch: float = -5.0
+    """Car camera pitch [deg]; negative looks down."""
+
+    def __post_init__(self) -> None:
+        for name in ("aerial_width", "aerial_height", "ground_width", "ground_height"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"CaptureConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.lawnmower < 1 and self.orbit < 1:
+            raise ConfigError("CaptureConfig: lawnmower and orbit are both 0, so there are no aerial views")
+        if min(self.pose_noise_m, self.pose_noise_deg, self.ground_images, self.orbit, self.lawnmower) < 0:
+            raise ConfigError("CaptureConfig: counts and noise levels must be >= 0")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def aerial_poses(town: Town, cfg: CaptureConfig) -> np.ndarray:
+    """(N, 4, 4) c2w of the drone: a lawnmower over the town, then an orbit around its centre.
+
+    Lawnmower rows alternate east and west; each camera looks ahead and down by ``cfg.pitch``,
+    at a target kept inside the town so that the views stay on it.
+    """
+    xmin, ymin, xmax, ymax = town.bounds
+    cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+    inset = 0.22 * (xmax - xmin)
+    ahead = cfg.altitude / np.tan(np.radians(cfg.pitch))
+    poses = []
+    xs = np.linspace(xmin + inset, xmax - inset, cfg.lawnmower)
+    ys = np.linspace(ymin + inset, ymax - inset, cfg.lawnmower)
+    for row, y in enumerate(ys):
+        direction = 1.0 if row % 2 == 0 else -1.0
+        for x in xs if direction > 0 else xs[::-1]:
+            target = np.array([np.clip(x + direction * ahead, xmin + inset, xmax - inset), y, 0.0])
+            if abs(target[0] - x) < 0.3 * ahead:  # at the row's end: look back across the town
+                target[0] = x - direction * ahead
+            poses.append(look_at(np.array([x, y, cfg.altitude]), target))
+    radius = 0.3 * (xmax - xmin)
+    for k in range(cfg.orbit):
+        a = 2 * np.pi * k / cfg.orbit
+        eye = np.array([cx + radius * np.cos(a), cy + radius * np.sin(a), cfg.altitude + 0.3])
+        poses.append(look_at(eye, np.array([cx + 0.25 * radius * np.cos(a), cy + 0.25 * radius * np.sin(a), 0.0])))
+    return np.stack(poses)
+
+
+def perturb_poses(c2w: np.ndarray, sigma_m: float, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:
+    """Noisy copies of poses (N, 4, 4): Gaussian position noise [m], rotation noise per axis [deg]."""
+    out = np.array(c2w, dtype=np.float64, copy=True)
+    for pose in out:
+        pose[:3, :3] = rotation_from_axis_angle(rng.normal(0, np.radians(sigma_deg), 3)) @ pose[:3, :3]
+        pose[:3, 3] += rng.normal(0, sigma_m, 3)
+    return out
+
+
+def ground_poses(town: Town, cfg: CaptureConfig, rng: np.random.Generator) -> np.ndarray:
+    """(N, 4, 4) c2w of the car camera on lane centres, spread uniformly over the road graph's length."""
+    lanes = [town.road.get_lane(i) for i in lane_indices(town.road)]
+    lengths = np.array([lane.length for lane in lanes])
+    which = rng.choice(len(lanes), size=cfg.ground_images, p=lengths / lengths.sum())
+    poses = []
+    for k in which:
+        lane = lanes[k]
+        s = rng.uniform(0, lane.length)
+        x, y = lane.position(s, 0.0)
+        poses.append(pose_from_xyyaw(x, y, lane.heading_at(s), cfg.camera_height, np.radians(cfg.camera_pitch)))
+    return np.stack(poses) if poses else np.zeros((0, 4, 4))

@@ -1,0 +1,90 @@
+"""The town's layout configuration and its semantic labels."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from enum import IntEnum
+
+from nerfgym.errors import ConfigError
+
+SCENARIOS = (1, 2, 3)
+"""Built-in scenarios: the same roads, different houses (the localization experiment's towns)."""
+
+
+class Label(IntEnum):
+    """Semantic classes of the reference renderer's mask (uint8)."""
+
+    SKY = 0
+    ROAD = 1
+    MARKING = 2
+    SIDEWALK = 3
+    GRASS = 4
+    WALL = 5
+    ROOF = 6
+    WINDOW = 7
+    DOOR = 8
+    TREE = 9
+    POLE = 10
+
+
+@dataclass(frozen=True)
+class TownConfig:
+    """A procedural 1/10-scale mini-city: a grid of two-way, two-lane roads with houses around it."""
+
+    seed: int = 0
+    """Seed of the roads' textures, trees and poles; houses use (seed, scenario)."""
+    scenario: int = 1
+    """Which house arrangement (1, 2 or 3); the roads are the same in all scenarios."""
+    grid: int = 3
+    """Intersections per side of the square road grid (>= 2)."""
+    block: float = 3.2
+    """Distance between neighbouring intersection centres [m]."""
+    lane_width: float = 0.45
+    """Width of one lane [m]; a road has two, one per direction (right-hand traffic)."""
+    corner_radius: float = 0.3
+    """Radius of the kerb fillet at intersection corners [m]."""
+    sidewalk_width: float = 0.15
+    """Sidewalk width on both sides of every road [m]."""
+    setback: float = 0.2
+    """Grass strip between the sidewalk and the house lots [m]; street trees stand in it."""
+    lot_depth: float = 0.85
+    """Depth of the ring of house lots outside the outer roads [m]."""
+    margin: float = 1.0
+    """Grass beyond the outermost lots, still inside the town's bounds [m]."""
+    texture_resolution: float = 0.005
+    """Ground texture cell size [m/px] (road, markings, sidewalk and grass are rasterised)."""
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise ConfigError(f"TownConfig.scenario must be one of {SCENARIOS}, got {self.scenario!r}")
+        if self.grid < 2:
+            raise ConfigError(f"TownConfig.grid must be >= 2, got {self.grid}")
+        for f in fields(self):
+            if f.type == "float" and not getattr(self, f.name) > 0:
+                raise ConfigError(f"TownConfig.{f.name} must be > 0, got {getattr(self, f.name)}")
+        if self.block < 2 * (self.clearance + 0.2):
+            raise ConfigError(
+                f"TownConfig.block={self.block} m leaves no straight road between intersections; "
+                f"use at least {2 * (self.clearance + 0.2):.2f} m"
+            )
+
+    @property
+    def half_road(self) -> float:
+        """Half the road width [m] (one lane each way)."""
+        return self.lane_width
+
+    @property
+    def clearance(self) -> float:
+        """Distance from an intersection centre to where its straight roads start [m]."""
+        return self.half_road + self.corner_radius
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TownConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ConfigError(f"TownConfig: unknown field(s) {sorted(unknown)}")
+        return cls(**d)

@@ -1,0 +1,146 @@
+"""The town's road graph, built from highway-env lanes, and its JSON file.
+
+A road between intersections a and b is two :class:`StraightLane` s, one per direction (right-hand
+traffic). Node names: the lane a->b runs from ``"a>b:o"`` (leaving a) to ``"a>b:i"`` (arriving
+at b). Inside intersection b, connector lanes join every ``"a>b:i"`` to every ``"b>c:o"`` with
+c != a: straight through, or a quarter circle for turns. The drivable surface is the union of
+all lanes, so the kerbs' rounded corners come from the turning lanes.
+
+highway-env's lateral coordinate is positive to the *left* of the direction of travel in our
+world frame (x east, y north); its ``CircularLane(clockwise=True)`` turns left (counter-clockwise
+seen from above) because highway-env's own screen frame has y pointing down.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from itertools import product
+
+import numpy as np
+from highway_env.road.lane import AbstractLane, CircularLane, LineType, StraightLane
+from highway_env.road.road import RoadNetwork
+
+from nerfgym.errors import ArtifactError
+from nerfgym.io import read_artifact, write_artifact
+from nerfgym.town.config import TownConfig
+
+ROAD_FORMAT = "nerfgym.road_network"
+ROAD_FORMAT_VERSION = 1
+
+LaneIndex = tuple[str, str, int]
+
+
+def intersection_name(i: int, j: int) -> str:
+    return f"{i},{j}"
+
+
+def intersection_centres(config: TownConfig) -> dict[str, np.ndarray]:
+    """Intersection name -> centre (x, y) [m]. The grid's south-west intersection is at (0, 0)."""
+    return {
+        intersection_name(i, j): np.array([i * config.block, j * config.block])
+        for i, j in product(range(config.grid), range(config.grid))
+    }
+
+
+def _neighbours(config: TownConfig, name: str) -> list[str]:
+    i, j = (int(v) for v in name.split(","))
+    cand = [(i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)]
+    return [intersection_name(a, b) for a, b in cand if 0 <= a < config.grid and 0 <= b < config.grid]
+
+
+def _right_normal(d: np.ndarray) -> np.ndarray:
+    return np.array([d[1], -d[0]])
+
+
+def build_road_network(config: TownConfig) -> RoadNetwork:
+    """The grid's road graph: two-lane roads between intersections and connector lanes inside them."""
+    centres = intersection_centres(config)
+    w, s = config.lane_width, config.clearance
+    net = RoadNetwork()
+    edge = [LineType.CONTINUOUS_LINE, LineType.STRIPED]
+    for a, ca in centres.items():
+        for b in _neighbours(config, a):
+            d = (centres[b] - ca) / np.linalg.norm(centres[b] - ca)
+            off = _right_normal(d) * w / 2
+            net.add_lane(f"{a}>{b}:o", f"{a}>{b}:i", StraightLane(ca + d * s + off, centres[b] - d * s + off, w, edge))
+    for b, cb in centres.items():
+        for a in _neighbours(config, b):
+            d = (cb - centres[a]) / np.linalg.norm(cb - centres[a])
+            r = _right_normal(d)
+            p_in = cb - d * s + r * w / 2
+            for c in _neighbours(config, b):
+                if c == a:
+                    continue  # no U-turns
+                e = (centres[c] - cb) / np.linalg.norm(centres[c] - cb)
+                p_out = cb + e * s + _right_normal(e) * w / 2
+                turn = d[0] * e[1] - d[1] * e[0]  # > 0: left turn, < 0: right turn
+                if abs(turn) < 1e-9:
+                    lane: AbstractLane = StraightLane(p_in, p_out, w, [LineType.NONE, LineType.NONE])
+                else:
+                    left = turn > 0
+                    radius = s + w / 2 if left else s - w / 2
+                    centre = p_in + (-r if left else r) * radius
+                    start = np.arctan2(*(p_in - centre)[::-1])
+                    end = start + (np.pi / 2 if left else -np.pi / 2)
+                    lane = CircularLane(centre, radius, start, end, clockwise=left, width=w,
+                                        line_types=[LineType.NONE, LineType.NONE])
+                net.add_lane(f"{a}>{b}:i", f"{b}>{c}:o", lane)
+    return net
+
+
+def lane_indices(net: RoadNetwork) -> list[LaneIndex]:
+    """Every lane of the network, in a stable order."""
+    return [(u, v, k) for u in sorted(net.graph) for v in sorted(net.graph[u]) for k in range(len(net.graph[u][v]))]
+
+
+def is_road_segment(index: LaneIndex) -> bool:
+    """True for a lane between intersections, False for a connector inside one."""
+    return index[0].endswith(":o")
+
+
+def local_coordinates(lane: AbstractLane, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised ``lane.local_coordinates``: xy (M, 2) [m] -> longitudinal (M,), lateral (M,) [m].
+
+    highway-env only converts one point at a time; rasterising the ground needs millions.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    if isinstance(lane, StraightLane):
+        delta = xy - lane.start
+        return delta @ lane.direction, delta @ lane.direction_lateral
+    if isinstance(lane, CircularLane):
+        delta = xy - lane.center
+        phi = np.arctan2(delta[:, 1], delta[:, 0])
+        phi = lane.start_phase + (phi - lane.start_phase + np.pi) % (2 * np.pi) - np.pi
+        r = np.linalg.norm(delta, axis=1)
+        return lane.direction * (phi - lane.start_phase) * lane.radius, lane.direction * (lane.radius - r)
+    raise TypeError(f"local_coordinates: unsupported lane type {type(lane).__name__}")
+
+
+def on_road(net: RoadNetwork, xy: np.ndarray) -> np.ndarray:
+    """(M,) bool: which points (M, 2) lie on some lane's surface."""
+    xy = np.asarray(xy, dtype=np.float64)
+    inside = np.zeros(len(xy), dtype=bool)
+    for idx in lane_indices(net):
+        lane = net.get_lane(idx)
+        s, lat = local_coordinates(lane, xy)
+        inside |= (np.abs(lat) <= lane.width / 2) & (s >= 0) & (s <= lane.length)
+    return inside
+
+
+def save_road_network(path: str | os.PathLike, net: RoadNetwork, config: dict) -> None:
+    """Write the road graph as versioned JSON; ``graph`` is highway-env's ``RoadNetwork.to_config()``."""
+    write_artifact(path, ROAD_FORMAT, ROAD_FORMAT_VERSION, config, {"graph": net.to_config()})
+
+
+def load_road_network(path: str | os.PathLike) -> RoadNetwork:
+    """Read a road graph written by :func:`save_road_network` (or by hand in the same form)."""
+    data = read_artifact(path, ROAD_FORMAT, ROAD_FORMAT_VERSION)
+    graph = data.get("graph")
+    if not isinstance(graph, dict) or not graph:
+        raise ArtifactError(f"{path}: field 'graph' must be a non-empty object of lanes")
+    try:
+        net = RoadNetwork.from_config(copy.deepcopy(graph))  # from_config mutates its input
+    except Exception as e:  # highway-env raises KeyError/TypeError/ImportError on bad lane entries
+        raise ArtifactError(f"{path}: field 'graph' holds an invalid lane ({type(e).__name__}: {e})") from None
+    return net
