@@ -36,7 +36,7 @@ class TownConfig:
     scenario: int = 1
     """Which house arrangement (1, 2 or 3); the roads are the same in all scenarios."""
     grid: int = 3
-    """Intersections per side of the square road grid (>= 2)."""
+    """Intersections per side of the square road grid (>= 3; with 2 the two directions of the ring never meet)."""
     block: float = 3.2
     """Distance between neighbouring intersection centres [m]."""
     lane_width: float = 0.45
@@ -57,8 +57,9 @@ class TownConfig:
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
             raise ConfigError(f"TownConfig.scenario must be one of {SCENARIOS}, got {self.scenario!r}")
-        if self.grid < 2:
-            raise ConfigError(f"TownConfig.grid must be >= 2, got {self.grid}")
+        if self.grid < 3:
+            raise ConfigError(f"TownConfig.grid must be >= 3 (a 2x2 grid is a ring whose two directions never "
+                              f"connect), got {self.grid}")
         for f in fields(self):
             if f.type == "float" and not getattr(self, f.name) > 0:
                 raise ConfigError(f"TownConfig.{f.name} must be > 0, got {getattr(self, f.name)}")

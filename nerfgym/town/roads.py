@@ -78,7 +78,7 @@ def build_road_network(config: TownConfig) -> RoadNetwork:
                 if abs(turn) < 1e-9:
                     lane: AbstractLane = StraightLane(p_in, p_out, w, [LineType.NONE, LineType.NONE])
                 else:
-                    left = turn > 0
+                    left = bool(turn > 0)
                     radius = s + w / 2 if left else s - w / 2
                     centre = p_in + (-r if left else r) * radius
                     start = np.arctan2(*(p_in - centre)[::-1])
