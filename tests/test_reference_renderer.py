@@ -29,7 +29,8 @@ def test_depth_matches_a_house_face(town, renderer):
     o, d = camera_rays(c2w[None], cam)
     t = (h.y0 - o[..., 1]) / d[..., 1]
     p = o + t[..., None] * d
-    on_face = (t > 0) & (p[..., 0] > h.x0 + 1e-3) & (p[..., 0] < h.x1 - 1e-3) & (p[..., 2] > 1e-3) & (p[..., 2] < h.height - 1e-3)
+    x, z = p[..., 0], p[..., 2]
+    on_face = (t > 0) & (x > h.x0 + 1e-3) & (x < h.x1 - 1e-3) & (z > 1e-3) & (z < h.height - 1e-3)
     assert on_face.sum() > 100
     assert np.isin(labels[on_face], [Label.WALL, Label.WINDOW, Label.DOOR]).all()
     assert np.abs(depth[on_face] - t[on_face]).max() < 1e-3

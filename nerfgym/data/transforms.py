@@ -105,7 +105,7 @@ class _Frame:
         if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-6):
             raise self.error(key, f"last row must be [0, 0, 0, 1], got {m[3].tolist()}")
         r = m[:3, :3]
-        if not np.allclose(r.T @ r, np.eye(3), atol=1e-3) or np.linalg.det(r) < 0:
+        if np.abs(r).max() > 1 + 1e-3 or not np.allclose(r.T @ r, np.eye(3), atol=1e-3) or np.linalg.det(r) < 0:
             raise self.error(key, "the rotation part is not a rotation (poses must be rigid, unscaled)")
         return m
 
@@ -121,10 +121,11 @@ class _Frame:
         try:
             if not p.is_file() and not p.suffix:
                 p = next((p.with_suffix(s) for s in (".png", ".jpg", ".jpeg") if p.with_suffix(s).is_file()), p)
-            if not p.is_file():
-                raise self.error(key, f"file not found: {p}")
+            found = p.is_file()
         except (OSError, ValueError):
             raise self.error(key, f"unusable path {v!r}") from None
+        if not found:
+            raise self.error(key, f"file not found: {p}")
         return p
 
     def image(self, key: str, p: Path) -> np.ndarray:
