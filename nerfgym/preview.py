@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from nerfgym.render.reference import ReferenceRenderer
 from nerfgym.town.roads import is_road_segment, lane_indices
 
+ToPixels = Callable[[np.ndarray], np.ndarray]  # world xy (M, 2) [m] -> image pixels (M, 2)
 
-def top_down(renderer: ReferenceRenderer, pixels_per_m: float = 60.0) -> tuple[np.ndarray, callable]:
+
+def top_down(renderer: ReferenceRenderer, pixels_per_m: float = 60.0) -> tuple[np.ndarray, ToPixels]:
     """Orthographic view of the town from above, (H, W, 3) uint8, north up.
 
     Also returns ``to_px(xy (M, 2)) -> (M, 2)`` mapping world metres to image pixels.

@@ -182,15 +182,20 @@ def load_transforms(path: str | os.PathLike) -> Dataset:
         path = path / "transforms.json"
     data = _load_json(path)
     base = path.parent
-    images, Ks, poses, true_poses, depths, names = [], [], [], [], [], []
+    images: list[np.ndarray] = []
+    Ks, poses, names = [], [], []
+    true_poses: list[np.ndarray | None] = []
+    depths: list[np.ndarray | None] = []
     for i, raw in enumerate(data["frames"]):
         if not isinstance(raw, dict):
             raise DatasetError(f"{path}: frame {i} must be an object, got {type(raw).__name__}")
         f = _Frame(path, i, raw, data)
-        poses.append(f.matrix("transform_matrix", required=True))
+        pose = f.matrix("transform_matrix", required=True)
+        assert pose is not None  # required=True raises instead of returning None
+        poses.append(pose)
         true_poses.append(f.matrix("true_transform_matrix", required=False))
         img_path = f.file("file_path", base, required=True)
-        assert img_path is not None
+        assert img_path is not None  # as above
         img = f.image("file_path", img_path)
         if img.ndim != 3:
             raise f.error("file_path", f"expected an RGB image, got shape {img.shape}")
@@ -215,9 +220,9 @@ def load_transforms(path: str | os.PathLike) -> Dataset:
     depth = None
     if any(d is not None for d in depths):
         depth = np.stack([d if d is not None else np.full(images[0].shape[:2], np.nan, np.float32) for d in depths])
-    meta = data.get("nerfgym") if isinstance(data.get("nerfgym"), dict) else {}
-    return Dataset(path, np.stack(images), np.stack(Ks), np.stack(poses), depth,
-                   np.stack(true_poses) if all(has_true) else None, applied, names, meta)
+    meta = data["nerfgym"] if isinstance(data.get("nerfgym"), dict) else {}
+    true_c2w = np.stack([p for p in true_poses if p is not None]) if all(has_true) else None
+    return Dataset(path, np.stack(images), np.stack(Ks), np.stack(poses), depth, true_c2w, applied, names, meta)
 
 
 def _depth(f: _Frame, base: Path, shape: tuple[int, int]) -> np.ndarray | None:

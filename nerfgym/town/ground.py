@@ -155,7 +155,7 @@ def build_ground(town: Town) -> GroundTexture:
     tint = (labels == Label.GRASS) & (n_big > 0.45)
     cols[tint] *= np.array([0.85, 0.95, 0.8], dtype=np.float32)
 
-    pyramid = [cols]
+    pyramid: list[np.ndarray] = [cols]
     for _ in range(MIP_LEVELS - 1):
         prev = pyramid[-1]
         pyramid.append(cv2.resize(prev, (max(1, prev.shape[1] // 2), max(1, prev.shape[0] // 2)),

@@ -110,5 +110,8 @@ def export_ply(tm: TownMesh) -> bytes:
     """The town mesh as binary PLY with per-face colours (the ground is drawn grey)."""
     mesh = tm.mesh.copy()
     colours = np.where((tm.objects < 0)[:, None], 0.5, tm.colours)
-    mesh.visual.face_colors = np.hstack([colours * 255, np.full((len(colours), 1), 255)]).astype(np.uint8)
-    return mesh.export(file_type="ply")
+    mesh.visual = trimesh.visual.ColorVisuals(
+        mesh, face_colors=np.hstack([colours * 255, np.full((len(colours), 1), 255)]).astype(np.uint8))
+    data = mesh.export(file_type="ply")
+    assert isinstance(data, bytes)  # binary PLY
+    return data
