@@ -65,7 +65,7 @@ class Camera:
 
         Returns (height, width, 3) float64 with z = -1, so a hit at ray parameter t has depth t.
         """
-        u = (np.arange(self.width) + 0.0 - self.cx) / self.fx
+        u = (np.arange(self.width) + 0.5 - self.cx) / self.fx
         v = (np.arange(self.height) + 0.5 - self.cy) / self.fy
         uu, vv = np.meshgrid(u, v)
         return np.stack([uu, -vv, -np.ones_like(uu)], axis=-1)
