@@ -12,7 +12,7 @@ from nerfgym.town import TownConfig
 
 def test_town_folder_layout(tiny_capture, tiny_config):
     for name in ["scene.json", "road_network.json", "aerial/transforms.json", "ground/transforms.json",
-                 "preview/map.png", "preview/contact_sheet.png"]:
+                 "aerial/road_network.json", "ground/scene.json", "preview/map.png", "preview/contact_sheet.png"]:
         assert (tiny_capture / name).is_file(), name
     meta = json.loads((tiny_capture / "aerial" / "transforms.json").read_text())
     assert meta["nerfgym"]["format_version"] == 1

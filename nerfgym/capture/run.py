@@ -21,7 +21,8 @@ from nerfgym.town.meshes import export_ply
 
 def capture_town(out_dir: str | os.PathLike, town_cfg: TownConfig, capture_cfg: CaptureConfig,
                  progress: bool = True, export_mesh: bool = True) -> dict[str, float]:
-    """Write ``out_dir``: scene + road network JSON, ``aerial/`` and ``ground/`` datasets, ``preview/``.
+    """Write ``out_dir``: scene + road network JSON, ``aerial/`` and ``ground/`` datasets (each with
+    a copy of both JSON files), ``preview/``.
 
     Returns the wall time of each step [s].
     """
@@ -29,26 +30,28 @@ def capture_town(out_dir: str | os.PathLike, town_cfg: TownConfig, capture_cfg: 
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     town = build_town(town_cfg)
-    town.save(out)
+    for folder in (out, out / "aerial", out / "ground"):  # each dataset is usable on its own
+        town.save(folder)
     renderer = ReferenceRenderer(town)
     times["layout"] = time.perf_counter() - t0
     config = {"town": town_cfg.to_dict(), "capture": capture_cfg.to_dict()}
     scene_box = np.array([[town.bounds[0], town.bounds[1], 0.0], [town.bounds[2], town.bounds[3], town.max_height]])
-    rng = np.random.default_rng([capture_cfg.seed, 7])
 
     t0 = time.perf_counter()
     aerial_cam = Camera.from_fov(capture_cfg.aerial_width, capture_cfg.aerial_height, capture_cfg.aerial_hfov)
     true = aerial_poses(town, capture_cfg)
     noisy = capture_cfg.pose_noise_m > 0 or capture_cfg.pose_noise_deg > 0
-    written = perturb_poses(true, capture_cfg.pose_noise_m, capture_cfg.pose_noise_deg, rng) if noisy else true
+    noise_rng = np.random.default_rng([capture_cfg.seed, 7])
+    written = perturb_poses(true, capture_cfg.pose_noise_m, capture_cfg.pose_noise_deg, noise_rng) if noisy else true
     write_capture(out / "aerial", renderer, written, aerial_cam, kind="aerial", config=config,
                   scene_box=scene_box, true_c2w=true if noisy else None, progress=progress)
     times["aerial"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     ground_cam = Camera.from_fov(capture_cfg.ground_width, capture_cfg.ground_height, capture_cfg.ground_hfov)
-    write_capture(out / "ground", renderer, ground_poses(town, capture_cfg, rng), ground_cam, kind="ground",
-                  config=config, scene_box=scene_box, progress=progress)
+    poses = ground_poses(town, capture_cfg, np.random.default_rng([capture_cfg.seed, 8]))
+    write_capture(out / "ground", renderer, poses, ground_cam, kind="ground", config=config, scene_box=scene_box,
+                  progress=progress)
     times["ground"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

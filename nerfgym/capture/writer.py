@@ -1,11 +1,11 @@
 """Write a capture as a `transforms.json` dataset that nerfstudio and instant-ngp read.
 
-Layout: ``images/`` (RGB PNG), ``depth/`` (16-bit PNG, millimetres, 0 = unknown, nerfstudio's
-convention), ``semantics/`` (uint8 PNG of :class:`~nerfgym.town.config.Label`) and
-``transforms.json``. The JSON is written last, so a folder with one is complete. nerfgym's own
-metadata (format version, the producing config, the scene box) sits under the ``"nerfgym"`` key,
-which other tools ignore. With pose noise, ``transform_matrix`` holds the noisy pose and
-``true_transform_matrix`` the true one.
+Layout: ``road_network.json`` and ``scene.json`` (copies of the town's), ``images/`` (RGB PNG),
+``depth/`` (16-bit PNG, millimetres, 0 = unknown, nerfstudio's convention), ``semantics/`` (uint8
+PNG of :class:`~nerfgym.town.config.Label`) and ``transforms.json``. The JSON is written last, so
+a folder with one is complete. nerfgym's own metadata (format version, the producing config, the
+scene box) sits under the ``"nerfgym"`` key, which other tools ignore. With pose noise,
+``transform_matrix`` holds the noisy pose and ``true_transform_matrix`` the true one.
 """
 
 from __future__ import annotations
@@ -31,14 +31,14 @@ class LabelRenderer(Protocol):
 
 def write_capture(out_dir: str | os.PathLike, renderer: LabelRenderer, c2w: np.ndarray, camera: Camera, *,
                   kind: str, config: dict, scene_box: np.ndarray, true_c2w: np.ndarray | None = None,
-                  render_c2w: np.ndarray | None = None, progress: bool = True) -> Path:
+                  progress: bool = True) -> Path:
     """Render every pose and write the dataset; returns the path of ``transforms.json``.
 
-    c2w: (N, 4, 4) poses written to ``transform_matrix``. Images are rendered at ``render_c2w``
-    (default ``true_c2w``, else ``c2w``): with pose noise the images come from the true poses.
+    c2w: (N, 4, 4) poses written to ``transform_matrix``. With pose noise, ``true_c2w`` holds the
+    true poses: the images are rendered there, and both are written.
     """
     out_dir = Path(out_dir)
-    render_c2w = render_c2w if render_c2w is not None else (true_c2w if true_c2w is not None else c2w)
+    render_c2w = true_c2w if true_c2w is not None else c2w
     frames = []
     bar = tqdm(total=len(c2w), desc=f"capture {kind}", unit="img", disable=not progress)
     for a in range(0, len(c2w), BATCH):
@@ -65,6 +65,7 @@ def write_capture(out_dir: str | os.PathLike, renderer: LabelRenderer, c2w: np.n
         "nerfgym": {
             "format": CAPTURE_FORMAT, "format_version": CAPTURE_FORMAT_VERSION, "kind": kind,
             "config": config, "scene_box": np.asarray(scene_box).tolist(), "depth_unit": "mm",
+            "road_network": "road_network.json", "scene": "scene.json",
         },
     }
     path = out_dir / "transforms.json"
