@@ -1,0 +1,1 @@
+"""Radiance fields fitted to aerial images: a fast CPU voxel grid (numba) and a hash grid (torch)."""

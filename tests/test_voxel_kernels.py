@@ -1,0 +1,123 @@
+"""The fused numba kernels against torch autograd on the same samples."""
+
+import numpy as np
+import pytest
+import torch
+
+from nerfgym.field import voxel_kernels as vk
+
+LO, HI = np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.8, 0.6])
+STEP = 0.03
+SKY = (np.array([0.3, 0.5, 0.9]), np.array([0.8, 0.85, 0.9]), np.array([0.3, 0.4, 0.2]))
+
+
+def _rays(rng, n):
+    targets = rng.uniform(LO + 0.1, HI - 0.1, (n, 3))
+    origins = targets + rng.normal(0, 1, (n, 3)) * [0.3, 0.3, 0.1] + [0, 0, 1.0]
+    dirs = targets - origins
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    return origins, dirs
+
+
+def _torch_render(grid, o, d, jitter):
+    """The kernel's forward pass written with torch ops, one ray at a time."""
+    res = torch.tensor(grid.shape[:3])
+    scale = (res - 1) / torch.tensor(HI - LO)
+    out_rgb, out_depth = [], []
+    for r in range(len(o)):
+        t0, t1 = vk._box_interval(o[r].detach().numpy(), d[r].detach().numpy(), LO, HI)
+        n = int((t1 - t0) / STEP) + 1 if t1 > t0 else 0
+        ts = [t0 + (k + jitter[r]) * STEP for k in range(n) if t0 + (k + jitter[r]) * STEP <= t1]
+        T = torch.tensor(1.0, dtype=torch.float64)
+        C = torch.zeros(3, dtype=torch.float64)
+        D = torch.tensor(0.0, dtype=torch.float64)
+        for t in ts:
+            p = o[r] + t * d[r]
+            u = (p - torch.tensor(LO)) * scale
+            i0 = torch.clamp(torch.floor(u.detach()).long(), torch.zeros(3, dtype=torch.long), res - 2)
+            f = torch.clamp(u - i0, 0, 1)
+            raw = 0
+            for c in range(8):
+                bits = torch.tensor([c & 1, (c >> 1) & 1, (c >> 2) & 1])
+                w = torch.prod(torch.where(bits == 1, f, 1 - f))
+                idx = i0 + bits
+                raw = raw + w * grid[idx[0], idx[1], idx[2]]
+            sigma = torch.nn.functional.softplus(raw[0] + vk.DENSITY_SHIFT) * vk.DENSITY_SCALE
+            alpha = 1 - torch.exp(-sigma * STEP)
+            C = C + T * alpha * torch.sigmoid(raw[1:])
+            D = D + T * alpha * t
+            T = T * (1 - alpha)
+        dn = d[r].detach().numpy()
+        bg = SKY[1] + (SKY[0] - SKY[1]) * np.sqrt(dn[2]) if dn[2] > 0 else SKY[2]
+        out_rgb.append(C + T * torch.tensor(bg))
+        out_depth.append(D)
+    return torch.stack(out_rgb), torch.stack(out_depth)
+
+
+def test_numba_gradients_match_torch_autograd():
+    rng = np.random.default_rng(0)
+    grid = rng.normal(0, 1.0, (6, 5, 4, 4)).astype(np.float32)
+    origins, dirs = _rays(rng, 12)
+    jitter = rng.uniform(0, 1, 12)
+    target = rng.uniform(0, 1, (12, 3))
+    target_depth = rng.uniform(0.5, 1.5, 12)
+    w_rgb, w_depth = rng.uniform(0.5, 1.5, 12), np.where(np.arange(12) % 3 == 0, 0.7, 0.0)
+    occ = np.ones((5, 4, 3), dtype=np.bool_)
+    grads = np.zeros((2, *grid.shape), dtype=np.float32)
+    mark = np.zeros(grid.shape[:3], dtype=np.uint8)
+    out = [np.zeros((12, 3)), np.zeros(12), np.zeros(12), np.zeros((12, 3)), np.zeros((12, 3))]
+    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, grid, occ, 1, LO, HI, STEP, *SKY,
+                  grads, mark, True, *out)
+    rgb, depth, loss, g_o, g_d = out
+
+    tg = torch.tensor(grid, dtype=torch.float64, requires_grad=True)
+    to = torch.tensor(origins, requires_grad=True)
+    td = torch.tensor(dirs, requires_grad=True)
+    t_rgb, t_depth = _torch_render(tg, to, td, jitter)
+    t_loss = (torch.tensor(w_rgb) * ((t_rgb - torch.tensor(target)) ** 2).mean(1)
+              + torch.tensor(w_depth) * (t_depth - torch.tensor(target_depth)) ** 2)
+    t_loss.sum().backward()
+
+    assert np.allclose(rgb, t_rgb.detach().numpy(), atol=1e-5)
+    assert np.allclose(depth, t_depth.detach().numpy(), atol=1e-5)
+    assert np.allclose(loss, t_loss.detach().numpy(), atol=1e-6)
+    g = grads.sum(0)
+    assert np.abs(g).max() > 1e-3  # the comparison is not vacuous
+    assert np.allclose(g, tg.grad.numpy(), atol=2e-5, rtol=1e-3)
+    assert np.allclose(g_o, to.grad.numpy(), atol=1e-4, rtol=1e-3)
+    assert np.allclose(g_d, td.grad.numpy(), atol=1e-4, rtol=1e-3)
+    assert (mark > 0).sum() == (np.abs(tg.grad.numpy()).sum(-1) > 0).sum()
+
+
+def test_render_matches_training_forward():
+    rng = np.random.default_rng(1)
+    grid = rng.normal(0, 1.0, (6, 5, 4, 4)).astype(np.float32)
+    origins, dirs = _rays(rng, 20)
+    jitter = np.full(20, 0.5)
+    occ = np.ones((5, 4, 3), dtype=np.bool_)
+    rgb, depth, acc = np.zeros((20, 3)), np.zeros(20), np.zeros(20)
+    vk.render_rays(origins, dirs, jitter, grid, occ, 1, LO, HI, STEP, *SKY, rgb, depth, acc)
+    t_rgb, t_depth = _torch_render(torch.tensor(grid, dtype=torch.float64), torch.tensor(origins),
+                                   torch.tensor(dirs), jitter)
+    assert np.allclose(rgb, t_rgb.numpy(), atol=1e-5) and np.allclose(depth, t_depth.numpy(), atol=1e-5)
+    assert ((acc >= 0) & (acc <= 1)).all()
+
+
+@pytest.mark.parametrize("decay", [0.9, 0.0])
+def test_lazy_ema_equals_dense_ema(decay):
+    """A vertex touched at steps 1 and 4 ends with the EMA a dense update every step would give."""
+    grid = np.zeros((2, 2, 2, 4), np.float32)
+    ema = np.zeros_like(grid)
+    ema_step = np.zeros((2, 2, 2), np.int64)
+    m, v = np.zeros_like(grid), np.zeros_like(grid)
+    dense = 0.0
+    for step in range(1, 7):
+        grads = np.zeros((1, *grid.shape), np.float32)
+        touched = np.array([0]) if step in (1, 4) else np.zeros(0, np.int64)
+        grads[0, 0, 0, 0, 0] = -1.0
+        vk.adam_step(grid, m, v, grads, touched, np.full(4, 0.1), 0.9, 0.99, 1e-8, step, np.zeros(4), ema, ema_step,
+                     decay)
+        dense = decay * dense + (1 - decay) * grid[0, 0, 0, 0]
+    vk.finish_ema(grid, ema, ema_step, 6, decay)
+    assert ema[0, 0, 0, 0] == pytest.approx(dense, rel=1e-5)
+    assert grid[0, 0, 0, 0] > 0.15  # two Adam steps of 0.1 against a negative gradient
