@@ -23,9 +23,21 @@ def _add_dataclass_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[
     for f in fields(cls):
         if f.name in skip:
             continue
-        kind = {"int": int, "float": float, "str": str}[str(f.type)]
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=kind, default=f.default, dest=f.name,
-                            help=f"{docs.get(f.name, '')} (default: {f.default})")
+        flag, doc = f"--{f.name.replace('_', '-')}", f"{docs.get(f.name, '')} (default: {f.default})"
+        kind = str(f.type)
+        if kind == "bool":
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, dest=f.name, help=doc)
+        elif kind.startswith("tuple["):
+            item = float if "float" in kind else int
+            nargs: int | str = "+" if "..." in kind else kind.count(",") + 1
+            parser.add_argument(flag, type=item, nargs=nargs, default=f.default, dest=f.name, help=doc)
+        else:
+            parser.add_argument(flag, type={"int": int, "float": float, "str": str}[kind], default=f.default,
+                                dest=f.name, help=doc)
+
+
+def _config(cls: type, args: argparse.Namespace):
+    return cls(**{f.name: tuple(v) if isinstance(v := getattr(args, f.name), list) else v for f in fields(cls)})
 
 
 def _town(args: argparse.Namespace) -> None:
@@ -38,6 +50,46 @@ def _town(args: argparse.Namespace) -> None:
     times = capture_town(args.out, town_cfg, capture_cfg, progress=not args.quiet)
     print(f"wrote {args.out}: " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items())
           + f" (total {sum(times.values()):.1f} s)")
+
+
+def _fit(args: argparse.Namespace) -> None:
+    from nerfgym.field.config import FieldConfig
+    from nerfgym.field.evaluate import evaluate
+    from nerfgym.field.trainer import Trainer
+
+    trainer = Trainer(args.dataset, args.out, _config(FieldConfig, args), roads=args.roads)
+    if trainer.resume():
+        print(f"resuming {args.out} at step {trainer.step} ({trainer.elapsed:.0f} s)")
+    trainer.run(progress=not args.quiet)
+    metrics = evaluate(args.out, trainer=trainer)
+    print(f"fit {args.out}: {trainer.step} steps in {trainer.elapsed:.0f} s, held-out aerial PSNR "
+          f"{metrics['aerial_holdout']['psnr']:.2f} dB (metrics.json)")
+
+
+def _eval(args: argparse.Namespace) -> None:
+    import json
+
+    from nerfgym.field.evaluate import evaluate
+
+    print(json.dumps(evaluate(args.run, ground=args.ground, n_street=args.views), indent=2))
+
+
+def _render(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from nerfgym.data.transforms import load_transforms
+    from nerfgym.field.evaluate import load_run
+    from nerfgym.field.trainer import render_image
+    from nerfgym.io import depth_to_png16, write_png
+
+    trainer = load_run(args.run)
+    poses = load_transforms(args.poses)
+    out = Path(args.out)
+    for i in range(len(poses)):
+        rgb, depth, _ = render_image(trainer.field, poses.c2w[i], poses.camera(i))
+        write_png(out / "images" / f"frame_{i:05d}.png", (rgb * 255 + 0.5).astype("uint8"))
+        write_png(out / "depth" / f"frame_{i:05d}.png", depth_to_png16(depth))
+    print(f"rendered {len(poses)} views into {out}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,6 +108,31 @@ def build_parser() -> argparse.ArgumentParser:
                       help="seed of the ground poses and the pose noise (default: 0)")
     _add_dataclass_args(town, CaptureConfig, skip=("seed",))
     town.set_defaults(func=_town)
+
+    from nerfgym.field.config import FieldConfig
+
+    fit = sub.add_parser("fit", help="fit a radiance field to an aerial transforms.json dataset",
+                         description="Fit a field to DATASET (a transforms.json or its folder) into RUN; rerun the "
+                                     "same command to resume from the last checkpoint.")
+    fit.add_argument("dataset")
+    fit.add_argument("--out", required=True, help="run folder (checkpoint, history, metrics)")
+    fit.add_argument("--roads", help="road network JSON for the road prior (default: DATASET/road_network.json)")
+    fit.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_dataclass_args(fit, FieldConfig)
+    fit.set_defaults(func=_fit)
+
+    ev = sub.add_parser("eval", help="held-out aerial and street-level metrics of a fitted field")
+    ev.add_argument("run")
+    ev.add_argument("--ground", help="car-camera dataset with reference images (default: the aerial dataset's "
+                                     "sibling ground/)")
+    ev.add_argument("--views", type=int, default=50, help="street views to evaluate (default: 50)")
+    ev.set_defaults(func=_eval)
+
+    render = sub.add_parser("render", help="render a fitted field at the poses of a transforms.json")
+    render.add_argument("run")
+    render.add_argument("--poses", required=True, help="transforms.json whose poses and intrinsics to render")
+    render.add_argument("--out", required=True, help="output folder (images/, depth/)")
+    render.set_defaults(func=_render)
     return parser
 
 

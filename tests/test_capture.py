@@ -41,6 +41,7 @@ def _instant_ngp_form(src, dst):
     for f in meta["frames"]:
         f["file_path"] = "../aerial/" + f["file_path"][: -len(".png")]  # instant-ngp often omits the suffix
         f["depth_path"] = "../aerial/" + f.pop("depth_file_path")
+        del f["semantics_file_path"]  # nerfgym's own field
     meta["integer_depth_scale"] = 0.001
     dst.parent.mkdir(exist_ok=True)
     dst.write_text(json.dumps(meta))

@@ -19,11 +19,11 @@ def _rays(rng, n):
     return origins, dirs
 
 
-def _torch_render(grid, o, d, jitter):
+def _torch_render(grid, o, d, jitter, sparsity=0.0):
     """The kernel's forward pass written with torch ops, one ray at a time."""
     res = torch.tensor(grid.shape[:3])
     scale = (res - 1) / torch.tensor(HI - LO)
-    out_rgb, out_depth = [], []
+    out_rgb, out_depth, priors = [], [], []
     for r in range(len(o)):
         t0, t1 = vk._box_interval(o[r].detach().numpy(), d[r].detach().numpy(), LO, HI)
         n = int((t1 - t0) / STEP) + 1 if t1 > t0 else 0
@@ -31,6 +31,7 @@ def _torch_render(grid, o, d, jitter):
         T = torch.tensor(1.0, dtype=torch.float64)
         C = torch.zeros(3, dtype=torch.float64)
         D = torch.tensor(0.0, dtype=torch.float64)
+        prior = torch.tensor(0.0, dtype=torch.float64)
         for t in ts:
             p = o[r] + t * d[r]
             u = (p - torch.tensor(LO)) * scale
@@ -44,6 +45,7 @@ def _torch_render(grid, o, d, jitter):
                 raw = raw + w * grid[idx[0], idx[1], idx[2]]
             sigma = torch.nn.functional.softplus(raw[0] + vk.DENSITY_SHIFT) * vk.DENSITY_SCALE
             alpha = 1 - torch.exp(-sigma * STEP)
+            prior = prior + sparsity * torch.log1p(2 * sigma**2)
             C = C + T * alpha * torch.sigmoid(raw[1:])
             D = D + T * alpha * t
             T = T * (1 - alpha)
@@ -51,7 +53,8 @@ def _torch_render(grid, o, d, jitter):
         bg = SKY[1] + (SKY[0] - SKY[1]) * np.sqrt(dn[2]) if dn[2] > 0 else SKY[2]
         out_rgb.append(C + T * torch.tensor(bg))
         out_depth.append(D)
-    return torch.stack(out_rgb), torch.stack(out_depth)
+        priors.append(prior)
+    return torch.stack(out_rgb), torch.stack(out_depth), torch.stack(priors)
 
 
 def test_numba_gradients_match_torch_autograd():
@@ -66,16 +69,16 @@ def test_numba_gradients_match_torch_autograd():
     grads = np.zeros((2, *grid.shape), dtype=np.float32)
     mark = np.zeros(grid.shape[:3], dtype=np.uint8)
     out = [np.zeros((12, 3)), np.zeros(12), np.zeros(12), np.zeros((12, 3)), np.zeros((12, 3))]
-    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, grid, occ, 1, LO, HI, STEP, *SKY,
-                  grads, mark, True, *out)
+    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, 0.01, grid, occ, 1, LO, HI, STEP,
+                  *SKY, grads, mark, True, *out)
     rgb, depth, loss, g_o, g_d = out
 
     tg = torch.tensor(grid, dtype=torch.float64, requires_grad=True)
     to = torch.tensor(origins, requires_grad=True)
     td = torch.tensor(dirs, requires_grad=True)
-    t_rgb, t_depth = _torch_render(tg, to, td, jitter)
+    t_rgb, t_depth, t_prior = _torch_render(tg, to, td, jitter, sparsity=0.01)
     t_loss = (torch.tensor(w_rgb) * ((t_rgb - torch.tensor(target)) ** 2).mean(1)
-              + torch.tensor(w_depth) * (t_depth - torch.tensor(target_depth)) ** 2)
+              + torch.tensor(w_depth) * (t_depth - torch.tensor(target_depth)) ** 2 + t_prior)
     t_loss.sum().backward()
 
     assert np.allclose(rgb, t_rgb.detach().numpy(), atol=1e-5)
@@ -97,8 +100,8 @@ def test_render_matches_training_forward():
     occ = np.ones((5, 4, 3), dtype=np.bool_)
     rgb, depth, acc = np.zeros((20, 3)), np.zeros(20), np.zeros(20)
     vk.render_rays(origins, dirs, jitter, grid, occ, 1, LO, HI, STEP, *SKY, rgb, depth, acc)
-    t_rgb, t_depth = _torch_render(torch.tensor(grid, dtype=torch.float64), torch.tensor(origins),
-                                   torch.tensor(dirs), jitter)
+    t_rgb, t_depth, _ = _torch_render(torch.tensor(grid, dtype=torch.float64), torch.tensor(origins),
+                                      torch.tensor(dirs), jitter)
     assert np.allclose(rgb, t_rgb.numpy(), atol=1e-5) and np.allclose(depth, t_depth.numpy(), atol=1e-5)
     assert ((acc >= 0) & (acc <= 1)).all()
 

@@ -11,7 +11,8 @@ Both forms store camera-to-world poses in the OpenGL convention that nerfgym use
   ``depth_unit_scale_factor`` if present) or instant-ngp's ``depth_path`` (scaled by
   ``integer_depth_scale``); 0 means unknown and loads as NaN;
 * ``applied_transform`` (nerfstudio) is kept for the caller; poses are not changed by it;
-* ``true_transform_matrix`` (nerfgym, with pose noise) loads as :attr:`Dataset.true_c2w`.
+* ``true_transform_matrix`` (nerfgym, with pose noise) loads as :attr:`Dataset.true_c2w`, and
+  ``semantics_file_path`` (nerfgym) as :attr:`Dataset.semantics`.
 
 Every problem raises :class:`~nerfgym.errors.DatasetError` naming the file, the frame and the field.
 """
@@ -45,6 +46,7 @@ class Dataset:
     c2w: np.ndarray  # (N, 4, 4) float64
     depth: np.ndarray | None = None  # (N, H, W) float32 [m] along the camera axis, NaN = unknown
     true_c2w: np.ndarray | None = None  # (N, 4, 4) float64 noise-free poses, if the capture kept them
+    semantics: np.ndarray | None = None  # (N, H, W) uint8 Label values (nerfgym's reference captures)
     applied_transform: np.ndarray | None = None  # (4, 4) nerfstudio's record of a transform already applied
     file_paths: list[str] = field(default_factory=list)
     metadata: dict = field(default_factory=dict)  # the file's "nerfgym" block, if any
@@ -186,6 +188,7 @@ def load_transforms(path: str | os.PathLike) -> Dataset:
     Ks, poses, names = [], [], []
     true_poses: list[np.ndarray | None] = []
     depths: list[np.ndarray | None] = []
+    semantics: list[np.ndarray | None] = []
     for i, raw in enumerate(data["frames"]):
         if not isinstance(raw, dict):
             raise DatasetError(f"{path}: frame {i} must be an object, got {type(raw).__name__}")
@@ -209,6 +212,7 @@ def load_transforms(path: str | os.PathLike) -> Dataset:
         Ks.append(_intrinsics(f, w, h))
         names.append(str(raw["file_path"]))
         depths.append(_depth(f, base, (h, w)))
+        semantics.append(_semantics(f, base, (h, w)))
     applied = None
     if "applied_transform" in data:
         applied = _Frame(path, -1, {"applied_transform": data["applied_transform"]}, {}).matrix(
@@ -222,7 +226,19 @@ def load_transforms(path: str | os.PathLike) -> Dataset:
         depth = np.stack([d if d is not None else np.full(images[0].shape[:2], np.nan, np.float32) for d in depths])
     meta = data["nerfgym"] if isinstance(data.get("nerfgym"), dict) else {}
     true_c2w = np.stack([p for p in true_poses if p is not None]) if all(has_true) else None
-    return Dataset(path, np.stack(images), np.stack(Ks), np.stack(poses), depth, true_c2w, applied, names, meta)
+    sem = np.stack([s for s in semantics if s is not None]) if all(s is not None for s in semantics) else None
+    return Dataset(path, np.stack(images), np.stack(Ks), np.stack(poses), depth, true_c2w, sem, applied, names, meta)
+
+
+def _semantics(f: _Frame, base: Path, shape: tuple[int, int]) -> np.ndarray | None:
+    p = f.file("semantics_file_path", base, required=False)
+    if p is None:
+        return None
+    s = f.image("semantics_file_path", p)
+    if s.shape != shape or s.dtype != np.uint8:
+        raise f.error("semantics_file_path", f"expected a {shape[1]} x {shape[0]} uint8 label image, "
+                      f"got {s.shape} {s.dtype}")
+    return s
 
 
 def _depth(f: _Frame, base: Path, shape: tuple[int, int]) -> np.ndarray | None:

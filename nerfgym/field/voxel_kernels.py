@@ -78,9 +78,11 @@ def _cell(p, lo, scale, res, a):
 
 @njit(cache=True)
 def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, horizon, ground, rgb,
-           train, target_rgb, target_depth, w_rgb, w_depth, g_grid, mark, g_o, g_d):
+           train, target_rgb, target_depth, w_rgb, w_depth, sparsity, g_grid, mark, g_o, g_d):
     """One ray: forward, and with ``train`` the loss and a second pass that accumulates gradients.
 
+    The loss adds ``sparsity * log(1 + 2 sigma^2)`` per visited sample (Plenoxels' Cauchy prior),
+    which empties faint fog that aerial views hardly notice but long street-level rays do.
     ``rgb`` (3,) receives the colour. Returns (depth [m along the ray], opacity, loss).
     """
     t0, t1 = _box_interval(o, d, lo, hi)
@@ -119,9 +121,12 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
                 col[ch] = _sigmoid(raw[ch + 1])
                 acc_c[ch] += weight * col[ch]
             acc_d += weight * t
+            if pass_ == 0 and train:
+                loss += sparsity * math.log1p(2.0 * sigma * sigma)
             if pass_ == 1:
                 # dC/dsigma_i = step (T_{i+1} c_i - (C - C_<=i)), and likewise for the depth with t_i
                 g_sigma = d_depth * step * (T_next * t - (total_d - acc_d))
+                g_sigma += sparsity * 4.0 * sigma / (1.0 + 2.0 * sigma * sigma)
                 for ch in range(3):
                     g_sigma += d_rgb[ch] * step * (T_next * col[ch] - (rgb[ch] - acc_c[ch]))
                     g_raw[ch + 1] = d_rgb[ch] * weight * col[ch] * (1.0 - col[ch])
@@ -175,19 +180,20 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
     for r in prange(origins.shape[0]):
         rgb = np.empty(3)
         dep, acc, _ = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
-                             zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, dummy_g, dummy_m,
-                             none, none)
+                             zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, 0.0, dummy_g,
+                             dummy_m, none, none)
         out_rgb[r] = rgb
         out_depth[r] = dep
         out_acc[r] = acc
 
 
 @njit(parallel=True, cache=True)
-def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, grid, occ, occ_div, lo, hi,
-               step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss, out_go, out_gd):
+def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, sparsity, grid, occ, occ_div, lo,
+               hi, step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss, out_go, out_gd):
     """Forward, loss and backward for a batch of rays.
 
-    Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2, D the expected ray distance [m].
+    Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2 + the sparsity prior, D the expected
+    ray distance [m].
     Gradients go to ``grads[chunk]`` (the rays split evenly into ``grads.shape[0]`` chunks, each
     run by one thread) and ``mark`` flags the touched vertices. With ``ray_grads``, dL/d(origin)
     and dL/d(direction) land in out_go, out_gd (R, 3).
@@ -203,7 +209,7 @@ def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 
             gd = np.zeros(3 if ray_grads else 0)
             dep, _, loss = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
                                   zenith, horizon, ground, rgb, True, target_rgb[r], target_depth[r], w_rgb[r],
-                                  w_depth[r], grads[c], mark, go, gd)
+                                  w_depth[r], sparsity, grads[c], mark, go, gd)
             out_rgb[r] = rgb
             out_depth[r] = dep
             out_loss[r] = loss

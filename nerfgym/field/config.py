@@ -1,0 +1,107 @@
+"""The field stage's configuration, saved inside every checkpoint and metrics file it produces."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from nerfgym.errors import ConfigError
+
+BACKENDS = ("auto", "voxel", "hashgrid")
+
+
+@dataclass(frozen=True)
+class FieldConfig:
+    """How to fit a radiance field to an aerial `transforms.json` dataset."""
+
+    backend: str = "auto"
+    """"voxel" (fused numba kernels, the CPU default), "hashgrid" (torch, the paper's model and the
+    GPU path) or "auto" (hashgrid on CUDA when a GPU is present, voxel otherwise)."""
+    seed: int = 0
+    """Seed of ray sampling, jitter and initialisation."""
+    max_steps: int = 4000
+    """Training steps."""
+    max_minutes: float = 10.0
+    """Wall-time budget [min]; the fit stops at whichever of the two limits comes first."""
+    batch_rays: int = 4096
+    """Image rays per step (road-prior rays come on top)."""
+    resolution: int = 512
+    """Final voxel grid vertices along the scene box's longest side (voxel backend)."""
+    coarse_stages: int = 2
+    """Coarse-to-fine: the grid starts at resolution / 2**coarse_stages and doubles at upsample_steps."""
+    upsample_steps: tuple[int, ...] = (300, 900)
+    """Steps at which the grid doubles its resolution (one per coarse stage)."""
+    lr: float = 0.1
+    """Adam learning rate of the grid at step 0; decays exponentially to lr * lr_final."""
+    lr_final: float = 0.1
+    """Learning-rate ratio reached at max_steps."""
+    betas: tuple[float, float] = (0.9, 0.99)
+    """Adam betas."""
+    ema_decay: float = 0.99
+    """Per-step decay of the weights' exponential moving average used to evaluate and bake."""
+    tv_density: float = 1e-5
+    """Total-variation weight on the raw density grid (against floaters)."""
+    tv_colour: float = 1e-6
+    """Total-variation weight on the raw colour grid."""
+    sparsity: float = 1e-5
+    """Weight of the Cauchy sparsity prior log(1 + 2 sigma^2) per sample (against fog in street views)."""
+    occupancy_threshold: float = 0.5
+    """Density [1/m] under which an occupancy cell counts as empty and is skipped."""
+    occupancy_every: int = 16
+    """Steps between occupancy-grid updates."""
+    occupancy_warmup: int = 64
+    """Steps before the first occupancy update (until then every cell is sampled)."""
+    initial_density: float = -3.0
+    """Raw density the voxel grid starts from (-3: 0.06 / m, below occupancy_threshold, so space that no
+    training ray reaches ends up empty instead of hazy)."""
+    road_prior: bool = True
+    """Mix rays normal to the known road surface, with the road's colour and depth, into every batch."""
+    road_prior_fraction: float = 0.1
+    """Road-prior rays per step, as a fraction of batch_rays."""
+    road_prior_weight: float = 1.0
+    """Weight of the road-prior rays' colour loss."""
+    road_prior_depth_weight: float = 1.0
+    """Weight of the road-prior rays' depth loss [1/m^2]."""
+    road_height: float = 2.5
+    """Distance above the road from which the prior rays start [m] (the drone's height)."""
+    holdout_every: int = 10
+    """Every n-th aerial image is held out for evaluation."""
+    pose_refine: bool = False
+    """Optimise a per-image SE(3) correction of the camera poses."""
+    pose_lr: float = 1e-3
+    """Adam learning rate of the pose corrections [rad, m]."""
+    pose_warmup: int = 100
+    """Steps before pose refinement starts (the grid takes shape first: coarse before fine)."""
+    sky_zenith: tuple[float, float, float] = (0.36, 0.56, 0.86)
+    """Background colour straight up; aerial images never see the sky, so it is set, not learned."""
+    sky_horizon: tuple[float, float, float] = (0.80, 0.86, 0.93)
+    """Background colour at the horizon."""
+    eval_every: int = 250
+    """Steps between held-out evaluations (the PSNR-against-time curve)."""
+    checkpoint_minutes: float = 2.0
+    """Wall time between checkpoints [min]; one is always written at the end."""
+    threads: int = 2
+    """Gradient buffers for the voxel kernels: one per thread, fixed so results do not depend on the machine."""
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"FieldConfig.backend must be one of {BACKENDS}, got {self.backend!r}")
+        if len(self.upsample_steps) != self.coarse_stages:
+            raise ConfigError(f"FieldConfig.upsample_steps needs {self.coarse_stages} entries (coarse_stages), "
+                              f"got {self.upsample_steps}")
+        if self.resolution >> self.coarse_stages < 8:
+            raise ConfigError(f"FieldConfig: resolution {self.resolution} is too small for {self.coarse_stages} "
+                              "coarse stages")
+        for name in ("max_steps", "batch_rays", "eval_every", "occupancy_every", "holdout_every", "threads"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"FieldConfig.{name} must be >= 1, got {getattr(self, name)}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> FieldConfig:
+        names = {f.name for f in fields(cls)}
+        if set(d) - names:
+            raise ConfigError(f"FieldConfig: unknown field(s) {sorted(set(d) - names)}")
+        values: dict = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return cls(**values)

@@ -1,0 +1,129 @@
+"""Evaluate a fitted field: held-out aerial views, and street views against the reference renderer.
+
+Street-level figures use the car-camera captures (`ground/transforms.json`): their images and
+depth come from the reference renderer and serve as ground truth only; the field never trained
+on them. Road pixels are those the reference's semantic mask labels road or marking.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from nerfgym.data.transforms import load_transforms
+from nerfgym.field.config import FieldConfig
+from nerfgym.field.metrics import psnr, ssim
+from nerfgym.field.trainer import CHECKPOINT, Trainer, read_checkpoint, render_image
+from nerfgym.io import write_artifact, write_png
+from nerfgym.town.config import Label
+
+METRICS_FORMAT = "nerfgym.field_metrics"
+METRICS_VERSION = 1
+
+
+def load_run(run: str | os.PathLike) -> Trainer:
+    """The trainer of a run folder, restored from its checkpoint."""
+    header, _ = read_checkpoint(Path(run) / CHECKPOINT)
+    trainer = Trainer(header["dataset"], run, FieldConfig.from_dict(header["config"]))
+    trainer.resume()
+    return trainer
+
+
+def pose_errors(c2w: np.ndarray, true_c2w: np.ndarray) -> dict[str, float]:
+    """Mean position error [m] and rotation error [deg] of poses (N, 4, 4) against the truth."""
+    t = np.linalg.norm(c2w[:, :3, 3] - true_c2w[:, :3, 3], axis=1)
+    cos = (np.einsum("nij,nij->n", c2w[:, :3, :3], true_c2w[:, :3, :3]) - 1) / 2
+    return {"position_m": float(t.mean()), "rotation_deg": float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())}
+
+
+def _side_by_side(rows: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """reference | field | 4 x absolute error, one row per view; float images in [0, 1] -> uint8."""
+    out = [np.concatenate([ref, pred, np.clip(4 * np.abs(pred - ref), 0, 1)], axis=1) for ref, pred in rows]
+    return (np.concatenate(out, axis=0) * 255 + 0.5).astype(np.uint8)
+
+
+def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_street: int = 50,
+             trainer: Trainer | None = None) -> dict:
+    """Compute every figure, write ``metrics.json`` and the side-by-side PNGs into the run folder."""
+    run = Path(run)
+    tr = trainer or load_run(run)
+    if tr.config.pose_refine:
+        tr.align_holdout()
+    poses = tr.current_poses()
+    aerial, rows = [], []
+    for k, i in enumerate(tr.held_idx):
+        rgb, _, _ = render_image(tr.field, poses[i], tr.camera)
+        aerial.append((psnr(rgb, tr.images[i]), ssim(rgb, tr.images[i])))
+        if k < 3:
+            rows.append((tr.images[i], rgb))
+    write_png(run / "aerial_side_by_side.png", _side_by_side(rows))
+    metrics: dict = {"aerial_holdout": {"views": len(aerial), "psnr": float(np.mean([a[0] for a in aerial])),
+                                        "ssim": float(np.mean([a[1] for a in aerial]))},
+                     "steps": tr.step, "seconds": tr.elapsed}
+    if tr.ds.true_c2w is not None:
+        idx = tr.train_idx
+        metrics["poses"] = {"before": pose_errors(tr.ds.c2w[idx], tr.ds.true_c2w[idx]),
+                            "after": pose_errors(poses[idx], tr.ds.true_c2w[idx])}
+
+    ground_path = Path(ground) if ground else tr.dataset_path.parent / "ground"
+    if (ground_path / "transforms.json").exists() or ground_path.suffix == ".json":
+        metrics["street"] = _street(tr, ground_path, n_street, run)
+    write_artifact(run / "metrics.json", METRICS_FORMAT, METRICS_VERSION, tr.config.to_dict(),
+                   {"dataset": str(tr.dataset_path), "metrics": metrics})
+    if tr.history:
+        plot_history(tr.history, run / "psnr_curve.png")
+    return metrics
+
+
+def plot_history(history: list[dict], path: Path) -> None:
+    """Held-out aerial PSNR against wall time, as a PNG."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from nerfgym.io import atomic_write_bytes
+
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    ax.plot([h["seconds"] / 60 for h in history], [h["holdout_psnr"] for h in history], marker="o", ms=3)
+    ax.axhline(28, color="grey", ls="--", lw=0.8)
+    ax.set_xlabel("wall time [min]")
+    ax.set_ylabel("held-out aerial PSNR [dB]")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _street(tr: Trainer, ground_path: Path, n: int, run: Path) -> dict:
+    gds = load_transforms(ground_path)
+    cam = gds.camera(0)
+    pick = np.linspace(0, len(gds) - 1, min(n, len(gds))).round().astype(int)
+    scores: dict[str, list[float]] = {k: [] for k in ("psnr", "ssim", "depth_mae", "road_psnr", "road_depth_mae")}
+    rows = []
+    for k, i in enumerate(pick):
+        ref = gds.images[i].astype(np.float64) / 255
+        rgb, depth, _ = render_image(tr.field, gds.c2w[i], cam)
+        scores["psnr"].append(psnr(rgb, ref))
+        scores["ssim"].append(ssim(rgb, ref))
+        if k < 4:
+            rows.append((ref, rgb))
+        if gds.depth is None:
+            continue
+        valid = np.isfinite(gds.depth[i])
+        scores["depth_mae"].append(float(np.abs(depth - gds.depth[i])[valid].mean()))
+        if gds.semantics is not None:
+            road = np.isin(gds.semantics[i], [Label.ROAD, Label.MARKING]) & valid
+            if road.any():
+                scores["road_psnr"].append(psnr(rgb, ref, road))
+                scores["road_depth_mae"].append(float(np.abs(depth - gds.depth[i])[road].mean()))
+    write_png(run / "street_side_by_side.png", _side_by_side(rows))
+    out: dict = {k: float(np.mean(v)) for k, v in scores.items() if v}
+    out.update(views=len(pick), dataset=str(ground_path))
+    return out

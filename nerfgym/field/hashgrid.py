@@ -1,0 +1,217 @@
+"""The paper's field (Instant-NGP style) in plain torch: multi-resolution hash grid, density MLP and a
+view-dependent colour MLP. It runs on CUDA when a GPU is present; it is the GPU path.
+
+Sampling: ``N_SAMPLES`` stratified samples between a ray's entry and exit of the scene box;
+samples in empty cells of an occupancy grid (updated as instant-ngp does: decayed maximum of the
+density at random points in each cell) are dropped before the field is queried.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import nn
+
+from nerfgym.field.config import FieldConfig
+
+N_SAMPLES = 48
+LEVELS, FEATURES, LOG2_TABLE, BASE_RES, MAX_RES = 16, 2, 19, 16, 2048
+OCC_RES = 64  # occupancy cells along the box's longest side
+PRIMES = (1, 2654435761, 805459861)
+
+
+def _device() -> torch.device:
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+class HashEncoding(nn.Module):
+    """Multi-resolution hash encoding (Mueller et al. 2022). x: (M, 3) in [0, 1] -> (M, LEVELS * FEATURES)."""
+
+    def __init__(self, generator: torch.Generator) -> None:
+        super().__init__()
+        growth = math.exp((math.log(MAX_RES) - math.log(BASE_RES)) / (LEVELS - 1))
+        self.resolutions = [int(BASE_RES * growth**i) for i in range(LEVELS)]
+        size = 2**LOG2_TABLE
+        self.tables = nn.Parameter((torch.rand(LEVELS, size, FEATURES, generator=generator) * 2 - 1) * 1e-4)
+        self.primes: torch.Tensor
+        self.corners: torch.Tensor
+        self.register_buffer("primes", torch.tensor(PRIMES, dtype=torch.int64), persistent=False)
+        self.register_buffer("corners", torch.tensor([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)]),
+                             persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        size = self.tables.shape[1]
+        out = []
+        for level, res in enumerate(self.resolutions):
+            u = x * res
+            base = torch.floor(u).long()
+            frac = u - base
+            idx = base[:, None, :] + self.corners[None]  # (M, 8, 3)
+            if (res + 1) ** 3 <= size:  # coarse levels: a dense grid, no collisions
+                flat = (idx[..., 0] * (res + 1) + idx[..., 1]) * (res + 1) + idx[..., 2]
+            else:
+                h = idx * self.primes
+                flat = (h[..., 0] ^ h[..., 1] ^ h[..., 2]) % size
+            w = torch.where(self.corners[None] == 1, frac[:, None, :], 1 - frac[:, None, :]).prod(-1)  # (M, 8)
+            out.append((self.tables[level][flat] * w[..., None]).sum(1))
+        return torch.cat(out, dim=-1)
+
+
+def sh_encoding(d: torch.Tensor) -> torch.Tensor:
+    """Real spherical harmonics up to degree 2 of unit directions (M, 3) -> (M, 9)."""
+    x, y, z = d.unbind(-1)
+    return torch.stack([torch.full_like(x, 0.2821), 0.4886 * y, 0.4886 * z, 0.4886 * x, 1.0925 * x * y,
+                        1.0925 * y * z, 0.3154 * (3 * z * z - 1), 1.0925 * x * z, 0.5463 * (x * x - y * y)], -1)
+
+
+class HashField(nn.Module):
+    """sigma, rgb = f(x, d): hash encoding -> density MLP (1 + 15 features) -> colour MLP with direction."""
+
+    def __init__(self, generator: torch.Generator) -> None:
+        super().__init__()
+        self.encoding = HashEncoding(generator)
+        self.density = nn.Sequential(nn.Linear(LEVELS * FEATURES, 64), nn.ReLU(), nn.Linear(64, 16))
+        self.colour = nn.Sequential(nn.Linear(15 + 9, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, 3))
+
+    def forward(self, x: torch.Tensor, d: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.density(self.encoding(x))
+        sigma = torch.exp(torch.clamp(h[:, 0] - 1.0, max=15.0))
+        rgb = torch.sigmoid(self.colour(torch.cat([h[:, 1:], sh_encoding(d)], -1)))
+        return sigma, rgb
+
+
+class HashGridField:
+    """Same interface as :class:`~nerfgym.field.voxel.VoxelField`; arrays in and out are NumPy."""
+
+    def __init__(self, config: FieldConfig, box: np.ndarray, background_ground: np.ndarray) -> None:
+        self.config = config
+        self.device = _device()
+        gen = torch.Generator().manual_seed(config.seed)
+        self.model = HashField(gen).to(self.device)
+        self.ema = HashField(gen).to(self.device)
+        self.ema.load_state_dict(self.model.state_dict())
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=1e-2, betas=config.betas, eps=1e-15)
+        self.box = torch.tensor(box, dtype=torch.float32, device=self.device)
+        extent = box[1] - box[0]
+        self.occ_shape = tuple(int(max(1, round(OCC_RES * e / extent.max()))) for e in extent)
+        self.occ_density = torch.full(self.occ_shape, 1e3, device=self.device)  # everything occupied at first
+        self.gen = torch.Generator(device=self.device).manual_seed(config.seed + 1)
+        self.bg = [torch.tensor(c, dtype=torch.float32, device=self.device)
+                   for c in (config.sky_zenith, config.sky_horizon, background_ground)]
+        self.step = 0
+
+    def _t(self, a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32, device=self.device)
+
+    def _background(self, d: torch.Tensor) -> torch.Tensor:
+        zenith, horizon, ground = self.bg
+        e = torch.sqrt(torch.clamp(d[:, 2:3], min=0))
+        return torch.where(d[:, 2:3] > 0, horizon + (zenith - horizon) * e, ground)
+
+    def _render(self, model: HashField, o: torch.Tensor, d: torch.Tensor, jitter: torch.Tensor):
+        lo, hi = self.box[0], self.box[1]
+        safe = torch.where(d.abs() < 1e-9, torch.full_like(d, 1e-9), d)
+        ta, tb = (lo - o) / safe, (hi - o) / safe
+        near = torch.clamp(torch.minimum(ta, tb).amax(-1), min=0)
+        far = torch.maximum(ta, tb).amin(-1)
+        hit = far > near
+        far = torch.where(hit, far, near)
+        k = torch.arange(N_SAMPLES, device=self.device)
+        delta = (far - near) / N_SAMPLES
+        t = near[:, None] + (k[None] + jitter[:, None]) * delta[:, None]  # (R, N)
+        x = o[:, None] + t[..., None] * d[:, None]
+        u = ((x - lo) / (hi - lo)).clamp(0, 1 - 1e-6)
+        cell = (u * torch.tensor(self.occ_shape, device=self.device)).long()
+        keep = (self.occ_density[cell[..., 0], cell[..., 1], cell[..., 2]] > self.config.occupancy_threshold)
+        keep &= hit[:, None]
+        sigma = torch.zeros(t.shape, device=self.device)
+        rgb = torch.zeros((*t.shape, 3), device=self.device)
+        if keep.any():
+            s, c = model(u[keep], d[:, None].expand_as(x)[keep])
+            sigma = sigma.masked_scatter(keep, s)
+            rgb = rgb.masked_scatter(keep[..., None].expand_as(rgb), c)
+        alpha = 1 - torch.exp(-sigma * delta[:, None])
+        trans = torch.cumprod(torch.cat([torch.ones_like(alpha[:, :1]), 1 - alpha + 1e-10], -1), -1)
+        w = trans[:, :-1] * alpha
+        colour = (w[..., None] * rgb).sum(1) + trans[:, -1:] * self._background(d)
+        return colour, (w * t).sum(1), w.sum(1)
+
+    def update_occupancy(self) -> None:
+        """instant-ngp's rule: decay each cell's density by 0.95, then max with the density at a random point."""
+        cells = torch.stack(torch.meshgrid(*[torch.arange(n, device=self.device) for n in self.occ_shape],
+                                           indexing="ij"), -1).reshape(-1, 3)
+        u = (cells + torch.rand(cells.shape, generator=self.gen, device=self.device)) / torch.tensor(
+            self.occ_shape, device=self.device)
+        with torch.no_grad():
+            sigma = torch.cat([self.model(u[i:i + 65536], torch.zeros_like(u[i:i + 65536]))[0]
+                               for i in range(0, len(u), 65536)])
+        self.occ_density = torch.maximum(self.occ_density * 0.95, sigma.reshape(self.occ_shape))
+
+    def train_step(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, lr_scale, ray_grads):
+        self.step += 1
+        o, d = self._t(origins).requires_grad_(ray_grads), self._t(dirs).requires_grad_(ray_grads)
+        for g in self.opt.param_groups:
+            g["lr"] = 1e-2 * lr_scale
+        colour, depth, _ = self._render(self.model, o, d, self._t(jitter))
+        loss = (self._t(w_rgb) * ((colour - self._t(target_rgb)) ** 2).mean(-1)
+                + self._t(w_depth) * (depth - self._t(target_depth)) ** 2)
+        self.opt.zero_grad(set_to_none=True)
+        loss.sum().backward()
+        self.opt.step()
+        with torch.no_grad():
+            for pe, pm in zip(self.ema.parameters(), self.model.parameters(), strict=True):
+                pe.lerp_(pm, 1 - self.config.ema_decay)
+        if self.step % self.config.occupancy_every == 0 and self.step > 64:
+            self.update_occupancy()
+        zeros = np.zeros((len(origins), 3))
+        g_o = o.grad.cpu().numpy() if ray_grads else zeros
+        g_d = d.grad.cpu().numpy() if ray_grads else zeros
+        return colour.detach().cpu().numpy(), loss.detach().cpu().numpy(), g_o, g_d
+
+    def ray_gradients(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth):
+        """dL/d(origin), dL/d(direction) (R, 3) of a batch through the EMA model, which stays unchanged."""
+        o, d = self._t(origins).requires_grad_(True), self._t(dirs).requires_grad_(True)
+        colour, depth, _ = self._render(self.ema, o, d, self._t(jitter))
+        loss = (self._t(w_rgb) * ((colour - self._t(target_rgb)) ** 2).mean(-1)
+                + self._t(w_depth) * (depth - self._t(target_depth)) ** 2)
+        g_o, g_d = torch.autograd.grad(loss.sum(), [o, d])
+        return g_o.cpu().numpy().astype(np.float64), g_d.cpu().numpy().astype(np.float64)
+
+    @torch.no_grad()
+    def render(self, origins: np.ndarray, dirs: np.ndarray, use_ema: bool = True):
+        model = self.ema if use_ema else self.model
+        out: list[list[np.ndarray]] = [[], [], []]
+        for a in range(0, len(origins), 32768):
+            o, d = self._t(origins[a:a + 32768]), self._t(dirs[a:a + 32768])
+            for lst, v in zip(out, self._render(model, o, d, torch.full((len(o),), 0.5, device=self.device)),
+                              strict=True):
+                lst.append(v.cpu().numpy().astype(np.float64))
+        return tuple(np.concatenate(v) for v in out)
+
+    def state(self) -> dict[str, np.ndarray]:
+        arrays = {f"model/{k}": v.cpu().numpy() for k, v in self.model.state_dict().items()}
+        arrays.update({f"ema/{k}": v.cpu().numpy() for k, v in self.ema.state_dict().items()})
+        for i, p in enumerate(self.model.parameters()):
+            st = self.opt.state.get(p, {})
+            for name in ("exp_avg", "exp_avg_sq", "step"):
+                if name in st:
+                    arrays[f"opt/{i}/{name}"] = torch.as_tensor(st[name]).cpu().numpy()
+        arrays["occ"] = self.occ_density.cpu().numpy()
+        arrays["meta"] = np.array([self.step])
+        return arrays
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        def sub(prefix: str) -> dict[str, torch.Tensor]:
+            return {k[len(prefix):]: torch.from_numpy(v) for k, v in state.items() if k.startswith(prefix)}
+
+        self.model.load_state_dict(sub("model/"))
+        self.ema.load_state_dict(sub("ema/"))
+        for i, p in enumerate(self.model.parameters()):
+            if f"opt/{i}/exp_avg" in state:
+                self.opt.state[p] = {"step": torch.tensor(float(state[f"opt/{i}/step"])),
+                                     "exp_avg": torch.from_numpy(state[f"opt/{i}/exp_avg"]).to(self.device),
+                                     "exp_avg_sq": torch.from_numpy(state[f"opt/{i}/exp_avg_sq"]).to(self.device)}
+        self.occ_density = torch.from_numpy(state["occ"]).to(self.device)
+        self.step = int(state["meta"][0])

@@ -1,0 +1,71 @@
+"""Rays for training: image pixels under (refined) poses, and the road prior's rays."""
+
+from __future__ import annotations
+
+import numpy as np
+from highway_env.road.road import RoadNetwork
+
+from nerfgym.cameras import Camera, project, rotation_from_axis_angle
+from nerfgym.town.roads import lane_indices
+
+
+def pixel_directions(camera: Camera) -> np.ndarray:
+    """(H * W, 3) unit ray directions of every pixel centre, camera frame (OpenGL)."""
+    d = camera.directions().reshape(-1, 3)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def corrected_poses(c2w: np.ndarray, corrections: np.ndarray) -> np.ndarray:
+    """Apply per-image corrections (N, 6) = (rotation vector [rad], translation [m]) to c2w (N, 4, 4).
+
+    The rotation turns the camera about its own centre, in the world frame.
+    """
+    out = np.array(c2w, dtype=np.float64, copy=True)
+    for pose, xi in zip(out, corrections, strict=True):
+        pose[:3, :3] = rotation_from_axis_angle(xi[:3]) @ pose[:3, :3]
+        pose[:3, 3] += xi[3:]
+    return out
+
+
+def world_rays(c2w: np.ndarray, image_idx: np.ndarray, dirs_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Origins and unit directions (M, 3) of pixels with camera-frame directions (M, 3) in images (M,)."""
+    rot = c2w[image_idx, :3, :3]
+    return c2w[image_idx, :3, 3].copy(), np.einsum("mij,mj->mi", rot, dirs_cam)
+
+
+def sample_road_points(road: RoadNetwork, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, 2) points spread uniformly over the road surface (the union of all lanes) [m]."""
+    lanes = [road.get_lane(i) for i in lane_indices(road)]
+    lengths = np.array([lane.length for lane in lanes])
+    which = rng.choice(len(lanes), size=n, p=lengths / lengths.sum())
+    s = rng.uniform(0, 1, n)
+    lat = rng.uniform(-0.5, 0.5, n)
+    return np.array([lanes[k].position(u * lanes[k].length, v * lanes[k].width) for k, u, v in zip(which, s, lat,
+                                                                                                    strict=True)])
+
+
+def road_prior_rays(points: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rays normal to the road: origins ``height`` above each point (M, 2), looking straight down.
+
+    Returns origins (M, 3), unit directions (M, 3) and the target ray distance (M,) [m].
+    """
+    origins = np.column_stack([points, np.full(len(points), height)])
+    dirs = np.tile([0.0, 0.0, -1.0], (len(points), 1))
+    return origins, dirs, np.full(len(points), height)
+
+
+def estimate_road_colour(road: RoadNetwork, images: np.ndarray, c2w: np.ndarray, camera: Camera,
+                         rng: np.random.Generator, n_points: int = 2000) -> np.ndarray:
+    """Median colour (3,) in [0, 1] of the aerial pixels onto which random road points project.
+
+    Occlusion is ignored; the median over many views and points is robust to the few pixels that
+    show a tree or a roof instead of the road.
+    """
+    pts = np.column_stack([sample_road_points(road, n_points, rng), np.zeros(n_points)])
+    samples = []
+    for img, pose in zip(images, c2w, strict=True):
+        px, depth = project(pts, pose, camera)
+        u, v = np.floor(px[:, 0]).astype(int), np.floor(px[:, 1]).astype(int)
+        ok = (depth > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+        samples.append(img[v[ok], u[ok]])
+    return np.median(np.concatenate(samples), axis=0) / 255.0

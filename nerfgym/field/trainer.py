@@ -1,0 +1,275 @@
+"""Fit a field to an aerial dataset: one trainer for every backend, resumable, with a PSNR progress bar.
+
+A run folder holds ``checkpoint.npz`` (the whole training state, its config and format version),
+``history.json`` (held-out PSNR against wall time) and, once finished, ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from nerfgym.cameras import Camera
+from nerfgym.data.transforms import Dataset, load_transforms
+from nerfgym.errors import ArtifactError, DatasetError
+from nerfgym.field.config import FieldConfig
+from nerfgym.field.metrics import psnr
+from nerfgym.field.rays import (
+    corrected_poses,
+    estimate_road_colour,
+    pixel_directions,
+    road_prior_rays,
+    sample_road_points,
+    world_rays,
+)
+from nerfgym.io import atomic_write_json, atomic_write_npz
+
+CHECKPOINT = "checkpoint.npz"
+CHECKPOINT_FORMAT = "nerfgym.field_checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+def choose_backend(name: str) -> str:
+    """Resolve "auto": the torch hash grid on a CUDA GPU, the numba voxel grid on a CPU."""
+    if name != "auto":
+        return name
+    try:
+        import torch
+
+        return "hashgrid" if torch.cuda.is_available() else "voxel"
+    except ImportError:
+        return "voxel"
+
+
+def scene_box(ds: Dataset) -> np.ndarray:
+    """(2, 3) box [m] the field lives in: the dataset's ``scene_box`` padded a little below the ground."""
+    box = ds.metadata.get("scene_box")
+    if box is None:
+        raise DatasetError(f"{ds.path}: no 'nerfgym.scene_box'; give the scene box of your capture "
+                           "(--scene-box xmin ymin zmin xmax ymax zmax)")
+    box = np.array(box, dtype=np.float64)
+    box[0, 2] -= 0.05
+    box[1, 2] += 0.1
+    return box
+
+
+def split(n: int, every: int) -> tuple[np.ndarray, np.ndarray]:
+    """Train and held-out image indices: every ``every``-th image (from the 5th) is held out."""
+    held = np.arange(n) % every == every // 2
+    return np.flatnonzero(~held), np.flatnonzero(held)
+
+
+def make_backend(cfg: FieldConfig, box: np.ndarray, ground_colour: np.ndarray):
+    kind = choose_backend(cfg.backend)
+    if kind == "voxel":
+        from nerfgym.field.voxel import VoxelField
+
+        return VoxelField(cfg, box, ground_colour)
+    from nerfgym.field.hashgrid import HashGridField
+
+    return HashGridField(cfg, box, ground_colour)
+
+
+def render_image(field, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render one view: rgb (H, W, 3) float in [0, 1], depth (H, W) [m] along the camera axis, opacity."""
+    dirs_cam = pixel_directions(camera)
+    origins = np.broadcast_to(c2w[:3, 3], dirs_cam.shape)
+    dirs = dirs_cam @ c2w[:3, :3].T
+    rgb, dist, acc = field.render(origins, dirs)
+    depth = dist * -dirs_cam[:, 2]
+    shape = (camera.height, camera.width)
+    return rgb.reshape(*shape, 3), depth.reshape(shape), acc.reshape(shape)
+
+
+@dataclass
+class _Adam:
+    """Adam for the small pose-correction array."""
+
+    x: np.ndarray
+    m: np.ndarray
+    v: np.ndarray
+    t: int = 0
+
+    def step(self, g: np.ndarray, lr: float, betas: tuple[float, float]) -> None:
+        self.t += 1
+        self.m = betas[0] * self.m + (1 - betas[0]) * g
+        self.v = betas[1] * self.v + (1 - betas[1]) * g * g
+        self.x -= lr * (self.m / (1 - betas[0] ** self.t)) / (np.sqrt(self.v / (1 - betas[1] ** self.t)) + 1e-12)
+
+
+class Trainer:
+    """Holds the dataset, the field, the pose corrections and the RNG; :meth:`run` trains."""
+
+    def __init__(self, dataset: str | os.PathLike, out: str | os.PathLike, config: FieldConfig,
+                 roads: str | os.PathLike | None = None) -> None:
+        from nerfgym.town.roads import load_road_network
+
+        self.config, self.out = config, Path(out)
+        self.dataset_path = Path(dataset).resolve()
+        self.ds = load_transforms(self.dataset_path)
+        self.camera = self.ds.camera(0)
+        self.box = scene_box(self.ds)
+        self.train_idx, self.held_idx = split(len(self.ds), config.holdout_every)
+        self.rng = np.random.default_rng(config.seed)
+        self.images = self.ds.images.astype(np.float32) / 255.0
+        self.dirs_cam = pixel_directions(self.camera)
+        roads_path = Path(roads) if roads else self.ds.path.parent / "road_network.json"
+        self.road = load_road_network(roads_path) if config.road_prior else None
+        train_img = self.ds.images[self.train_idx]
+        self.road_colour = (estimate_road_colour(self.road, train_img, self.ds.c2w[self.train_idx], self.camera,
+                                                 np.random.default_rng([config.seed, 1]))
+                            if self.road is not None else None)
+        ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
+        self.field = make_backend(config, self.box, ground)
+        self.poses = _Adam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
+        self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
+        self.history: list[dict] = []
+
+    # -- checkpoints -----------------------------------------------------------------------------------
+    def header(self) -> dict:
+        return {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "config": self.config.to_dict(),
+                "dataset": str(self.dataset_path), "step": self.step, "elapsed": self.elapsed,
+                "eval_seconds": self.eval_seconds,
+                "backend": type(self.field).__name__, "box": self.box.tolist(),
+                "road_colour": None if self.road_colour is None else self.road_colour.tolist(),
+                "rng": self.rng.bit_generator.state, "history": self.history, "pose_t": self.poses.t}
+
+    def save(self) -> None:
+        arrays = {f"field/{k}": v for k, v in self.field.state().items()}
+        arrays.update({"poses/x": self.poses.x, "poses/m": self.poses.m, "poses/v": self.poses.v,
+                       "header": np.frombuffer(json.dumps(self.header()).encode(), dtype=np.uint8)})
+        atomic_write_npz(self.out / CHECKPOINT, arrays)
+        atomic_write_json(self.out / "history.json", {"config": self.config.to_dict(), "history": self.history})
+
+    def resume(self) -> bool:
+        """Load ``out/checkpoint.npz`` if there is one. Returns whether it did."""
+        path = self.out / CHECKPOINT
+        if not path.exists():
+            return False
+        header, arrays = read_checkpoint(path)
+        if header["config"] != json.loads(json.dumps(self.config.to_dict())):
+            raise ArtifactError(f"{path}: was written with another config; fit into a new --out folder, "
+                                "or pass the same options")
+        self.field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})
+        self.poses = _Adam(arrays["poses/x"], arrays["poses/m"], arrays["poses/v"], header["pose_t"])
+        self.step, self.elapsed, self.history = header["step"], header["elapsed"], header["history"]
+        self.eval_seconds = header["eval_seconds"]
+        self.rng.bit_generator.state = header["rng"]
+        return True
+
+    # -- training --------------------------------------------------------------------------------------
+    def current_poses(self) -> np.ndarray:
+        return corrected_poses(self.ds.c2w, self.poses.x)
+
+    def batch(self, images: np.ndarray | None = None, prior: bool = True):
+        """A training batch: image rays (from ``images``, default the training set), then prior rays."""
+        cfg, rng = self.config, self.rng
+        pool = self.train_idx if images is None else images
+        img = pool[rng.integers(0, len(pool), cfg.batch_rays)]
+        pix = rng.integers(0, self.camera.width * self.camera.height, cfg.batch_rays)
+        poses = self.current_poses()
+        o, d = world_rays(poses, img, self.dirs_cam[pix])
+        rgb = self.images.reshape(len(self.ds), -1, 3)[img, pix]
+        depth, w_rgb, w_depth = np.zeros(len(img)), np.ones(len(img)), np.zeros(len(img))
+        if prior and self.road is not None and self.road_colour is not None and cfg.road_prior_fraction > 0:
+            n = max(1, int(cfg.batch_rays * cfg.road_prior_fraction))
+            po, pd, pdepth = road_prior_rays(sample_road_points(self.road, n, rng), cfg.road_height)
+            o, d = np.concatenate([o, po]), np.concatenate([d, pd])
+            rgb = np.concatenate([rgb, np.tile(self.road_colour, (n, 1))])
+            depth = np.concatenate([depth, pdepth])
+            w_rgb = np.concatenate([w_rgb, np.full(n, cfg.road_prior_weight)])
+            w_depth = np.concatenate([w_depth, np.full(n, cfg.road_prior_depth_weight)])
+        return img, o, d, rng.uniform(0, 1, len(o)), rgb.astype(np.float64), depth, w_rgb, w_depth
+
+    def pose_gradient(self, img: np.ndarray, d: np.ndarray, g_o: np.ndarray, g_d: np.ndarray) -> np.ndarray:
+        """(N, 6) gradient of the pose corrections from the image rays' gradients (prior rays follow them)."""
+        n = len(img)
+        grad = np.zeros_like(self.poses.x)
+        np.add.at(grad[:, :3], img, np.cross(d[:n], g_d[:n]))  # d/d(omega) of exp(omega) R d_cam
+        np.add.at(grad[:, 3:], img, g_o[:n])
+        return grad
+
+    def align_holdout(self, steps: int = 150) -> None:
+        """Test-time pose alignment of the held-out views against the frozen field (as BARF evaluates)."""
+        for k in range(steps):
+            img, o, d, jitter, rgb, depth, w_rgb, w_depth = self.batch(self.held_idx, prior=False)
+            g_o, g_d = self.field.ray_gradients(o, d, jitter, rgb, depth, w_rgb, w_depth)
+            grad = self.pose_gradient(img, d, g_o, g_d)
+            keep = self.poses.x[self.train_idx].copy()
+            self.poses.step(grad, self.config.pose_lr * (0.1 ** (k / steps)), self.config.betas)
+            self.poses.x[self.train_idx] = keep
+
+    def evaluate_holdout(self) -> float:
+        poses = self.current_poses()
+        scores = []
+        for i in self.held_idx:
+            rgb, _, _ = render_image(self.field, poses[i], self.camera)
+            scores.append(psnr(rgb, self.images[i]))
+        return float(np.mean(scores))
+
+    def run(self, progress: bool = True, stop_after: int | None = None, save: bool = True) -> list[dict]:
+        """Train until max_steps or max_minutes (or ``stop_after`` more steps); returns the history.
+
+        Each history entry has the wall time ``seconds`` and ``train_seconds``, which leaves out the
+        held-out evaluations themselves.
+        """
+        cfg = self.config
+        bar = tqdm(total=cfg.max_steps, initial=self.step, desc="fit", unit="step", disable=not progress)
+        last_ckpt = time.perf_counter()
+        t_start = time.perf_counter() - self.elapsed
+        steps_here = 0
+        while self.step < cfg.max_steps and self.elapsed < cfg.max_minutes * 60:
+            if stop_after is not None and steps_here >= stop_after:
+                break
+            lr_scale = cfg.lr_final ** (self.step / cfg.max_steps)
+            img, o, d, jitter, rgb, depth, w_rgb, w_depth = self.batch()
+            refine = cfg.pose_refine and self.step >= cfg.pose_warmup
+            pred, loss, g_o, g_d = self.field.train_step(o, d, jitter, rgb, depth, w_rgb, w_depth, lr_scale, refine)
+            if refine:
+                self.poses.step(self.pose_gradient(img, d, g_o, g_d), cfg.pose_lr * lr_scale, cfg.betas)
+                self.poses.x[self.held_idx] = 0.0  # held-out views are aligned at evaluation, not trained on
+            self.step += 1
+            steps_here += 1
+            self.elapsed = time.perf_counter() - t_start
+            if self.step % cfg.eval_every == 0 or self.step == cfg.max_steps:
+                value = self.evaluate_holdout()
+                self.eval_seconds += time.perf_counter() - t_start - self.elapsed
+                self.history.append({"step": self.step, "seconds": round(self.elapsed, 2),
+                                     "train_seconds": round(self.elapsed - self.eval_seconds, 2),
+                                     "holdout_psnr": round(value, 3)})
+                self.elapsed = time.perf_counter() - t_start
+                bar.set_postfix(train_psnr=f"{psnr(pred[:len(img)], rgb[:len(img)]):.1f}",
+                                holdout_psnr=f"{self.history[-1]['holdout_psnr']:.2f}")
+            bar.update(1)
+            if save and time.perf_counter() - last_ckpt > cfg.checkpoint_minutes * 60:
+                self.save()
+                last_ckpt = time.perf_counter()
+        bar.close()
+        if save:
+            self.save()
+        return self.history
+
+
+def read_checkpoint(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read and validate a checkpoint: (header, arrays). Raises ArtifactError if truncated or corrupt."""
+    import zipfile
+
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        header = json.loads(arrays.pop("header").tobytes().decode())
+    except FileNotFoundError:
+        raise ArtifactError(f"{path}: checkpoint not found") from None
+    except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
+        raise ArtifactError(f"{path}: truncated or corrupt checkpoint ({type(e).__name__}: {e})") from None
+    if header.get("format") != CHECKPOINT_FORMAT or header.get("format_version") != CHECKPOINT_VERSION:
+        raise ArtifactError(f"{path}: format {header.get('format')!r} version {header.get('format_version')!r}, "
+                            f"expected {CHECKPOINT_FORMAT!r} version {CHECKPOINT_VERSION}")
+    return header, arrays

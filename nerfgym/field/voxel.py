@@ -1,0 +1,146 @@
+"""The CPU default field: a dense density + RGB voxel grid, coarse to fine, trained by fused kernels."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nerfgym.field import voxel_kernels as vk
+from nerfgym.field.config import FieldConfig
+
+OCC_DIV = 4  # voxels per occupancy cell along each axis
+
+
+class VoxelField:
+    """Density and colour at the vertices of a grid spanning the scene box.
+
+    box: (2, 3) [m], the scene box's min and max corners (world frame).
+    """
+
+    def __init__(self, config: FieldConfig, box: np.ndarray, background_ground: np.ndarray) -> None:
+        self.config = config
+        self.box = np.asarray(box, dtype=np.float64)
+        self.background = (np.asarray(config.sky_zenith, np.float64), np.asarray(config.sky_horizon, np.float64),
+                           np.asarray(background_ground, np.float64))
+        self.stage = 0
+        self._allocate(self._shape(config.resolution >> config.coarse_stages))
+        self.step = 0
+
+    # -- grid bookkeeping ----------------------------------------------------------------------------
+    def _shape(self, resolution: int) -> tuple[int, int, int]:
+        extent = self.box[1] - self.box[0]
+        n = np.maximum(2, np.round(extent / extent.max() * (resolution - 1)).astype(int) + 1)
+        return int(n[0]), int(n[1]), int(n[2])
+
+    def _allocate(self, shape: tuple[int, int, int], grid: np.ndarray | None = None) -> None:
+        if grid is None:  # nearly empty space at first: what no ray ever reaches stays empty (no haze)
+            grid = np.zeros((*shape, 4), np.float32)
+            grid[..., 0] = self.config.initial_density
+        self.grid = np.ascontiguousarray(grid, np.float32)
+        self.ema = self.grid.copy()
+        self.ema_step = np.zeros(shape, np.int64)
+        self.m = np.zeros_like(self.grid)
+        self.v = np.zeros_like(self.grid)
+        self.grads = np.zeros((self.config.threads, *self.grid.shape), np.float32)
+        self.mark = np.zeros(shape, np.uint8)
+        self.occ = np.ones(tuple((n - 2) // OCC_DIV + 1 for n in shape), np.bool_)  # all occupied at first
+
+    @property
+    def voxel_size(self) -> float:
+        """Smallest vertex spacing [m]."""
+        return float(((self.box[1] - self.box[0]) / (np.array(self.grid.shape[:3]) - 1)).min())
+
+    @property
+    def step_size(self) -> float:
+        """Distance between samples along a ray [m]: half a voxel."""
+        return 0.5 * self.voxel_size
+
+    def upsample(self) -> None:
+        """Double the resolution: trilinear resampling of the grid (and its EMA); Adam restarts."""
+        import torch
+        import torch.nn.functional as F
+
+        self.stage += 1
+        shape = self._shape(self.config.resolution >> (self.config.coarse_stages - self.stage))
+        vk.finish_ema(self.grid, self.ema, self.ema_step, self.step, self.config.ema_decay)
+
+        def resize(a: np.ndarray) -> np.ndarray:
+            t = torch.from_numpy(a).permute(3, 0, 1, 2)[None]
+            return F.interpolate(t, size=shape, mode="trilinear", align_corners=True)[0].permute(1, 2, 3, 0).numpy()
+
+        ema = resize(self.ema)
+        self._allocate(shape, resize(self.grid))
+        self.ema[:] = ema
+        self.ema_step[:] = self.step
+        self.update_occupancy()
+
+    def update_occupancy(self) -> None:
+        occ = vk.occupancy(self.grid, OCC_DIV, self.config.occupancy_threshold)
+        # dilate by one cell so that surfaces can still grow into their neighbourhood
+        from scipy.ndimage import binary_dilation
+
+        self.occ = binary_dilation(occ, iterations=1)
+
+    # -- the interface the trainer uses ----------------------------------------------------------------
+    def train_step(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, lr_scale, ray_grads):
+        """One Adam step on a batch of rays (see :func:`voxel_kernels.train_rays`).
+
+        Returns rgb (R, 3), loss (R,), dL/d(origin) (R, 3) and dL/d(direction) (R, 3) (zeros unless
+        ``ray_grads``).
+        """
+        self.step += 1
+        cfg = self.config
+        n = len(origins)
+        rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
+        g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
+        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, cfg.sparsity, self.grid,
+                      self.occ, OCC_DIV,
+                      self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, ray_grads,
+                      rgb, depth, loss, g_o, g_d)
+        touched = np.flatnonzero(self.mark)
+        self.mark.reshape(-1)[touched] = 0
+        lr = np.full(4, cfg.lr * lr_scale)
+        tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
+        vk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
+                     self.step, tv, self.ema, self.ema_step, cfg.ema_decay)
+        if self.step % cfg.occupancy_every == 0 and self.step >= cfg.occupancy_warmup:
+            self.update_occupancy()
+        if self.stage < cfg.coarse_stages and self.step >= cfg.upsample_steps[self.stage]:
+            self.upsample()
+        return rgb, loss, g_o, g_d
+
+    def ray_gradients(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth):
+        """dL/d(origin), dL/d(direction) (R, 3) of a batch, with the grid left unchanged."""
+        n = len(origins)
+        rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
+        g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
+        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 0.0, self.ema, self.occ, OCC_DIV,
+                      self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, True,
+                      rgb, depth, loss, g_o, g_d)
+        touched = np.flatnonzero(self.mark)
+        self.mark.reshape(-1)[touched] = 0
+        self.grads.reshape(self.grads.shape[0], -1, 4)[:, touched] = 0.0
+        return g_o, g_d
+
+    def render(self, origins: np.ndarray, dirs: np.ndarray, use_ema: bool = True):
+        """origins, dirs: (R, 3), unit dirs. Returns rgb (R, 3), ray distance (R,) [m], opacity (R,)."""
+        grid = self.grid
+        if use_ema:
+            vk.finish_ema(self.grid, self.ema, self.ema_step, self.step, self.config.ema_decay)
+            grid = self.ema
+        n = len(origins)
+        rgb, depth, acc = np.empty((n, 3)), np.empty(n), np.empty(n)
+        vk.render_rays(np.ascontiguousarray(origins, np.float64), np.ascontiguousarray(dirs, np.float64),
+                       np.full(n, 0.5), grid, self.occ, OCC_DIV, self.box[0], self.box[1], self.step_size,
+                       *self.background, rgb, depth, acc)
+        return rgb, depth, acc
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Everything needed to resume training, as arrays."""
+        return {"grid": self.grid, "ema": self.ema, "ema_step": self.ema_step, "m": self.m, "v": self.v,
+                "occ": self.occ, "meta": np.array([self.step, self.stage])}
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        self.step, self.stage = (int(x) for x in state["meta"])
+        self._allocate(state["grid"].shape[:3], state["grid"])
+        for name in ("ema", "ema_step", "m", "v", "occ"):
+            setattr(self, name, np.ascontiguousarray(state[name]))

@@ -1,0 +1,133 @@
+"""Fitting a field: a tiny real fit, the road prior, checkpoints, resume, determinism."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from nerfgym.capture import CaptureConfig, capture_town
+from nerfgym.errors import ArtifactError
+from nerfgym.field.config import FieldConfig
+from nerfgym.field.evaluate import evaluate
+from nerfgym.field.rays import road_prior_rays, sample_road_points
+from nerfgym.field.trainer import CHECKPOINT, Trainer, read_checkpoint
+from nerfgym.town import Label, TownConfig
+
+TINY_FIT = FieldConfig(backend="voxel", max_steps=160, batch_rays=1024, resolution=96, coarse_stages=1,
+                       upsample_steps=(60,), eval_every=80, holdout_every=8, lr_final=0.3)
+
+
+@pytest.fixture(scope="module")
+def tiny_aerial(tmp_path_factory):
+    """8 aerial images at 32x24 (4 lawnmower + 4 orbit) and 12 street views of the default town."""
+    out = tmp_path_factory.mktemp("fit_town")
+    cfg = CaptureConfig(aerial_width=32, aerial_height=24, lawnmower=2, orbit=6, ground_images=12,
+                        ground_width=32, ground_height=24)
+    capture_town(out, TownConfig(), cfg, progress=False, export_mesh=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tiny_aerial, tmp_path_factory):
+    run = tmp_path_factory.mktemp("run")
+    trainer = Trainer(tiny_aerial / "aerial", run, TINY_FIT)
+    trainer.run(progress=False)
+    return run, trainer
+
+
+def test_tiny_fit_passes_a_psnr_threshold(tiny_run):
+    run, trainer = tiny_run
+    history = trainer.history
+    assert history[-1]["holdout_psnr"] > 16.0  # 17.6 measured
+    assert history[-1]["holdout_psnr"] > history[0]["holdout_psnr"]
+    train_psnr = np.mean([trainer_psnr for trainer_psnr in _train_psnr(trainer)])
+    assert train_psnr > 22.0  # 25.6 measured
+
+
+def _train_psnr(trainer):
+    from nerfgym.field.metrics import psnr
+    from nerfgym.field.trainer import render_image
+
+    for i in trainer.train_idx[:4]:
+        rgb, _, _ = render_image(trainer.field, trainer.ds.c2w[i], trainer.camera)
+        yield psnr(rgb, trainer.images[i])
+
+
+def test_metrics_and_pictures(tiny_run, tiny_aerial):
+    run, trainer = tiny_run
+    metrics = evaluate(run, trainer=trainer)
+    saved = json.loads((run / "metrics.json").read_text())
+    assert saved["format"] == "nerfgym.field_metrics" and saved["config"]["resolution"] == 96
+    assert metrics["street"]["views"] == 12
+    for key in ("psnr", "ssim", "depth_mae", "road_psnr", "road_depth_mae"):
+        assert np.isfinite(metrics["street"][key]), key
+    assert (run / "street_side_by_side.png").stat().st_size > 0
+    assert (run / "aerial_side_by_side.png").stat().st_size > 0
+
+
+def test_road_prior_rays_are_normal_and_land_on_the_road(town, renderer):
+    rng = np.random.default_rng(0)
+    pts = sample_road_points(town.road, 500, rng)
+    assert (np.isin(renderer.ground.label_at(pts), [Label.ROAD, Label.MARKING])).all()
+    o, d, depth = road_prior_rays(pts, 2.5)
+    assert np.allclose(d, [0, 0, -1]) and np.allclose(o[:, 2], 2.5)
+    hit = o + depth[:, None] * d
+    assert np.allclose(hit[:, 2], 0.0) and np.allclose(hit[:, :2], pts)
+
+
+def test_checkpoint_carries_config_and_version(tiny_run):
+    run, _ = tiny_run
+    header, arrays = read_checkpoint(run / CHECKPOINT)
+    assert header["format_version"] == 1 and FieldConfig.from_dict(header["config"]) == TINY_FIT
+    assert arrays["field/grid"].dtype == np.float32
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tiny_run, tmp_path):
+    run, _ = tiny_run
+    data = (run / CHECKPOINT).read_bytes()
+    (tmp_path / CHECKPOINT).write_bytes(data[: len(data) // 3])
+    with pytest.raises(ArtifactError, match="truncated or corrupt"):
+        read_checkpoint(tmp_path / CHECKPOINT)
+    (tmp_path / CHECKPOINT).write_bytes(b"\0" * 100)
+    with pytest.raises(ArtifactError, match="truncated or corrupt"):
+        read_checkpoint(tmp_path / CHECKPOINT)
+
+
+def test_same_seed_same_field(tiny_aerial, tmp_path):
+    cfg = FieldConfig(backend="voxel", max_steps=40, batch_rays=512, resolution=48, coarse_stages=1,
+                      upsample_steps=(20,), eval_every=40)
+    grids = []
+    for k in range(2):
+        tr = Trainer(tiny_aerial / "aerial", tmp_path / str(k), cfg)
+        tr.run(progress=False)
+        grids.append(tr.field.grid.copy())
+    assert np.array_equal(grids[0], grids[1])
+
+
+@pytest.mark.slow
+def test_killed_fit_resumes_and_finishes(tiny_aerial, tmp_path):
+    """SIGKILL a `nerfgym fit` after its first checkpoint, rerun the same command, and it finishes."""
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "nerfgym", "fit", str(tiny_aerial / "aerial"), "--out", str(run), "--quiet",
+           "--backend", "voxel", "--max-steps", "600", "--batch-rays", "1024", "--resolution", "64",
+           "--coarse-stages", "1", "--upsample-steps", "50", "--eval-every", "100",
+           "--checkpoint-minutes", "0.02"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while not (run / CHECKPOINT).exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    step_at_kill = read_checkpoint(run / CHECKPOINT)[0]["step"]
+    assert 0 < step_at_kill < 600
+    done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    assert f"resuming {run} at step" in done.stdout
+    header, _ = read_checkpoint(run / CHECKPOINT)
+    assert header["step"] == 600
+    assert (run / "metrics.json").exists()
