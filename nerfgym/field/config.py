@@ -57,7 +57,7 @@ class FieldConfig:
     """Mix rays normal to the known road surface, with the road's colour and depth, into every batch."""
     road_prior_fraction: float = 0.1
     """Road-prior rays per step, as a fraction of batch_rays."""
-    road_prior_weight: float = 1.0
+    road_prior_weight: float = 0.3
     """Weight of the road-prior rays' colour loss."""
     road_prior_depth_weight: float = 1.0
     """Weight of the road-prior rays' depth loss [1/m^2]."""
@@ -68,14 +68,16 @@ class FieldConfig:
     pose_refine: bool = False
     """Optimise a per-image SE(3) correction of the camera poses."""
     pose_lr: float = 1e-3
-    """Adam learning rate of the pose corrections [rad, m]."""
+    """Adam learning rate of the pose rotation corrections [rad]."""
+    pose_lr_translation: float = 2e-4
+    """Adam learning rate of the pose translation corrections [m]."""
     pose_warmup: int = 100
     """Steps before pose refinement starts (the grid takes shape first: coarse before fine)."""
     sky_zenith: tuple[float, float, float] = (0.36, 0.56, 0.86)
     """Background colour straight up; aerial images never see the sky, so it is set, not learned."""
     sky_horizon: tuple[float, float, float] = (0.80, 0.86, 0.93)
     """Background colour at the horizon."""
-    eval_every: int = 250
+    eval_every: int = 400
     """Steps between held-out evaluations (the PSNR-against-time curve)."""
     checkpoint_minutes: float = 2.0
     """Wall time between checkpoints [min]; one is always written at the end."""

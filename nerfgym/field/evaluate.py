@@ -32,10 +32,24 @@ def load_run(run: str | os.PathLike) -> Trainer:
 
 
 def pose_errors(c2w: np.ndarray, true_c2w: np.ndarray) -> dict[str, float]:
-    """Mean position error [m] and rotation error [deg] of poses (N, 4, 4) against the truth."""
-    t = np.linalg.norm(c2w[:, :3, 3] - true_c2w[:, :3, 3], axis=1)
-    cos = (np.einsum("nij,nij->n", c2w[:, :3, :3], true_c2w[:, :3, :3]) - 1) / 2
-    return {"position_m": float(t.mean()), "rotation_deg": float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())}
+    """Mean position error [m] and rotation error [deg] of poses (N, 4, 4) against the truth.
+
+    Also after the rigid alignment (Kabsch on the camera centres) that best maps the poses onto
+    the truth: a field and its poses can drift together, which no image can see.
+    """
+    def errors(poses: np.ndarray) -> tuple[float, float]:
+        t = np.linalg.norm(poses[:, :3, 3] - true_c2w[:, :3, 3], axis=1)
+        cos = (np.einsum("nij,nij->n", poses[:, :3, :3], true_c2w[:, :3, :3]) - 1) / 2
+        return float(t.mean()), float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())
+
+    a, b = c2w[:, :3, 3], true_c2w[:, :3, 3]
+    u, _, vt = np.linalg.svd((a - a.mean(0)).T @ (b - b.mean(0)))
+    rot = (u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt).T
+    aligned = c2w.copy()
+    aligned[:, :3, :3] = rot @ c2w[:, :3, :3]
+    aligned[:, :3, 3] = (a - a.mean(0)) @ rot.T + b.mean(0)
+    raw, ali = errors(c2w), errors(aligned)
+    return {"position_m": raw[0], "rotation_deg": raw[1], "aligned_position_m": ali[0], "aligned_rotation_deg": ali[1]}
 
 
 def _side_by_side(rows: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:

@@ -96,7 +96,7 @@ class _Adam:
     v: np.ndarray
     t: int = 0
 
-    def step(self, g: np.ndarray, lr: float, betas: tuple[float, float]) -> None:
+    def step(self, g: np.ndarray, lr: float | np.ndarray, betas: tuple[float, float]) -> None:
         self.t += 1
         self.m = betas[0] * self.m + (1 - betas[0]) * g
         self.v = betas[1] * self.v + (1 - betas[1]) * g * g
@@ -187,6 +187,10 @@ class Trainer:
             w_depth = np.concatenate([w_depth, np.full(n, cfg.road_prior_depth_weight)])
         return img, o, d, rng.uniform(0, 1, len(o)), rgb.astype(np.float64), depth, w_rgb, w_depth
 
+    def pose_lr(self) -> np.ndarray:
+        """(6,) learning rates of (rotation vector, translation)."""
+        return np.repeat([self.config.pose_lr, self.config.pose_lr_translation], 3)
+
     def pose_gradient(self, img: np.ndarray, d: np.ndarray, g_o: np.ndarray, g_d: np.ndarray) -> np.ndarray:
         """(N, 6) gradient of the pose corrections from the image rays' gradients (prior rays follow them)."""
         n = len(img)
@@ -202,7 +206,7 @@ class Trainer:
             g_o, g_d = self.field.ray_gradients(o, d, jitter, rgb, depth, w_rgb, w_depth)
             grad = self.pose_gradient(img, d, g_o, g_d)
             keep = self.poses.x[self.train_idx].copy()
-            self.poses.step(grad, self.config.pose_lr * (0.1 ** (k / steps)), self.config.betas)
+            self.poses.step(grad, self.pose_lr() * (0.1 ** (k / steps)), self.config.betas)
             self.poses.x[self.train_idx] = keep
 
     def evaluate_holdout(self) -> float:
@@ -232,7 +236,7 @@ class Trainer:
             refine = cfg.pose_refine and self.step >= cfg.pose_warmup
             pred, loss, g_o, g_d = self.field.train_step(o, d, jitter, rgb, depth, w_rgb, w_depth, lr_scale, refine)
             if refine:
-                self.poses.step(self.pose_gradient(img, d, g_o, g_d), cfg.pose_lr * lr_scale, cfg.betas)
+                self.poses.step(self.pose_gradient(img, d, g_o, g_d), self.pose_lr() * lr_scale, cfg.betas)
                 self.poses.x[self.held_idx] = 0.0  # held-out views are aligned at evaluation, not trained on
             self.step += 1
             steps_here += 1
