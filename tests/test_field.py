@@ -131,3 +131,33 @@ def test_killed_fit_resumes_and_finishes(tiny_aerial, tmp_path):
     header, _ = read_checkpoint(run / CHECKPOINT)
     assert header["step"] == 600
     assert (run / "metrics.json").exists()
+
+
+@pytest.fixture(scope="module")
+def small_town(tmp_path_factory):
+    """The default town with 100 aerial views at 128x96 and 50 street views at 64x48."""
+    out = tmp_path_factory.mktemp("small_town")
+    cfg = CaptureConfig(aerial_width=128, aerial_height=96, ground_images=50, ground_width=64, ground_height=48)
+    capture_town(out, TownConfig(), cfg, progress=False, export_mesh=False)
+    return out
+
+
+SMALL_FIT = FieldConfig(backend="voxel", max_steps=700, resolution=192, coarse_stages=1, upsample_steps=(200,),
+                        eval_every=700, checkpoint_minutes=1e9)
+
+
+@pytest.mark.slow
+def test_road_prior_improves_street_views(small_town, tmp_path):
+    """Street-level quality with and without the road prior; thresholds are the measured level minus a margin."""
+    from dataclasses import replace
+
+    street = {}
+    for prior in (True, False):
+        tr = Trainer(small_town / "aerial", tmp_path / str(prior), replace(SMALL_FIT, road_prior=prior))
+        tr.run(progress=False, save=False)
+        street[prior] = evaluate(tmp_path / str(prior), trainer=tr)["street"]
+    with_prior, without = street[True], street[False]
+    assert with_prior["road_psnr"] > without["road_psnr"]
+    assert with_prior["road_depth_mae"] < without["road_depth_mae"]
+    assert with_prior["psnr"] > SMALL_STREET_PSNR - 1.0
+    assert with_prior["road_depth_mae"] < SMALL_ROAD_DEPTH_MAE + 0.05

@@ -1,7 +1,6 @@
 """The fused numba kernels against torch autograd on the same samples."""
 
 import numpy as np
-import pytest
 import torch
 
 from nerfgym.field import voxel_kernels as vk
@@ -106,21 +105,29 @@ def test_render_matches_training_forward():
     assert ((acc >= 0) & (acc <= 1)).all()
 
 
-@pytest.mark.parametrize("decay", [0.9, 0.0])
-def test_lazy_ema_equals_dense_ema(decay):
-    """A vertex touched at steps 1 and 4 ends with the EMA a dense update every step would give."""
-    grid = np.zeros((2, 2, 2, 4), np.float32)
-    ema = np.zeros_like(grid)
-    ema_step = np.zeros((2, 2, 2), np.int64)
+def test_sparse_adam_touches_only_marked_vertices():
+    rng = np.random.default_rng(2)
+    grid = rng.normal(0, 1, (5, 4, 3, 4)).astype(np.float32)
+    before = grid.copy()
+    mark = np.zeros(grid.shape[:3], np.uint8)
+    mark[1, 2, 0] = mark[4, 3, 2] = 1
+    touched = vk.take_marked(mark)
+    assert touched.tolist() == [(1 * 4 + 2) * 3 + 0, (4 * 4 + 3) * 3 + 2] and not mark.any()
+    grads = np.zeros((2, *grid.shape), np.float32)
+    grads[0, 1, 2, 0] = 1.0
+    grads[1, 1, 2, 0] = 2.0
+    grads[1, 4, 3, 2] = -1.0
     m, v = np.zeros_like(grid), np.zeros_like(grid)
-    dense = 0.0
-    for step in range(1, 7):
-        grads = np.zeros((1, *grid.shape), np.float32)
-        touched = np.array([0]) if step in (1, 4) else np.zeros(0, np.int64)
-        grads[0, 0, 0, 0, 0] = -1.0
-        vk.adam_step(grid, m, v, grads, touched, np.full(4, 0.1), 0.9, 0.99, 1e-8, step, np.zeros(4), ema, ema_step,
-                     decay)
-        dense = decay * dense + (1 - decay) * grid[0, 0, 0, 0]
-    vk.finish_ema(grid, ema, ema_step, 6, decay)
-    assert ema[0, 0, 0, 0] == pytest.approx(dense, rel=1e-5)
-    assert grid[0, 0, 0, 0] > 0.15  # two Adam steps of 0.1 against a negative gradient
+    vk.adam_step(grid, m, v, grads, touched, np.full(4, 0.1), 0.9, 0.99, 1e-8, 1, np.zeros(4))
+    assert np.allclose(grid[1, 2, 0] - before[1, 2, 0], -0.1, atol=1e-6)  # Adam's first step: lr * sign
+    assert np.allclose(grid[4, 3, 2] - before[4, 3, 2], 0.1, atol=1e-6)
+    untouched = np.ones(grid.shape[:3], bool)
+    untouched[1, 2, 0] = untouched[4, 3, 2] = False
+    assert np.array_equal(grid[untouched], before[untouched])
+    assert not grads.any()  # the buffers are cleared for the next step
+
+
+def test_ema_update():
+    grid, ema = np.ones((3, 2, 2, 4), np.float32), np.zeros((3, 2, 2, 4), np.float32)
+    vk.ema_update(grid, ema, 0.25)
+    assert np.allclose(ema, 0.25)

@@ -8,6 +8,7 @@ from nerfgym.field import voxel_kernels as vk
 from nerfgym.field.config import FieldConfig
 
 OCC_DIV = 4  # voxels per occupancy cell along each axis
+EMA_EVERY = 8  # steps between updates of the weights' moving average
 
 
 class VoxelField:
@@ -37,7 +38,6 @@ class VoxelField:
             grid[..., 0] = self.config.initial_density
         self.grid = np.ascontiguousarray(grid, np.float32)
         self.ema = self.grid.copy()
-        self.ema_step = np.zeros(shape, np.int64)
         self.m = np.zeros_like(self.grid)
         self.v = np.zeros_like(self.grid)
         self.grads = np.zeros((self.config.threads, *self.grid.shape), np.float32)
@@ -61,8 +61,6 @@ class VoxelField:
 
         self.stage += 1
         shape = self._shape(self.config.resolution >> (self.config.coarse_stages - self.stage))
-        vk.finish_ema(self.grid, self.ema, self.ema_step, self.step, self.config.ema_decay)
-
         def resize(a: np.ndarray) -> np.ndarray:
             t = torch.from_numpy(a).permute(3, 0, 1, 2)[None]
             return F.interpolate(t, size=shape, mode="trilinear", align_corners=True)[0].permute(1, 2, 3, 0).numpy()
@@ -70,7 +68,6 @@ class VoxelField:
         ema = resize(self.ema)
         self._allocate(shape, resize(self.grid))
         self.ema[:] = ema
-        self.ema_step[:] = self.step
         self.update_occupancy()
 
     def update_occupancy(self) -> None:
@@ -96,12 +93,13 @@ class VoxelField:
                       self.occ, OCC_DIV,
                       self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, ray_grads,
                       rgb, depth, loss, g_o, g_d)
-        touched = np.flatnonzero(self.mark)
-        self.mark.reshape(-1)[touched] = 0
+        touched = vk.take_marked(self.mark)
         lr = np.full(4, cfg.lr * lr_scale)
         tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
         vk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
-                     self.step, tv, self.ema, self.ema_step, cfg.ema_decay)
+                     self.step, tv)
+        if self.step % EMA_EVERY == 0:  # the EMA, updated every few steps: a dense pass costs like a sparse one
+            vk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**EMA_EVERY)
         if self.step % cfg.occupancy_every == 0 and self.step >= cfg.occupancy_warmup:
             self.update_occupancy()
         if self.stage < cfg.coarse_stages and self.step >= cfg.upsample_steps[self.stage]:
@@ -116,17 +114,13 @@ class VoxelField:
         vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 0.0, self.ema, self.occ, OCC_DIV,
                       self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, True,
                       rgb, depth, loss, g_o, g_d)
-        touched = np.flatnonzero(self.mark)
-        self.mark.reshape(-1)[touched] = 0
+        touched = vk.take_marked(self.mark)
         self.grads.reshape(self.grads.shape[0], -1, 4)[:, touched] = 0.0
         return g_o, g_d
 
     def render(self, origins: np.ndarray, dirs: np.ndarray, use_ema: bool = True):
         """origins, dirs: (R, 3), unit dirs. Returns rgb (R, 3), ray distance (R,) [m], opacity (R,)."""
-        grid = self.grid
-        if use_ema:
-            vk.finish_ema(self.grid, self.ema, self.ema_step, self.step, self.config.ema_decay)
-            grid = self.ema
+        grid = self.ema if use_ema else self.grid
         n = len(origins)
         rgb, depth, acc = np.empty((n, 3)), np.empty(n), np.empty(n)
         vk.render_rays(np.ascontiguousarray(origins, np.float64), np.ascontiguousarray(dirs, np.float64),
@@ -136,11 +130,11 @@ class VoxelField:
 
     def state(self) -> dict[str, np.ndarray]:
         """Everything needed to resume training, as arrays."""
-        return {"grid": self.grid, "ema": self.ema, "ema_step": self.ema_step, "m": self.m, "v": self.v,
+        return {"grid": self.grid, "ema": self.ema, "m": self.m, "v": self.v,
                 "occ": self.occ, "meta": np.array([self.step, self.stage])}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         self.step, self.stage = (int(x) for x in state["meta"])
         self._allocate(state["grid"].shape[:3], state["grid"])
-        for name in ("ema", "ema_step", "m", "v", "occ"):
+        for name in ("ema", "m", "v", "occ"):
             setattr(self, name, np.ascontiguousarray(state[name]))

@@ -14,9 +14,8 @@ transmittance sees the background: a sky gradient above the horizon, a constant 
 below it.
 
 Why hand-written kernels: no library fuses trilinear gathers, volume rendering, its gradient and a
-sparse Adam step on the CPU, and doing it in one pass is 3x faster than torch gathers here
-(benchmarks/). Gradients scatter into one dense buffer per chunk of rays, so the result does not
-depend on thread scheduling.
+sparse Adam step on the CPU. Gradients scatter into one dense buffer per chunk of rays, so the
+result does not depend on thread scheduling.
 """
 
 from __future__ import annotations
@@ -89,82 +88,100 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
     n_steps = int((t1 - t0) / step) + 1 if t1 > t0 else 0
     bg = np.empty(3)
     _background(d, zenith, horizon, ground, bg)
-    p, raw, col, g_raw = np.empty(3), np.empty(4), np.empty(3), np.empty(4)
-    acc_c, d_rgb = np.zeros(3), np.zeros(3)
-    total_d, d_depth, loss, T = 0.0, 0.0, 0.0, 1.0
+    p, raw = np.empty(3), np.empty(4)
+    # the samples that contributed, kept for the backward pass: i, j, m, fx, fy, fz, t, raw density, rgb
+    kept = np.empty((n_steps if train else 0, 11))
+    n_kept = 0
+    acc_c = np.zeros(3)
+    acc_d, loss, T = 0.0, 0.0, 1.0
+    for k in range(n_steps):
+        t = t0 + (k + jitter) * step
+        if t > t1:
+            break
+        for a in range(3):
+            p[a] = o[a] + t * d[a]
+        i, fx = _cell(p, lo, scale, res, 0)
+        j, fy = _cell(p, lo, scale, res, 1)
+        m, fz = _cell(p, lo, scale, res, 2)
+        if not occ[i // occ_div, j // occ_div, m // occ_div]:
+            continue
+        raw[:] = 0.0
+        for c in range(8):
+            di, dj, dm = c & 1, (c >> 1) & 1, (c >> 2) & 1
+            w = (fx if di else 1 - fx) * (fy if dj else 1 - fy) * (fz if dm else 1 - fz)
+            for ch in range(4):
+                raw[ch] += w * grid[i + di, j + dj, m + dm, ch]
+        sigma = _softplus(raw[0] + DENSITY_SHIFT) * DENSITY_SCALE
+        weight = T * (1.0 - math.exp(-sigma * step))
+        for ch in range(3):
+            acc_c[ch] += weight * _sigmoid(raw[ch + 1])
+        acc_d += weight * t
+        if train:
+            loss += sparsity * math.log1p(2.0 * sigma * sigma)
+            row = kept[n_kept]
+            row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = i, j, m, fx, fy, fz, t, raw[0]
+            for ch in range(3):
+                row[8 + ch] = _sigmoid(raw[ch + 1])
+            n_kept += 1
+        T -= weight
+        if T < T_MIN:
+            break
+    for ch in range(3):
+        rgb[ch] = acc_c[ch] + T * bg[ch]
+    total_d = acc_d
+    if not train:
+        return total_d, 1.0 - T, loss
+
+    d_rgb = np.empty(3)
+    for ch in range(3):
+        diff = rgb[ch] - target_rgb[ch]
+        loss += w_rgb * diff * diff / 3.0
+        d_rgb[ch] = w_rgb * 2.0 * diff / 3.0
+    ddiff = total_d - target_depth
+    loss += w_depth * ddiff * ddiff
+    d_depth = w_depth * 2.0 * ddiff
     pose = g_o.shape[0] > 0
-    for pass_ in range(2 if train else 1):
-        T, acc_d = 1.0, 0.0
-        acc_c[:] = 0.0
-        for k in range(n_steps):
-            t = t0 + (k + jitter) * step
-            if t > t1:
-                break
-            for a in range(3):
-                p[a] = o[a] + t * d[a]
-            i, fx = _cell(p, lo, scale, res, 0)
-            j, fy = _cell(p, lo, scale, res, 1)
-            m, fz = _cell(p, lo, scale, res, 2)
-            if not occ[i // occ_div, j // occ_div, m // occ_div]:
-                continue
-            raw[:] = 0.0
-            for c in range(8):
-                di, dj, dm = c & 1, (c >> 1) & 1, (c >> 2) & 1
-                w = (fx if di else 1 - fx) * (fy if dj else 1 - fy) * (fz if dm else 1 - fz)
+    g_raw = np.empty(4)
+    T, acc_d = 1.0, 0.0
+    acc_c[:] = 0.0
+    for q in range(n_kept):
+        row = kept[q]
+        i, j, m = int(row[0]), int(row[1]), int(row[2])
+        fx, fy, fz, t = row[3], row[4], row[5], row[6]
+        sigma = _softplus(row[7] + DENSITY_SHIFT) * DENSITY_SCALE
+        weight = T * (1.0 - math.exp(-sigma * step))
+        T_next = T - weight
+        for ch in range(3):
+            acc_c[ch] += weight * row[8 + ch]
+        acc_d += weight * t
+        # dC/dsigma_i = step (T_{i+1} c_i - (C - C_<=i)), and likewise for the depth with t_i
+        g_sigma = d_depth * step * (T_next * t - (total_d - acc_d))
+        g_sigma += sparsity * 4.0 * sigma / (1.0 + 2.0 * sigma * sigma)
+        for ch in range(3):
+            col = row[8 + ch]
+            g_sigma += d_rgb[ch] * step * (T_next * col - (rgb[ch] - acc_c[ch]))
+            g_raw[ch + 1] = d_rgb[ch] * weight * col * (1.0 - col)
+        g_raw[0] = g_sigma * DENSITY_SCALE * _sigmoid(row[7] + DENSITY_SHIFT)
+        for c in range(8):
+            di, dj, dm = c & 1, (c >> 1) & 1, (c >> 2) & 1
+            wx, wy, wz = (fx if di else 1 - fx), (fy if dj else 1 - fy), (fz if dm else 1 - fz)
+            w = wx * wy * wz
+            for ch in range(4):
+                g_grid[i + di, j + dj, m + dm, ch] += w * g_raw[ch]
+            mark[i + di, j + dj, m + dm] = 1
+            if pose:  # d(trilinear weight)/dp, for the pose refinement's ray gradients
+                gv = 0.0
                 for ch in range(4):
-                    raw[ch] += w * grid[i + di, j + dj, m + dm, ch]
-            sigma = _softplus(raw[0] + DENSITY_SHIFT) * DENSITY_SCALE
-            alpha = 1.0 - math.exp(-sigma * step)
-            weight = T * alpha
-            T_next = T - weight
-            for ch in range(3):
-                col[ch] = _sigmoid(raw[ch + 1])
-                acc_c[ch] += weight * col[ch]
-            acc_d += weight * t
-            if pass_ == 0 and train:
-                loss += sparsity * math.log1p(2.0 * sigma * sigma)
-            if pass_ == 1:
-                # dC/dsigma_i = step (T_{i+1} c_i - (C - C_<=i)), and likewise for the depth with t_i
-                g_sigma = d_depth * step * (T_next * t - (total_d - acc_d))
-                g_sigma += sparsity * 4.0 * sigma / (1.0 + 2.0 * sigma * sigma)
-                for ch in range(3):
-                    g_sigma += d_rgb[ch] * step * (T_next * col[ch] - (rgb[ch] - acc_c[ch]))
-                    g_raw[ch + 1] = d_rgb[ch] * weight * col[ch] * (1.0 - col[ch])
-                g_raw[0] = g_sigma * DENSITY_SCALE * _sigmoid(raw[0] + DENSITY_SHIFT)
-                for c in range(8):
-                    di, dj, dm = c & 1, (c >> 1) & 1, (c >> 2) & 1
-                    wx, wy, wz = (fx if di else 1 - fx), (fy if dj else 1 - fy), (fz if dm else 1 - fz)
-                    w = wx * wy * wz
-                    gv = 0.0
-                    for ch in range(4):
-                        g_grid[i + di, j + dj, m + dm, ch] += w * g_raw[ch]
-                        gv += g_raw[ch] * grid[i + di, j + dj, m + dm, ch]
-                    mark[i + di, j + dj, m + dm] = 1
-                    if pose:  # d(trilinear weight)/dp, for the pose refinement's ray gradients
-                        sx, sy, sz = (1.0 if di else -1.0), (1.0 if dj else -1.0), (1.0 if dm else -1.0)
-                        gx, gy, gz = sx * wy * wz * scale[0] * gv, wx * sy * wz * scale[1] * gv, \
-                            wx * wy * sz * scale[2] * gv
-                        g_o[0] += gx
-                        g_o[1] += gy
-                        g_o[2] += gz
-                        g_d[0] += gx * t
-                        g_d[1] += gy * t
-                        g_d[2] += gz * t
-            T = T_next
-            if T < T_MIN:
-                break
-        if pass_ == 0:
-            for ch in range(3):
-                rgb[ch] = acc_c[ch] + T * bg[ch]
-            total_d = acc_d
-            if train:
-                for ch in range(3):
-                    diff = rgb[ch] - target_rgb[ch]
-                    loss += w_rgb * diff * diff / 3.0
-                    d_rgb[ch] = w_rgb * 2.0 * diff / 3.0
-                ddiff = total_d - target_depth
-                loss += w_depth * ddiff * ddiff
-                d_depth = w_depth * 2.0 * ddiff
+                    gv += g_raw[ch] * grid[i + di, j + dj, m + dm, ch]
+                sx, sy, sz = (1.0 if di else -1.0), (1.0 if dj else -1.0), (1.0 if dm else -1.0)
+                gx, gy, gz = sx * wy * wz * scale[0] * gv, wx * sy * wz * scale[1] * gv, wx * wy * sz * scale[2] * gv
+                g_o[0] += gx
+                g_o[1] += gy
+                g_o[2] += gz
+                g_d[0] += gx * t
+                g_d[1] += gy * t
+                g_d[2] += gz * t
+        T = T_next
     return total_d, 1.0 - T, loss
 
 
@@ -219,12 +236,33 @@ def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 
 
 
 @njit(parallel=True, cache=True)
-def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv, ema, ema_step, ema_decay):
-    """Lazy Adam on the touched vertices (flat indices), plus total variation and a lazy EMA.
+def take_marked(mark):
+    """Flat indices (sorted) of the non-zero entries of ``mark`` (nx, ny, nz), which are reset to 0."""
+    nx, ny, nz = mark.shape
+    counts = np.zeros(nx, np.int64)
+    for i in prange(nx):
+        c = 0
+        for j in range(ny):
+            for k in range(nz):
+                c += mark[i, j, k] != 0
+        counts[i] = c
+    starts = np.zeros(nx + 1, np.int64)
+    starts[1:] = np.cumsum(counts)
+    out = np.empty(starts[nx], np.int64)
+    for i in prange(nx):
+        q = starts[i]
+        for j in range(ny):
+            for k in range(nz):
+                if mark[i, j, k]:
+                    out[q] = (i * ny + j) * nz + k
+                    mark[i, j, k] = 0
+                    q += 1
+    return out
 
-    lr, tv: (4,) per channel. ``ema_step`` holds the step each vertex's EMA was last brought up to
-    date; an untouched vertex's parameter does not change, so its EMA catches up in closed form.
-    """
+
+@njit(parallel=True, cache=True)
+def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv):
+    """Lazy Adam on the touched vertices (flat indices), plus total variation. lr, tv: (4,) per channel."""
     nx, ny, nz = grid.shape[:3]
     g_all = np.empty((touched.shape[0], 4), dtype=np.float32)
     for q in prange(touched.shape[0]):  # gradients first, from a snapshot (TV reads neighbours)
@@ -257,31 +295,19 @@ def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv, ema, 
     for q in prange(touched.shape[0]):
         f = touched[q]
         i, j, k = f // (ny * nz), (f // nz) % ny, f % nz
-        lag = ema_decay ** (step - 1 - ema_step[i, j, k])
         for ch in range(4):
-            x = grid[i, j, k, ch]
-            ema[i, j, k, ch] = x + lag * (ema[i, j, k, ch] - x)  # catch up to step - 1
             g = g_all[q, ch]
             m[i, j, k, ch] = beta1 * m[i, j, k, ch] + (1 - beta1) * g
             v[i, j, k, ch] = beta2 * v[i, j, k, ch] + (1 - beta2) * g * g
-            x -= lr[ch] * (m[i, j, k, ch] / bc1) / (math.sqrt(v[i, j, k, ch] / bc2) + eps)
-            grid[i, j, k, ch] = x
-            ema[i, j, k, ch] = ema_decay * ema[i, j, k, ch] + (1 - ema_decay) * x
-        ema_step[i, j, k] = step
+            grid[i, j, k, ch] -= lr[ch] * (m[i, j, k, ch] / bc1) / (math.sqrt(v[i, j, k, ch] / bc2) + eps)
 
 
 @njit(parallel=True, cache=True)
-def finish_ema(grid, ema, ema_step, step, ema_decay):
-    """Bring every vertex's lazy EMA up to ``step``."""
-    nx, ny, nz = grid.shape[:3]
+def ema_update(grid, ema, weight):
+    """ema += weight * (grid - ema), everywhere. Called every n steps with weight 1 - decay**n."""
+    nx = grid.shape[0]
     for i in prange(nx):
-        for j in range(ny):
-            for k in range(nz):
-                lag = ema_decay ** (step - ema_step[i, j, k])
-                for ch in range(4):
-                    x = grid[i, j, k, ch]
-                    ema[i, j, k, ch] = x + lag * (ema[i, j, k, ch] - x)
-                ema_step[i, j, k] = step
+        ema[i] += weight * (grid[i] - ema[i])
 
 
 @njit(parallel=True, cache=True)
