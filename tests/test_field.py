@@ -142,6 +142,7 @@ def small_town(tmp_path_factory):
     return out
 
 
+SMALL_STREET_PSNR, SMALL_ROAD_DEPTH_MAE = 18.0, 0.2  # measured with SMALL_FIT, see the note of issue 3
 SMALL_FIT = FieldConfig(backend="voxel", max_steps=700, resolution=192, coarse_stages=1, upsample_steps=(200,),
                         eval_every=700, checkpoint_minutes=1e9)
 
