@@ -20,9 +20,9 @@ COMMAND = "python benchmarks/bench_field.py"
 
 
 def time_to(trainer: Trainer, target: float | None, minutes: float) -> tuple[float, float, int]:
-    """Train until held-out PSNR >= target (None: for ``minutes``); returns (seconds, psnr, steps)."""
+    """Train until held-out PSNR >= target (None: for ``minutes`` of training); returns (seconds, psnr, steps)."""
     best = 0.0
-    while trainer.elapsed < minutes * 60 and trainer.step < trainer.config.max_steps:
+    while trainer.elapsed - trainer.eval_seconds < minutes * 60 and trainer.step < trainer.config.max_steps:
         trainer.run(progress=False, stop_after=trainer.config.eval_every, save=False)
         best = trainer.history[-1]["holdout_psnr"] if trainer.history else 0.0
         if target is not None and best >= target:
@@ -43,8 +43,9 @@ def main() -> None:
 
             capture_town(tmp, TownConfig(), CaptureConfig(), progress=False)
             dataset = str(Path(tmp) / "aerial")
-        budget = dict(max_minutes=60.0, max_steps=100000, checkpoint_minutes=1e9)
-        hg = Trainer(dataset, Path(tmp) / "hashgrid", FieldConfig(backend="hashgrid", eval_every=25, **budget))
+        # 4 held-out views: the hash grid renders them slowly, and evaluations are left out of the times
+        budget = dict(max_minutes=60.0, max_steps=100000, checkpoint_minutes=1e9, holdout_every=25)
+        hg = Trainer(dataset, Path(tmp) / "hashgrid", FieldConfig(backend="hashgrid", eval_every=40, **budget))
         t_h, target, steps_h = time_to(hg, None, args.hashgrid_minutes)
         first = next(h for h in hg.history if h["holdout_psnr"] >= target)["train_seconds"]
         vx = Trainer(dataset, Path(tmp) / "voxel", FieldConfig(backend="voxel", eval_every=25, **budget))

@@ -134,31 +134,36 @@ def test_killed_fit_resumes_and_finishes(tiny_aerial, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def small_town(tmp_path_factory):
-    """The default town with 100 aerial views at 128x96 and 50 street views at 64x48."""
-    out = tmp_path_factory.mktemp("small_town")
-    cfg = CaptureConfig(aerial_width=128, aerial_height=96, ground_images=50, ground_width=64, ground_height=48)
-    capture_town(out, TownConfig(), cfg, progress=False, export_mesh=False)
+def default_capture(tmp_path_factory):
+    """The default town's default aerial capture (100 views at 256x192) and 50 street views."""
+    out = tmp_path_factory.mktemp("default_town")
+    capture_town(out, TownConfig(), CaptureConfig(ground_images=50), progress=False, export_mesh=False)
     return out
 
 
-SMALL_STREET_PSNR, SMALL_ROAD_DEPTH_MAE = 18.0, 0.2  # measured with SMALL_FIT, see the note of issue 3
-SMALL_FIT = FieldConfig(backend="voxel", max_steps=700, resolution=192, coarse_stages=1, upsample_steps=(200,),
-                        eval_every=700, checkpoint_minutes=1e9)
+# measured with MEDIUM_FIT on 2026-12-13: with the prior street PSNR 18.7 dB, road PSNR 23.7 dB (23.1
+# without) and road depth MAE 0.16 m (0.34 without)
+MEDIUM_STREET_PSNR, MEDIUM_ROAD_DEPTH_MAE = 18.7, 0.16
+MEDIUM_FIT = FieldConfig(backend="voxel", max_steps=1200, resolution=256, upsample_steps=(150, 450),
+                         eval_every=1200, checkpoint_minutes=1e9)
 
 
 @pytest.mark.slow
-def test_road_prior_improves_street_views(small_town, tmp_path):
-    """Street-level quality with and without the road prior; thresholds are the measured level minus a margin."""
+def test_road_prior_improves_street_views(default_capture, tmp_path):
+    """Street-level quality with and without the road prior (about 5 minutes).
+
+    At this budget and above the prior helps; on much smaller fits (a 192-vertex grid, 128x96
+    images, 700 steps) it was measured to hurt, see the note of issue 3.
+    """
     from dataclasses import replace
 
     street = {}
     for prior in (True, False):
-        tr = Trainer(small_town / "aerial", tmp_path / str(prior), replace(SMALL_FIT, road_prior=prior))
+        tr = Trainer(default_capture / "aerial", tmp_path / str(prior), replace(MEDIUM_FIT, road_prior=prior))
         tr.run(progress=False, save=False)
         street[prior] = evaluate(tmp_path / str(prior), trainer=tr)["street"]
     with_prior, without = street[True], street[False]
     assert with_prior["road_psnr"] > without["road_psnr"]
     assert with_prior["road_depth_mae"] < without["road_depth_mae"]
-    assert with_prior["psnr"] > SMALL_STREET_PSNR - 1.0
-    assert with_prior["road_depth_mae"] < SMALL_ROAD_DEPTH_MAE + 0.05
+    assert with_prior["psnr"] > MEDIUM_STREET_PSNR - 1.0
+    assert with_prior["road_depth_mae"] < MEDIUM_ROAD_DEPTH_MAE + 0.05

@@ -81,7 +81,7 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
         metrics["poses"] = {"before": pose_errors(tr.ds.c2w[idx], tr.ds.true_c2w[idx]),
                             "after": pose_errors(poses[idx], tr.ds.true_c2w[idx])}
 
-    ground_path = Path(ground) if ground else tr.dataset_path.parent / "ground"
+    ground_path = Path(ground) if ground else tr.ds.path.parent.parent / "ground"  # beside aerial/
     if (ground_path / "transforms.json").exists() or ground_path.suffix == ".json":
         metrics["street"] = _street(tr, ground_path, n_street, run)
     write_artifact(run / "metrics.json", METRICS_FORMAT, METRICS_VERSION, tr.config.to_dict(),

@@ -243,10 +243,10 @@ class Trainer:
             self.elapsed = time.perf_counter() - t_start
             if self.step % cfg.eval_every == 0 or self.step == cfg.max_steps:
                 value = self.evaluate_holdout()
-                self.eval_seconds += time.perf_counter() - t_start - self.elapsed
                 self.history.append({"step": self.step, "seconds": round(self.elapsed, 2),
                                      "train_seconds": round(self.elapsed - self.eval_seconds, 2),
                                      "holdout_psnr": round(value, 3)})
+                self.eval_seconds += time.perf_counter() - t_start - self.elapsed
                 self.elapsed = time.perf_counter() - t_start
                 bar.set_postfix(train_psnr=f"{psnr(pred[:len(img)], rgb[:len(img)]):.1f}",
                                 holdout_psnr=f"{self.history[-1]['holdout_psnr']:.2f}")
