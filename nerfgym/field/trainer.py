@@ -119,8 +119,8 @@ class Trainer:
         self.rng = np.random.default_rng(config.seed)
         self.images = self.ds.images.astype(np.float32) / 255.0
         self.dirs_cam = pixel_directions(self.camera)
-        roads_path = Path(roads) if roads else self.ds.path.parent / "road_network.json"
-        self.road = load_road_network(roads_path) if config.road_prior else None
+        self.roads_path = Path(roads).resolve() if roads else self.ds.path.parent / "road_network.json"
+        self.road = load_road_network(self.roads_path) if config.road_prior else None
         train_img = self.ds.images[self.train_idx]
         self.road_colour = (estimate_road_colour(self.road, train_img, self.ds.c2w[self.train_idx], self.camera,
                                                  np.random.default_rng([config.seed, 1]))
@@ -134,7 +134,8 @@ class Trainer:
     # -- checkpoints -----------------------------------------------------------------------------------
     def header(self) -> dict:
         return {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "config": self.config.to_dict(),
-                "dataset": str(self.dataset_path), "step": self.step, "elapsed": self.elapsed,
+                "dataset": str(self.dataset_path), "roads": str(self.roads_path), "step": self.step,
+                "elapsed": self.elapsed,
                 "eval_seconds": self.eval_seconds,
                 "backend": type(self.field).__name__, "box": self.box.tolist(),
                 "road_colour": None if self.road_colour is None else self.road_colour.tolist(),
