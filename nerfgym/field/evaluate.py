@@ -26,7 +26,7 @@ METRICS_VERSION = 1
 def load_run(run: str | os.PathLike) -> Trainer:
     """The trainer of a run folder, restored from its checkpoint."""
     header, _ = read_checkpoint(Path(run) / CHECKPOINT)
-    trainer = Trainer(header["dataset"], run, FieldConfig.from_dict(header["config"]), roads=header["roads"])
+    trainer = Trainer(header["dataset"], run, FieldConfig.from_dict(header["config"]), roads=header.get("roads"))
     trainer.resume()
     return trainer
 
