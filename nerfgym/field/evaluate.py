@@ -25,7 +25,7 @@ METRICS_VERSION = 1
 
 def load_run(run: str | os.PathLike) -> Trainer:
     """The trainer of a run folder, restored from its checkpoint."""
-    header, _ = read_checkpoint(Path(run) / CHECKPOINT)
+    header, _ = read_checkpoint(Path(run) / CHECKPOINT, arrays=False)
     trainer = Trainer(header["dataset"], run, FieldConfig.from_dict(header["config"]), roads=header.get("roads"))
     trainer.resume()
     return trainer

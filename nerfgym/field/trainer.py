@@ -166,7 +166,8 @@ class Trainer:
 
     # -- training --------------------------------------------------------------------------------------
     def current_poses(self) -> np.ndarray:
-        return corrected_poses(self.ds.c2w, self.poses.x)
+        """The dataset's poses with their corrections (the poses themselves while there are none)."""
+        return corrected_poses(self.ds.c2w, self.poses.x) if self.poses.x.any() else self.ds.c2w
 
     def batch(self, images: np.ndarray | None = None, prior: bool = True):
         """A training batch: image rays (from ``images``, default the training set), then prior rays."""
@@ -261,15 +262,18 @@ class Trainer:
         return self.history
 
 
-def read_checkpoint(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
-    """Read and validate a checkpoint: (header, arrays). Raises ArtifactError if truncated or corrupt."""
+def read_checkpoint(path: str | os.PathLike, arrays: bool = True) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read and validate a checkpoint: (header, arrays). Raises ArtifactError if truncated or corrupt.
+
+    With ``arrays=False`` only the header is read (the arrays of a 512-vertex grid are ~1 GB).
+    """
     import zipfile
 
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-        header = json.loads(arrays.pop("header").tobytes().decode())
+            header = json.loads(z["header"].tobytes().decode())
+            data = {k: z[k] for k in z.files if k != "header"} if arrays else {}
     except FileNotFoundError:
         raise ArtifactError(f"{path}: checkpoint not found") from None
     except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
@@ -277,4 +281,4 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray
     if header.get("format") != CHECKPOINT_FORMAT or header.get("format_version") != CHECKPOINT_VERSION:
         raise ArtifactError(f"{path}: format {header.get('format')!r} version {header.get('format_version')!r}, "
                             f"expected {CHECKPOINT_FORMAT!r} version {CHECKPOINT_VERSION}")
-    return header, arrays
+    return header, data
