@@ -1,1 +1,6 @@
-"""Gymnasium environments (``nerfgym.envs``). NerfCity-v0 arrives with issue 4."""
+"""Gymnasium environments (``nerfgym.envs``): NerfCity-v0 and its natively batched vector env."""
+
+from nerfgym.envs.city import NerfCityEnv, NerfCityVectorEnv
+from nerfgym.envs.config import CityConfig
+
+__all__ = ["CityConfig", "NerfCityEnv", "NerfCityVectorEnv"]

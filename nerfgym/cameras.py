@@ -105,9 +105,20 @@ def pose_from_xyyaw(x: float, y: float, yaw: float, height: float, pitch: float 
 
     ``height`` is above the ground [m]; ``pitch`` [rad] tilts the view, negative looks down.
     """
-    forward = np.array([math.cos(yaw) * math.cos(pitch), math.sin(yaw) * math.cos(pitch), math.sin(pitch)])
-    eye = np.array([x, y, height])
-    return look_at(eye, eye + forward)
+    return poses_from_xyyaw(np.array([x]), np.array([y]), np.array([yaw]), height, pitch)[0]
+
+
+def poses_from_xyyaw(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, height: float, pitch: float = 0.0) -> np.ndarray:
+    """Vectorised :func:`pose_from_xyyaw`: arrays (N,) -> c2w (N, 4, 4). The camera stays level (no roll)."""
+    x, y, yaw = (np.asarray(v, dtype=np.float64) for v in (x, y, yaw))
+    c, s, cp, sp = np.cos(yaw), np.sin(yaw), math.cos(pitch), math.sin(pitch)
+    c2w = np.zeros((len(yaw), 4, 4))
+    c2w[:, :3, 0] = np.stack([s, -c, np.zeros_like(c)], -1)  # right = forward x up, normalised
+    c2w[:, :3, 1] = np.stack([-sp * c, -sp * s, np.full_like(c, cp)], -1)  # up = right x forward
+    c2w[:, :3, 2] = -np.stack([c * cp, s * cp, np.full_like(c, sp)], -1)  # the camera looks down -z
+    c2w[:, :3, 3] = np.stack([x, y, np.full_like(c, height)], -1)
+    c2w[:, 3, 3] = 1.0
+    return c2w
 
 
 def yaw_of(c2w: np.ndarray) -> float:

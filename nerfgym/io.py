@@ -53,10 +53,10 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         f.write(data)
 
 
-def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
-    """Write arrays as an uncompressed .npz, atomically, streaming (no copy in memory)."""
+def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], compress: bool = False) -> None:
+    """Write arrays as an .npz (deflated with ``compress``), atomically, streaming (no copy in memory)."""
     with atomic_open(path, fsync=True) as f:
-        np.savez(f, **arrays)  # type: ignore[arg-type]
+        (np.savez_compressed if compress else np.savez)(f, **arrays)  # type: ignore[arg-type]
 
 
 def _jsonable(obj: Any) -> Any:

@@ -98,8 +98,9 @@ class HashGridField:
         self.occ_shape = tuple(int(max(1, round(OCC_RES * e / extent.max()))) for e in extent)
         self.occ_density = torch.full(self.occ_shape, 1e3, device=self.device)  # everything occupied at first
         self.gen = torch.Generator(device=self.device).manual_seed(config.seed + 1)
-        self.bg = [torch.tensor(c, dtype=torch.float32, device=self.device)
-                   for c in (config.sky_zenith, config.sky_horizon, background_ground)]
+        self.background = tuple(np.asarray(c, np.float64) for c in (config.sky_zenith, config.sky_horizon,
+                                                                     background_ground))
+        self.bg = [torch.tensor(c, dtype=torch.float32, device=self.device) for c in self.background]
         self.step = 0
 
     def _t(self, a: np.ndarray) -> torch.Tensor:
@@ -189,6 +190,31 @@ class HashGridField:
                               strict=True):
                 lst.append(v.cpu().numpy().astype(np.float64))
         return tuple(np.concatenate(v) for v in out)
+
+    @torch.no_grad()
+    def raw_grid(self) -> tuple[np.ndarray, float]:
+        """The EMA model sampled at the vertices of a voxel grid of ``config.resolution`` along the box's
+        longest side, in the voxel field's raw convention (colour seen from the horizontal directions'
+        average), and that grid's sample step [m]: what a bake freezes."""
+        from nerfgym.field.voxel_kernels import DENSITY_SCALE, DENSITY_SHIFT
+
+        lo, hi = self.box.cpu().numpy().astype(np.float64)
+        extent = hi - lo
+        shape = np.maximum(2, np.round(extent / extent.max() * (self.config.resolution - 1)).astype(int) + 1)
+        axes = [torch.linspace(0, 1, int(n), device=self.device) for n in shape]
+        u = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        out = torch.empty((len(u), 4), device=self.device)
+        views = [torch.tensor([np.cos(a), np.sin(a), 0.0], dtype=torch.float32, device=self.device)
+                 for a in np.arange(4) * np.pi / 2]
+        for a in range(0, len(u), 65536):
+            x = u[a:a + 65536]
+            sigma, _ = self.ema(x, views[0].expand_as(x))
+            rgb = sum(self.ema(x, v.expand_as(x))[1] for v in views) / len(views)
+            s = torch.clamp(sigma / DENSITY_SCALE, min=1e-8)
+            out[a:a + 65536, 0] = s + torch.log(-torch.expm1(-s)) - DENSITY_SHIFT  # inverse softplus
+            out[a:a + 65536, 1:] = torch.logit(torch.clamp(rgb, 1e-3, 1 - 1e-3))
+        step = 0.5 * float((extent / (shape - 1)).min())
+        return out.reshape(*shape, 4).cpu().numpy(), step
 
     def state(self) -> dict[str, np.ndarray]:
         arrays = {f"model/{k}": v.cpu().numpy() for k, v in self.model.state_dict().items()}

@@ -128,6 +128,10 @@ class VoxelField:
                        *self.background, rgb, depth, acc)
         return rgb, depth, acc
 
+    def raw_grid(self) -> tuple[np.ndarray, float]:
+        """What a bake freezes: the EMA weights' raw grid (nx, ny, nz, 4) and the sample step [m]."""
+        return self.ema, self.step_size
+
     def state(self) -> dict[str, np.ndarray]:
         """Everything needed to resume training, as arrays."""
         return {"grid": self.grid, "ema": self.ema, "m": self.m, "v": self.v,

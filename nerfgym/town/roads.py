@@ -128,6 +128,33 @@ def on_road(net: RoadNetwork, xy: np.ndarray) -> np.ndarray:
     return inside
 
 
+def drivable_raster(net: RoadNetwork, bounds: tuple[float, float, float, float], resolution: float) -> np.ndarray:
+    """(H, W) bool raster of :func:`on_road` over ``bounds`` (xmin, ymin, xmax, ymax) [m].
+
+    Cell (r, c) has its centre at (xmin + (c + 0.5) res, ymin + (r + 0.5) res). Each lane fills only
+    the cells of its bounding box, so this takes milliseconds where :func:`on_road` on every cell
+    would take seconds.
+    """
+    xmin, ymin, xmax, ymax = bounds
+    w, h = int(np.ceil((xmax - xmin) / resolution)), int(np.ceil((ymax - ymin) / resolution))
+    out = np.zeros((h, w), dtype=bool)
+    for idx in lane_indices(net):
+        lane = net.get_lane(idx)
+        s = np.linspace(0, lane.length, 16)
+        pts = np.array([lane.position(v, lat) for v in s for lat in (-lane.width / 2, lane.width / 2)])
+        c0, r0 = np.floor((pts.min(0) - (xmin, ymin)) / resolution).astype(int) - 1
+        c1, r1 = np.ceil((pts.max(0) - (xmin, ymin)) / resolution).astype(int) + 1
+        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
+        if c1 <= c0 or r1 <= r0:
+            continue
+        cc, rr = np.meshgrid(np.arange(c0, c1), np.arange(r0, r1))
+        xy = np.stack([xmin + (cc.ravel() + 0.5) * resolution, ymin + (rr.ravel() + 0.5) * resolution], 1)
+        ls, lat = local_coordinates(lane, xy)
+        inside = (np.abs(lat) <= lane.width / 2) & (ls >= 0) & (ls <= lane.length)
+        out[rr.ravel()[inside], cc.ravel()[inside]] = True
+    return out
+
+
 def save_road_network(path: str | os.PathLike, net: RoadNetwork, config: dict) -> None:
     """Write the road graph as versioned JSON; ``graph`` is highway-env's ``RoadNetwork.to_config()``."""
     write_artifact(path, ROAD_FORMAT, ROAD_FORMAT_VERSION, config, {"graph": net.to_config()})

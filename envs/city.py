@@ -1,0 +1,331 @@
+"""NerfCity-v0: drive a 1/10-scale car along a route through a town seen through a radiance field."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from nerfgym.agents.pure_pursuit import pure_pursuit
+from nerfgym.envs.car import bicycle_step, footprint
+from nerfgym.envs.config import CityConfig
+from nerfgym.envs.scene import load_scene
+
+from nerfgym.cameras import Camera, poses_from_xyyaw
+from nerfgym.errors import ConfigError
+from nerfgym.town.routes import Route, wrap_angle
+
+CAMERA_FORWARD = 0.1  # [m] from the car's reference point to the camera, along the car
+
+
+class Fleet:
+    """N cars on one route of one scene: the state, the dynamics, the rewards and one batched render.
+
+    Both :class:`NerfCityEnv` (N = 1) and :class:`NerfCityVectorEnv` run on it, so a vector env's
+    sub-env i and a single env given the same seed and actions produce the same observations.
+    """
+
+    def __init__(self, config: CityConfig, n: int) -> None:
+        self.config, self.n = config, n
+        self.scene = load_scene(config.scene)
+        self.renderer = self.scene.renderer(config.renderer)
+        self.route = Route.build(self.scene.road, config.route if isinstance(config.route, str) else list(config.route))
+        self.camera = Camera.from_fov(config.width, config.height, config.hfov)
+        self.lane_width = float(self.scene.road.get_lane(self.route.lanes[0]).width)
+        z = np.zeros(n)
+        self.x, self.y, self.yaw, self.speed, self.steer, self.s, self.lateral = (z.copy() for _ in range(7))
+        self.idx = np.zeros(n, np.int64)
+
+    # -- spaces ------------------------------------------------------------------------------------------
+    def action_space(self) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (1 if self.config.control == "steer" else 2,), np.float32)
+
+    def observation_space(self) -> spaces.Space:
+        c = self.config
+        rgb = spaces.Box(0, 255, (c.height, c.width, 3), np.uint8)
+        if not (c.depth or c.state):
+            return rgb
+        parts: dict[str, spaces.Space] = {"rgb": rgb}
+        if c.depth:
+            parts["depth"] = spaces.Box(0.0, c.max_depth, (c.height, c.width), np.float32)
+        if c.state:
+            parts["state"] = spaces.Box(np.array([0.0, -c.max_steer], np.float32),
+                                        np.array([max(c.max_speed, c.speed), c.max_steer], np.float32))
+        return spaces.Dict(parts)
+
+    # -- reset and step ------------------------------------------------------------------------------------
+    def reset(self, i: int, rng: np.random.Generator, options: dict | None) -> None:
+        """Put car i at its start: ``options`` may give "start" (distance along the route [m]), "offset"
+        ((lateral [m], heading [rad]) from the centre line there) or "pose" ((x, y, yaw) in the world)."""
+        c, options = self.config, dict(options or {})
+        unknown = set(options) - {"start", "offset", "pose"}
+        if unknown:
+            raise ConfigError(f"NerfCity reset: unknown option(s) {sorted(unknown)}; "
+                              "expected 'start', 'offset', 'pose'")
+        self.speed[i], self.steer[i] = c.speed if c.control == "steer" else 0.5 * (c.min_speed + c.max_speed), 0.0
+        if "pose" in options:
+            x, y, yaw = (float(v) for v in options["pose"])
+            self.x[i], self.y[i], self.yaw[i] = x, y, yaw
+            idx, lat = self.route.project(np.array([[x, y]]))
+            self.idx[i], self.s[i], self.lateral[i] = idx[0], self.route.s[idx[0]], lat[0]
+            return
+        start = options.get("start", c.start)
+        if start == "random":
+            s = rng.uniform(0.0, 0.8 * self.route.length)
+        elif isinstance(start, (int, float)) and 0 <= start <= self.route.length:
+            s = float(start)
+        else:
+            raise ConfigError(f"NerfCity reset: start={start!r}, expected 'random' or a distance in "
+                              f"[0, {self.route.length:.2f}] m along route {self.route.name!r}")
+        lateral, dyaw = rng.normal(0.0, 1.0, 2) * (c.start_lateral, c.start_heading)
+        if "offset" in options:
+            lateral, dyaw = (float(v) for v in options["offset"])
+        (p,), (h,) = self.route.at(np.array([s]))
+        self.x[i], self.y[i] = p[0] - np.sin(h) * lateral, p[1] + np.cos(h) * lateral
+        self.yaw[i] = h + dyaw
+        self.idx[i] = min(int(np.searchsorted(self.route.s, s)), len(self.route.s) - 1)
+        self.s[i], self.lateral[i] = s, lateral
+
+    def step(self, action: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+        """Apply actions (N, A) to the ``active`` cars. Returns reward (N,), terminated (N,) and info arrays."""
+        c = self.config
+        a = np.asarray(action, dtype=np.float64).reshape(self.n, -1)
+        if a.shape[1] != (1 if c.control == "steer" else 2):
+            raise ValueError(f"NerfCity step: action has shape {np.shape(action)}, expected {self.action_space().shape}"
+                             f" per env (control={c.control!r})")
+        if not np.isfinite(a).all():
+            raise ValueError(f"NerfCity step: action {np.asarray(action).tolist()} contains NaN or infinity")
+        a = np.clip(a, -1.0, 1.0)  # out-of-range actions are clipped
+        target = a[:, 0] * c.max_steer
+        limit = c.steer_rate * c.dt
+        steer = np.where(active, self.steer + np.clip(target - self.steer, -limit, limit), self.steer)
+        if c.control == "steer_speed":
+            self.speed = np.where(active, c.min_speed + 0.5 * (a[:, 1] + 1.0) * (c.max_speed - c.min_speed), self.speed)
+        x, y, yaw = bicycle_step(self.x, self.y, self.yaw, np.where(active, self.speed, 0.0), steer, c.dt, c.wheelbase)
+        self.x, self.y, self.yaw, self.steer = x, y, yaw, steer
+        old_s = self.s
+        self.idx, self.lateral = self.route.project(np.stack([x, y], -1), self.idx)
+        self.s = self.route.s[self.idx]
+        xy = np.stack([x, y], -1)
+        corners = footprint(x, y, yaw, c.car_length, c.car_width).reshape(-1, 2)
+        off_road = ~self.scene.on_road(xy)
+        collision = self.scene.in_house(corners).reshape(self.n, 4).any(1)
+        success = self.s >= self.route.length - 1e-6
+        heading_error = self.heading_error()
+        reward = ((self.s - old_s) / (c.speed * c.dt) - c.lateral_weight * (self.lateral / self.lane_width) ** 2
+                  - c.heading_weight * heading_error**2 - c.crash_penalty * (off_road | collision))
+        terminated = off_road | collision | success
+        info = self.info()
+        info.update(off_road=off_road, collision=collision, is_success=success)
+        return np.where(active, reward, 0.0), terminated & active, info
+
+    def heading_error(self) -> np.ndarray:
+        return wrap_angle(self.yaw - self.route.heading[self.idx])
+
+    def expert_action(self) -> np.ndarray:
+        """(N, A) float32: the pure-pursuit expert's action at the current states."""
+        c = self.config
+        steer = pure_pursuit(self.route, self.s, np.stack([self.x, self.y], -1), self.yaw, c.lookahead, c.wheelbase)
+        out = [np.clip(steer / c.max_steer, -1, 1)]
+        if c.control == "steer_speed":
+            out.append(np.full(self.n, np.clip(2 * (c.speed - c.min_speed) / (c.max_speed - c.min_speed + 1e-9) - 1,
+                                               -1, 1)))
+        return np.stack(out, -1).astype(np.float32)
+
+    def info(self) -> dict[str, np.ndarray]:
+        return {"lateral_error": self.lateral.copy(), "heading_error": self.heading_error(),
+                "progress": self.s / self.route.length, "distance": self.s.copy(),
+                "pose": np.stack([self.x, self.y, self.yaw], -1), "speed": self.speed.copy(),
+                "expert_action": self.expert_action()}
+
+    # -- observations --------------------------------------------------------------------------------------
+    def camera_poses(self) -> np.ndarray:
+        """(N, 4, 4) c2w of the cars' cameras."""
+        c = self.config
+        cx, cy = self.x + CAMERA_FORWARD * np.cos(self.yaw), self.y + CAMERA_FORWARD * np.sin(self.yaw)
+        return poses_from_xyyaw(cx, cy, self.yaw, c.camera_height, c.camera_pitch)
+
+    def observe(self) -> Any:
+        """Every car's observation, rendered in one call: (N, H, W, 3) uint8, or a dict of (N, ...) arrays."""
+        c = self.config
+        rgb, depth = self.renderer.render(self.camera_poses(), self.camera)
+        if not (c.depth or c.state):
+            return rgb
+        obs = {"rgb": rgb}
+        if c.depth:
+            obs["depth"] = np.minimum(depth, c.max_depth).astype(np.float32)
+        if c.state:
+            obs["state"] = np.stack([self.speed, self.steer], -1).astype(np.float32)
+        return obs
+
+
+def _take(obs: Any, i: int) -> Any:
+    return {k: v[i] for k, v in obs.items()} if isinstance(obs, dict) else obs[i]
+
+
+class NerfCityEnv(gym.Env):
+    """Drive a car along a route through a town, seeing street-level views rendered from a radiance field.
+
+    The field was fitted to aerial images of the town only. ``gym.make("NerfCity-v0")`` drives the
+    default town that ships with nerfgym; ``renderer="reference"`` swaps the field for the reference
+    town itself (the "real world" policies are deployed in).
+
+    ## Action space
+    ``Box(-1, 1, (1,), float32)``: steering, +1 = ``max_steer`` to the left. With
+    ``control="steer_speed"``, ``Box(-1, 1, (2,), float32)``: steering and speed (-1 = ``min_speed``,
+    +1 = ``max_speed``). Out-of-range actions are clipped to [-1, 1]; NaN or infinite actions raise
+    ``ValueError``. The steering angle follows the command at most ``steer_rate`` rad/s.
+
+    ## Observation space
+    The car's camera image, ``Box(0, 255, (64, 64, 3), uint8)`` (HWC RGB; ``width``, ``height``, ``hfov``,
+    ``camera_height``, ``camera_pitch`` configure it). With ``depth=True`` and/or ``state=True`` a
+    ``Dict`` with "rgb", "depth" ``(H, W)`` float32 [m, clipped to ``max_depth``] and "state"
+    [speed m/s, steering rad].
+
+    ## Dynamics
+    highway-env's kinematic bicycle model (:func:`nerfgym.envs.car.bicycle_step`) with a 0.33 m
+    wheelbase, stepped every ``dt`` = 0.1 s at ``speed`` = 0.5 m/s.
+
+    ## Reward
+    Progress along the route, in units of the distance driven per step at ``speed`` (about +1 per
+    step on the centre line), minus ``lateral_weight * (lateral error / lane width)^2``, minus
+    ``heading_weight * heading error^2``, minus ``crash_penalty`` on leaving the road or hitting a house.
+
+    ## Episode end
+    Terminated when the car's centre leaves the drivable surface, its body touches a house, or it
+    reaches the end of the route (``info["is_success"]``). Truncated by the registered time limit
+    (1000 steps).
+
+    ## Info
+    ``lateral_error`` [m, left positive], ``heading_error`` [rad], ``progress`` (fraction of the route),
+    ``distance`` [m along the route], ``pose`` (x, y, yaw), ``speed``, ``expert_action`` (the
+    pure-pursuit expert's action here), and after a step ``off_road``, ``collision``, ``is_success``.
+
+    ## Reset
+    ``reset(seed=..., options=...)``: by default a start drawn uniformly over the first 80% of the
+    route (``start`` fixes it), with optional random perturbations (``start_lateral``,
+    ``start_heading``). ``options={"start": s}`` starts at s metres along the route,
+    ``{"offset": (lateral, heading)}`` perturbs the start, ``{"pose": (x, y, yaw)}`` places the car anywhere.
+
+    ## Options
+    Every field of :class:`nerfgym.envs.config.CityConfig`, as keyword arguments of ``gym.make``:
+    ``scene`` (a folder made by ``nerfgym bake``), ``renderer``, ``route`` ("loop", "outer",
+    "zigzag" or a list of intersections), camera, car and reward parameters.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, **options: Any) -> None:
+        self.config = CityConfig.from_kwargs(**options)
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"NerfCity: render_mode={render_mode!r}, expected None or 'rgb_array'")
+        self.render_mode = render_mode
+        self.fleet = Fleet(self.config, 1)
+        self.action_space = self.fleet.action_space()
+        self.observation_space = self.fleet.observation_space()
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.dt)}
+        self._obs: Any = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.fleet.reset(0, self.np_random, options)
+        self._obs = _take(self.fleet.observe(), 0)
+        return self._obs, _take(self.fleet.info(), 0)
+
+    def step(self, action):
+        reward, terminated, info = self.fleet.step(np.asarray(action)[None], np.ones(1, bool))
+        self._obs = _take(self.fleet.observe(), 0)
+        return self._obs, float(reward[0]), bool(terminated[0]), False, {k: _scalar(v[0]) for k, v in info.items()}
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            from nerfgym.envs.viz import map_frame
+
+            return map_frame(self.fleet, 0, self._obs["rgb"] if isinstance(self._obs, dict) else self._obs)
+        return None
+
+
+def _scalar(v: Any) -> Any:
+    return v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v
+
+
+class NerfCityVectorEnv(VectorEnv):
+    """N NerfCity cars stepped and rendered in one call: ``gym.make_vec("NerfCity-v0", num_envs=N)``.
+
+    Sub-env i behaves as ``NerfCityEnv`` reset with seed ``seed + i``. Autoreset follows Gymnasium
+    1.x's default (next step): the step after an episode ends resets that sub-env and returns its
+    first observation with reward 0. ``max_episode_steps`` truncates episodes (the registered 1000).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int, render_mode: str | None = None, max_episode_steps: int | None = None,
+                 **options: Any) -> None:
+        if not (isinstance(num_envs, int) and num_envs > 0):
+            raise ConfigError(f"NerfCity: num_envs={num_envs!r}, expected a positive int")
+        self.config = CityConfig.from_kwargs(**options)
+        self.num_envs, self.render_mode, self.max_episode_steps = num_envs, render_mode, max_episode_steps
+        self.fleet = Fleet(self.config, num_envs)
+        self.single_action_space = self.fleet.action_space()
+        self.single_observation_space = self.fleet.observation_space()
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.dt)}
+        self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
+        self._steps = np.zeros(num_envs, np.int64)
+        self._autoreset = np.zeros(num_envs, bool)
+        self._obs: Any = None
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
+        if seeds is not None:
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"NerfCity reset: {len(seeds)} seeds for {self.num_envs} envs")
+            for i, s in enumerate(seeds):
+                if s is not None:
+                    self._rngs[i] = seeding.np_random(s)[0]
+        opts = dict(options or {})
+        mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, bool)), bool)
+        for i in np.flatnonzero(mask).tolist():
+            self.fleet.reset(i, self._rngs[i], opts)
+        self._steps[mask] = 0
+        self._autoreset[mask] = False
+        self._obs = self.fleet.observe()
+        return self._obs, self._info(self.fleet.info())
+
+    def step(self, actions):
+        active = ~self._autoreset
+        reward, terminated, info = self.fleet.step(actions, active)
+        for i in np.flatnonzero(self._autoreset):
+            self.fleet.reset(int(i), self._rngs[i], None)
+        self._steps = np.where(active, self._steps + 1, 0)
+        truncated = (self._steps >= self.max_episode_steps) & ~terminated if self.max_episode_steps else np.zeros(
+            self.num_envs, bool)
+        self._autoreset = terminated | truncated
+        self._obs = self.fleet.observe()
+        if (~active).any():  # sub-envs that were just reset report their fresh state
+            fresh = self.fleet.info()
+            for k in info:
+                if k in fresh:
+                    info[k][~active] = fresh[k][~active]
+                else:
+                    info[k] = np.where(~active, False, info[k])
+        return self._obs, reward.astype(np.float64), terminated, truncated, self._info(info)
+
+    def _info(self, info: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out: dict[str, np.ndarray] = {}
+        for k, v in info.items():
+            out[k], out[f"_{k}"] = v, np.ones(self.num_envs, bool)
+        return out
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from nerfgym.envs.viz import map_frame
+
+        return tuple(map_frame(self.fleet, i, _take(self._obs, i) if not isinstance(self._obs, dict)
+                               else self._obs["rgb"][i]) for i in range(self.num_envs))

@@ -1,0 +1,101 @@
+"""NerfCity-v0's options, in one dataclass; ``gym.make("NerfCity-v0", **options)`` sets them."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from nerfgym.errors import ConfigError
+
+CONTROLS = ("steer", "steer_speed")
+
+
+@dataclass(frozen=True)
+class CityConfig:
+    """Every option of the env. Lengths in metres, angles in radians, times in seconds."""
+
+    scene: str | None = None
+    """Scene folder (baked.npz, road_network.json, scene.json); None: the default town shipped with nerfgym."""
+    renderer: str = "field"
+    """What the camera sees: "field" (the baked field), "reference" (the reference town) or "flat" (tests)."""
+    route: str | tuple[str, ...] = "loop"
+    """A named route ("loop", "outer", "zigzag") or the intersections to drive through, e.g. ("0,0", "1,0", "1,1")."""
+    width: int = 64
+    """Camera image width [px]."""
+    height: int = 64
+    """Camera image height [px]."""
+    hfov: float = 90.0
+    """Camera horizontal field of view [deg]."""
+    camera_height: float = 0.2
+    """Camera height above the ground [m]."""
+    camera_pitch: float = -0.0873
+    """Camera pitch [rad], negative looks down (-5 deg)."""
+    depth: bool = False
+    """Add a depth image (H, W) float32 [m] to the observation, which becomes a Dict."""
+    state: bool = False
+    """Add the car state [speed m/s, steering rad] to the observation, which becomes a Dict."""
+    max_depth: float = 10.0
+    """Depth observations are clipped to this [m] (the sky reads max_depth)."""
+    control: str = "steer"
+    """"steer": action [steering]; "steer_speed": action [steering, speed]."""
+    speed: float = 0.5
+    """Speed [m/s] under "steer" control, and the speed the progress reward is measured against."""
+    min_speed: float = 0.2
+    """Speed [m/s] at speed action -1 under "steer_speed"."""
+    max_speed: float = 1.0
+    """Speed [m/s] at speed action +1 under "steer_speed"."""
+    dt: float = 0.1
+    """Time step [s]."""
+    wheelbase: float = 0.33
+    """Car wheelbase [m] (1/10 scale)."""
+    car_length: float = 0.45
+    """Car body length [m], for collisions."""
+    car_width: float = 0.2
+    """Car body width [m], for collisions."""
+    max_steer: float = 0.6
+    """Steering angle at action +-1 [rad]."""
+    steer_rate: float = 4.0
+    """Largest steering change [rad/s]."""
+    lateral_weight: float = 0.5
+    """Reward penalty per (lateral error / lane width)^2."""
+    heading_weight: float = 0.5
+    """Reward penalty per (heading error [rad])^2."""
+    crash_penalty: float = 10.0
+    """Reward penalty for leaving the road or hitting a house (the episode ends)."""
+    start: str | float = "random"
+    """Start position along the route: "random" (uniform over the first 80%) or a distance [m]."""
+    start_lateral: float = 0.0
+    """Standard deviation of a random lateral offset at reset [m] (perturbation experiments)."""
+    start_heading: float = 0.0
+    """Standard deviation of a random heading offset at reset [rad]."""
+    lookahead: float = 0.4
+    """The pure-pursuit expert's lookahead [m] (info["expert_action"])."""
+
+    def __post_init__(self) -> None:
+        if self.renderer not in ("field", "reference", "flat"):
+            raise ConfigError(f"NerfCity: renderer={self.renderer!r}, expected 'field', 'reference' or 'flat'")
+        if self.control not in CONTROLS:
+            raise ConfigError(f"NerfCity: control={self.control!r}, expected one of {CONTROLS}")
+        for name in ("width", "height"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
+                raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected a positive int")
+        for name in ("speed", "min_speed", "max_speed", "dt", "wheelbase", "car_length", "car_width", "max_steer",
+                     "steer_rate", "max_depth", "lookahead", "hfov", "camera_height"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected > 0")
+        if not self.min_speed <= self.max_speed:
+            raise ConfigError(f"NerfCity: min_speed={self.min_speed} > max_speed={self.max_speed}")
+        if not (self.start == "random" or isinstance(self.start, (int, float))):
+            raise ConfigError(f"NerfCity: start={self.start!r}, expected 'random' or a distance along the route [m]")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> CityConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(kwargs) - known
+        if unknown:
+            raise ConfigError(f"NerfCity: unknown option(s) {sorted(unknown)}; options are {sorted(known)}")
+        if isinstance(kwargs.get("route"), list):
+            kwargs["route"] = tuple(kwargs["route"])
+        return cls(**kwargs)
+
+    def to_dict(self) -> dict:
+        return asdict(self)

@@ -1,0 +1,92 @@
+"""A scene folder, as the env reads it: ``baked.npz`` (the field), ``road_network.json`` and, for towns
+from the reference generator, ``scene.json`` (houses, for collisions and the reference renderer).
+
+Scenes are loaded once per process and shared by every env that names them (read-only).
+"""
+
+from __future__ import annotations
+
+import functools
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from nerfgym.errors import ArtifactError, ConfigError
+from nerfgym.town.roads import drivable_raster, lane_indices, load_road_network
+
+RENDERERS = ("field", "reference", "flat")
+RASTER = 0.01  # [m] per cell of the drivable-surface raster
+
+
+def default_scene() -> Path:
+    """The baked default town that ships with nerfgym."""
+    return Path(str(resources.files("nerfgym") / "scenes" / "default"))
+
+
+class Scene:
+    """Road graph, drivable raster, house footprints and (lazily) the renderers of one scene folder."""
+
+    def __init__(self, path: Path) -> None:
+        if not path.is_dir():
+            raise ArtifactError(f"{path}: scene folder not found (expected baked.npz and road_network.json in it)")
+        self.path = path
+        self.road = load_road_network(path / "road_network.json")
+        self.has_town = (path / "scene.json").exists()
+        self.houses = np.zeros((0, 4))
+        if self.has_town:
+            from nerfgym.town.layout import Town
+
+            self.town = Town.load(path)
+            self.bounds = self.town.bounds
+            self.houses = np.array([[h.x0, h.y0, h.x1, h.y1] for h in self.town.houses]).reshape(-1, 4)
+        else:
+            pts = np.array([self.road.get_lane(i).position(s, 0) for i in lane_indices(self.road) for s in (0, 1e9)])
+            lo, hi = pts.min(0) - 1.0, pts.max(0) + 1.0
+            self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        self.drivable = drivable_raster(self.road, self.bounds, RASTER)
+        self._renderers: dict[str, object] = {}
+
+    def on_road(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) bool: points xy (N, 2) on the drivable surface (raster lookup)."""
+        h, w = self.drivable.shape
+        c = np.floor((xy[:, 0] - self.bounds[0]) / RASTER).astype(np.int64)
+        r = np.floor((xy[:, 1] - self.bounds[1]) / RASTER).astype(np.int64)
+        inside = (c >= 0) & (c < w) & (r >= 0) & (r < h)
+        out = np.zeros(len(xy), bool)
+        out[inside] = self.drivable[r[inside], c[inside]]
+        return out
+
+    def in_house(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) bool: points xy (N, 2) inside a house footprint."""
+        hs = self.houses
+        x, y = xy[:, :1], xy[:, 1:2]
+        return np.asarray(((x >= hs[:, 0]) & (x <= hs[:, 2]) & (y >= hs[:, 1]) & (y <= hs[:, 3])).any(1))
+
+    def renderer(self, kind: str):
+        """``"field"`` (the baked field), ``"reference"`` (the reference town) or ``"flat"`` (tests)."""
+        if kind not in RENDERERS:
+            raise ConfigError(f"renderer={kind!r}: expected one of {RENDERERS}")
+        if kind not in self._renderers:
+            if kind == "field":
+                from nerfgym.render.baked import BakedField, BakedRenderer
+
+                self._renderers[kind] = BakedRenderer(BakedField.load(self.path / "baked.npz"))
+            elif kind == "reference":
+                if not self.has_town:
+                    raise ArtifactError(f"{self.path / 'scene.json'}: not found; renderer='reference' needs the "
+                                        "reference town's layout (scenes baked from your own captures have none)")
+                from nerfgym.render.reference import ReferenceRenderer
+
+                self._renderers[kind] = ReferenceRenderer(self.town)
+            else:
+                from nerfgym.render.flat import FlatRenderer
+
+                self._renderers[kind] = FlatRenderer(self.road, self.bounds)
+        return self._renderers[kind]
+
+
+@functools.lru_cache(maxsize=4)
+def load_scene(path: str | None = None) -> Scene:
+    """The scene in folder ``path`` (the default town when None), loaded once per process."""
+    return Scene(Path(path).resolve() if path is not None else default_scene())

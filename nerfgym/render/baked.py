@@ -1,0 +1,299 @@
+"""Baked fields: a fitted field frozen into a compact uint8 grid, and the fast renderer the env uses.
+
+A baked scene stores, at the vertices of a grid spanning the scene box, the field's raw density and
+colour in the voxel field's convention (see :mod:`nerfgym.field.voxel_kernels`: ``sigma =
+softplus(raw + DENSITY_SHIFT) * DENSITY_SCALE``, ``rgb = sigmoid(raw_rgb)``), each quantised to one
+byte, plus each cell's distance to the nearest seen and the nearest dense cell, so that rays leap
+through empty space and take long samples through thin fog (sphere tracing). Baking also removes
+floaters: whatever dense is not connected to the ground goes.
+
+File: ``baked.npz`` holding a JSON header (format, version, the producing config, box, quantisation)
+and the arrays ``grid`` (4, nz, nx, ny) uint8 (planes compress better; (nx, ny, nz, 4) in memory),
+``empty`` and ``dense`` (nx-1, ny-1, nz-1) uint8.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numba import njit, prange
+
+from nerfgym.cameras import Camera
+from nerfgym.errors import ArtifactError
+from nerfgym.field.voxel_kernels import DENSITY_SCALE, DENSITY_SHIFT
+from nerfgym.io import atomic_write_npz
+
+BAKED_FORMAT = "nerfgym.baked_field"
+BAKED_VERSION = 1
+COLOUR_RANGE = 7.0  # raw colours are clipped to [-7, 7] (sigmoid 0.001 .. 0.999) before quantising
+MARGIN = 4  # cells around what the field sees that are still sampled (its occupancy grid's block)
+T_MIN = 1e-3  # transmittance under which a ray stops: invisible in a uint8 image
+
+
+@dataclass
+class BakedField:
+    """A baked grid and what is needed to render it. Arrays as in the module docstring."""
+
+    grid: np.ndarray  # (nx, ny, nz, 4) uint8: density code, then RGB codes
+    empty: np.ndarray  # (nx-1, ny-1, nz-1) uint8: each cell's distance to the nearest seen cell [cells]
+    dense: np.ndarray  # (nx-1, ny-1, nz-1) uint8: each cell's distance to the nearest dense cell [cells]
+    box: np.ndarray  # (2, 3) float64 [m]
+    density_range: tuple[float, float]  # raw density at code 0 and code 255
+    step: float  # [m] between samples along a ray
+    background: tuple[np.ndarray, np.ndarray, np.ndarray]  # sky zenith, sky horizon, ground colours (3,) in [0, 1]
+    config: dict  # what produced it: the field's config, the bake options, the town
+
+    @property
+    def max_span(self) -> int:
+        return int(self.config["bake"]["max_span"])
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.grid.nbytes + self.empty.nbytes + self.dense.nbytes)
+
+    def save(self, path: str | os.PathLike) -> None:
+        header = {"format": BAKED_FORMAT, "format_version": BAKED_VERSION, "config": self.config,
+                  "box": self.box.tolist(), "density_range": list(self.density_range), "step": self.step,
+                  "background": [c.tolist() for c in self.background]}
+        planes = np.ascontiguousarray(self.grid.transpose(3, 2, 0, 1))  # one plane per channel and height: compresses
+        atomic_write_npz(path, {"grid": planes, "empty": self.empty, "dense": self.dense,
+                                "header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}, compress=True)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> BakedField:
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                header = json.loads(z["header"].tobytes().decode())
+                grid, empty, dense = z["grid"].transpose(2, 3, 1, 0), z["empty"], z["dense"]
+        except FileNotFoundError:
+            raise ArtifactError(f"{path}: baked field not found (make one with `nerfgym bake RUN --out DIR`)") from None
+        except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
+            raise ArtifactError(f"{path}: truncated or corrupt baked field ({type(e).__name__}: {e})") from None
+        if header.get("format") != BAKED_FORMAT or header.get("format_version") != BAKED_VERSION:
+            raise ArtifactError(f"{path}: format {header.get('format')!r} version {header.get('format_version')!r}, "
+                                f"expected {BAKED_FORMAT!r} version {BAKED_VERSION}; re-bake it with this nerfgym")
+        cells = tuple(n - 1 for n in grid.shape[:3])
+        if (grid.dtype != np.uint8 or grid.ndim != 4 or grid.shape[3] != 4 or empty.shape != cells
+                or dense.shape != cells):
+            raise ArtifactError(f"{path}: arrays 'grid' {grid.shape} {grid.dtype}, 'empty' {empty.shape} and 'dense' "
+                                f"{dense.shape} do not fit together (expected (nx, ny, nz, 4) uint8 and cells {cells})")
+        bg = tuple(np.asarray(c, np.float64) for c in header["background"])
+        return cls(np.ascontiguousarray(grid), np.ascontiguousarray(empty, np.uint8),
+                   np.ascontiguousarray(dense, np.uint8), np.asarray(header["box"], np.float64),
+                   tuple(header["density_range"]), float(header["step"]), bg, header["config"])  # type: ignore[arg-type]
+
+
+def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict, fog_threshold: float = 0.5,
+         dense_threshold: float = 5.0, max_span: int = 16) -> BakedField:
+    """Quantise a raw grid (nx, ny, nz, 4) float32 and build its skipping data; floaters go.
+
+    Cells within ``MARGIN`` cells of a vertex denser than ``fog_threshold`` [1/m] are *seen* (as the
+    field's own dilated occupancy grid sees them); the rest is empty space, which rays leap. A cell
+    is *dense* when one of its 8 vertices exceeds ``dense_threshold``; between dense cells, rays cross
+    thin fog in samples of up to ``max_span`` steps. Dense cells not connected (26-neighbours) to the
+    ground layer are floaters and go.
+    """
+    from scipy import ndimage
+
+    raw = np.asarray(raw, np.float32)
+    nx, ny, nz, _ = raw.shape
+    sigma = np.logaddexp(0.0, raw[..., 0] + DENSITY_SHIFT) * DENSITY_SCALE
+    dense = _cells_touching(sigma > dense_threshold)
+    labels, _ = ndimage.label(dense, structure=np.ones((3, 3, 3)))
+    grounded = np.unique(labels[:, :, 0])
+    keep = np.isin(labels, grounded[grounded > 0])
+    floaters = _vertices_of(dense & ~keep) & ~_vertices_of(keep)
+    seen = ndimage.binary_dilation(_cells_touching((sigma > fog_threshold) & ~floaters), iterations=MARGIN) | keep
+    seen_vertex = _vertices_of(seen)
+    lo = float(np.percentile(raw[..., 0], 1))
+    hi = max(float(raw[..., 0].max()), lo + 1e-3)
+    dens = np.clip(raw[..., 0], lo, hi)
+    dens[~seen_vertex] = lo
+    grid = np.empty((nx, ny, nz, 4), np.uint8)
+    grid[..., 0] = np.rint((dens - lo) / (hi - lo) * 255)
+    col = np.clip(raw[..., 1:], -COLOUR_RANGE, COLOUR_RANGE)
+    grid[..., 1:] = np.rint((col + COLOUR_RANGE) / (2 * COLOUR_RANGE) * 255)
+    grid[~seen_vertex, 1:] = 128  # colour where nothing is seen does not matter: constant, so it compresses
+    cell = (np.asarray(box[1], float) - np.asarray(box[0], float)) / (np.array([nx, ny, nz]) - 1)
+
+    def distance_to(mask: np.ndarray) -> np.ndarray:
+        if not mask.any():
+            return np.full(mask.shape, 255, np.uint8)
+        return np.minimum(ndimage.distance_transform_edt(~mask, sampling=cell) / cell.min(), 255).astype(np.uint8)
+
+    opts = {"fog_threshold": fog_threshold, "dense_threshold": dense_threshold, "max_span": max_span,
+            "floater_vertices_removed": int(floaters.sum()), "dense_cells": int(keep.sum()),
+            "seen_cells": int(seen.sum())}
+    return BakedField(grid, distance_to(seen), distance_to(keep), np.asarray(box, np.float64), (lo, hi),
+                      float(step), tuple(np.asarray(c, np.float64) for c in background),  # type: ignore[arg-type]
+                      {**config, "bake": opts})
+
+
+def _cells_touching(vertex_mask: np.ndarray) -> np.ndarray:
+    """(nx-1, ny-1, nz-1): cells with at least one of their 8 vertices in the mask."""
+    v = vertex_mask
+    out = np.zeros(tuple(n - 1 for n in v.shape), bool)
+    for a, b, c in np.ndindex(2, 2, 2):
+        out |= v[a:a + out.shape[0], b:b + out.shape[1], c:c + out.shape[2]]
+    return out
+
+
+def _vertices_of(cell_mask: np.ndarray) -> np.ndarray:
+    """(nx, ny, nz): vertices of at least one cell of the mask."""
+    out = np.zeros(tuple(n + 1 for n in cell_mask.shape), bool)
+    for a, b, c in np.ndindex(2, 2, 2):
+        out[a:a + cell_mask.shape[0], b:b + cell_mask.shape[1], c:c + cell_mask.shape[2]] |= cell_mask
+    return out
+
+
+@njit(inline="always")
+def _trilinear_density(grid, i, j, m, fx, fy, fz):
+    c00 = grid[i, j, m, 0] * (1 - fz) + grid[i, j, m + 1, 0] * fz
+    c01 = grid[i, j + 1, m, 0] * (1 - fz) + grid[i, j + 1, m + 1, 0] * fz
+    c10 = grid[i + 1, j, m, 0] * (1 - fz) + grid[i + 1, j, m + 1, 0] * fz
+    c11 = grid[i + 1, j + 1, m, 0] * (1 - fz) + grid[i + 1, j + 1, m + 1, 0] * fz
+    return (c00 * (1 - fy) + c01 * fy) * (1 - fx) + (c10 * (1 - fy) + c11 * fy) * fx
+
+
+TABLE = 4096  # entries of the lookup tables over the code range 0..255
+
+
+def _tables(density_range: tuple[float, float], step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Activations as lookup tables over interpolated codes: sigma * step, and sigmoid(raw colour).
+
+    Interpolation still happens on the raw values (post-activation, as the field renders); only the
+    activation is tabulated, which saves a log and three exps per sample.
+    """
+    code = np.linspace(0.0, 255.0, TABLE + 1)
+    d_lo, d_hi = density_range
+    raw = d_lo + code * (d_hi - d_lo) / 255.0 + DENSITY_SHIFT
+    optical = np.logaddexp(0.0, raw) * DENSITY_SCALE * step
+    colour = 1.0 / (1.0 + np.exp(-(code * 2 * COLOUR_RANGE / 255.0 - COLOUR_RANGE)))
+    return optical, colour
+
+
+@njit(inline="always")
+def _lookup(table, code):
+    u = code * (TABLE / 255.0)
+    i = min(int(u), TABLE - 1)
+    f = u - i
+    return table[i] * (1.0 - f) + table[i + 1] * f
+
+
+@njit(inline="always")
+def _slab(o, d, lo, hi, t0, t1):
+    """Clip [t0, t1] to the slab lo <= o + t d <= hi along one axis."""
+    if abs(d) < 1e-12:
+        return (t0, t1) if lo <= o <= hi else (1.0, 0.0)
+    ta, tb = (lo - o) / d, (hi - o) / d
+    if ta > tb:
+        ta, tb = tb, ta
+    return max(t0, ta), min(t1, tb)
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def _render(c2w, dirs_cam, grid, empty, dense, lo, hi, step, max_span, optical, colour, zenith, horizon, ground,
+            out_rgb, out_depth):
+    """Render every pixel of every camera. c2w (N, 4, 4); dirs_cam (P, 3) camera-frame, z = -1;
+    out_rgb (N, P, 3) uint8; out_depth (N, P) float32 (camera z, inf where the ray's opacity < 0.5).
+
+    ``optical`` and ``colour`` map an interpolated code (0..255) to the optical depth of one step and to
+    a colour channel (see :func:`_tables`). Scalar code only: an array allocated per ray or per sample
+    would cost more than the sample."""
+    n_cam, n_pix = out_depth.shape
+    nx, ny, nz = grid.shape[0], grid.shape[1], grid.shape[2]
+    sx, sy, sz = (nx - 1) / (hi[0] - lo[0]), (ny - 1) / (hi[1] - lo[1]), (nz - 1) / (hi[2] - lo[2])
+    cell = 1.0 / max(sx, sy, sz)  # the shortest cell edge [m]
+    diag = math.sqrt(1 / sx**2 + 1 / sy**2 + 1 / sz**2)  # a cell's diagonal [m]
+    for r in prange(n_cam * n_pix):
+        n, q = r // n_pix, r % n_pix
+        a0, a1, a2 = dirs_cam[q, 0], dirs_cam[q, 1], dirs_cam[q, 2]
+        dx = c2w[n, 0, 0] * a0 + c2w[n, 0, 1] * a1 + c2w[n, 0, 2] * a2
+        dy = c2w[n, 1, 0] * a0 + c2w[n, 1, 1] * a1 + c2w[n, 1, 2] * a2
+        dz = c2w[n, 2, 0] * a0 + c2w[n, 2, 1] * a1 + c2w[n, 2, 2] * a2
+        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz = dx / norm, dy / norm, dz / norm
+        ox, oy, oz = c2w[n, 0, 3], c2w[n, 1, 3], c2w[n, 2, 3]
+        t0, t1 = _slab(ox, dx, lo[0], hi[0], 0.0, 1e30)
+        t0, t1 = _slab(oy, dy, lo[1], hi[1], t0, t1)
+        t0, t1 = _slab(oz, dz, lo[2], hi[2], t0, t1)
+        T, acc_r, acc_g, acc_b, acc_d = 1.0, 0.0, 0.0, 0.0, 0.0
+        k = 0  # samples at t0 + (k + 0.5) step, as the field's own renderer takes them
+        n_steps = int((t1 - t0) / step) + 1 if t1 > t0 else 0
+        while k < n_steps:
+            t = t0 + (k + 0.5) * step
+            if t > t1:
+                break
+            ux, uy, uz = (ox + t * dx - lo[0]) * sx, (oy + t * dy - lo[1]) * sy, (oz + t * dz - lo[2]) * sz
+            i = min(max(int(ux), 0), nx - 2)
+            j = min(max(int(uy), 0), ny - 2)
+            m = min(max(int(uz), 0), nz - 2)
+            dist = empty[i, j, m]
+            if dist > 0:  # nothing seen within dist cells less both cells' half diagonals: leap
+                k += max(1, int((dist * cell - diag) / step))
+                continue
+            near_dense = dense[i, j, m]
+            fx, fy, fz = min(max(ux - i, 0.0), 1.0), min(max(uy - j, 0.0), 1.0), min(max(uz - m, 0.0), 1.0)
+            tau = _lookup(optical, _trilinear_density(grid, i, j, m, fx, fy, fz))
+            span = 1
+            if near_dense > 0:  # thin fog, no dense cell within near_dense cells: one long sample
+                span = min(max_span, max(1, int((near_dense * cell - diag) / step)))
+            k += span
+            alpha = 1.0 - math.exp(-tau * span)
+            if alpha < 1e-5:
+                continue
+            w = T * alpha
+            cr, cg, cb = 0.0, 0.0, 0.0
+            for c in range(8):
+                di, dj, dm = c & 1, (c >> 1) & 1, (c >> 2) & 1
+                wc = (fx if di else 1 - fx) * (fy if dj else 1 - fy) * (fz if dm else 1 - fz)
+                cr += wc * grid[i + di, j + dj, m + dm, 1]
+                cg += wc * grid[i + di, j + dj, m + dm, 2]
+                cb += wc * grid[i + di, j + dj, m + dm, 3]
+            acc_r += w * _lookup(colour, cr)
+            acc_g += w * _lookup(colour, cg)
+            acc_b += w * _lookup(colour, cb)
+            acc_d += w * t
+            T -= w
+            if T < T_MIN:
+                break
+        if dz > 0:  # the background, as the field's: a sky gradient above the horizon, ground colour below
+            e = math.sqrt(dz)
+            br, bg_, bb = (horizon[0] + (zenith[0] - horizon[0]) * e, horizon[1] + (zenith[1] - horizon[1]) * e,
+                           horizon[2] + (zenith[2] - horizon[2]) * e)
+        else:
+            br, bg_, bb = ground[0], ground[1], ground[2]
+        out_rgb[n, q, 0] = min(255, int((acc_r + T * br) * 255 + 0.5))
+        out_rgb[n, q, 1] = min(255, int((acc_g + T * bg_) * 255 + 0.5))
+        out_rgb[n, q, 2] = min(255, int((acc_b + T * bb) * 255 + 0.5))
+        out_depth[n, q] = acc_d / (1.0 - T) / norm if T < 0.5 else np.inf
+
+
+class BakedRenderer:
+    """Renders a :class:`BakedField`; the same ``render`` interface as the reference renderer."""
+
+    def __init__(self, baked: BakedField) -> None:
+        self.baked = baked
+        self._tables = _tables(baked.density_range, baked.step)
+        self._dirs: dict[Camera, np.ndarray] = {}
+
+    def render(self, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+        """c2w (N, 4, 4) -> rgb (N, H, W, 3) uint8, depth (N, H, W) float32 [m], inf where sky."""
+        c2w = np.ascontiguousarray(c2w, dtype=np.float64).reshape(-1, 4, 4)
+        dirs = self._dirs.get(camera)
+        if dirs is None:
+            dirs = self._dirs[camera] = np.ascontiguousarray(camera.directions().reshape(-1, 3))
+        n, p = len(c2w), len(dirs)
+        rgb = np.empty((n, p, 3), np.uint8)
+        depth = np.empty((n, p), np.float32)
+        b = self.baked
+        _render(c2w, dirs, b.grid, b.empty, b.dense, b.box[0], b.box[1], b.step, b.max_span, *self._tables,
+                *b.background, rgb, depth)
+        return rgb.reshape(n, camera.height, camera.width, 3), depth.reshape(n, camera.height, camera.width)

@@ -1,0 +1,108 @@
+"""Routes: sequences of lanes through the road graph, sampled once into a dense centre line.
+
+A route is given by the intersections it visits, e.g. ``["0,0", "1,0", "1,1"]``: the road lane
+from each intersection to the next, joined by the connector lanes inside the intersections. The
+car's route position is then a nearest-point search in a short window of that centre line, which
+keeps highway-env's search over every lane (``Vehicle.step``) off the env's hot path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from highway_env.road.road import RoadNetwork
+
+from nerfgym.errors import ConfigError
+from nerfgym.town.roads import LaneIndex
+
+SPACING = 0.01  # [m] between centre-line points
+WINDOW = (-20, 60)  # points searched around the last known position, behind and ahead
+
+# Three routes every grid town (3 x 3 intersections or more) has, as in the paper's three trajectories.
+NAMED_ROUTES: dict[str, list[str]] = {
+    "loop": ["0,0", "1,0", "1,1", "0,1", "0,0", "1,0"],  # round one block: left turns
+    "outer": ["0,0", "0,1", "0,2", "1,2", "2,2", "2,1", "2,0", "1,0", "0,0"],  # the perimeter: right turns, straights
+    "zigzag": ["0,0", "1,0", "1,1", "2,1", "2,2", "1,2", "1,1", "0,1"],  # left and right turns mixed
+}
+
+
+def lanes_through(net: RoadNetwork, nodes: list[str]) -> list[LaneIndex]:
+    """The lanes that drive through intersections ``nodes`` in order."""
+    if len(nodes) < 2:
+        raise ConfigError(f"route: needs at least two intersections, got {nodes}")
+    lanes: list[LaneIndex] = []
+    for k, (a, b) in enumerate(zip(nodes[:-1], nodes[1:], strict=True)):
+        road = (f"{a}>{b}:o", f"{a}>{b}:i", 0)
+        if road[1] not in net.graph.get(road[0], {}):
+            raise ConfigError(f"route: no road from intersection {a!r} to {b!r} in this road network")
+        if lanes:
+            lanes.append((f"{nodes[k - 1]}>{a}:i", f"{a}>{b}:o", 0))
+            if lanes[-1][1] not in net.graph.get(lanes[-1][0], {}):
+                raise ConfigError(f"route: cannot turn from {nodes[k - 1]!r} through {a!r} to {b!r} (no U-turns)")
+        lanes.append(road)
+    return lanes
+
+
+@dataclass
+class Route:
+    """A route's centre line: points xy (M, 2) [m], arc length s (M,) [m], heading (M,) [rad]."""
+
+    name: str
+    lanes: list[LaneIndex]
+    xy: np.ndarray
+    s: np.ndarray
+    heading: np.ndarray
+
+    @classmethod
+    def build(cls, net: RoadNetwork, route: str | list[str]) -> Route:
+        """From a name in :data:`NAMED_ROUTES` or a list of intersection names."""
+        if isinstance(route, str):
+            if route not in NAMED_ROUTES:
+                raise ConfigError(f"route: unknown route {route!r}; named routes are {sorted(NAMED_ROUTES)}, "
+                                  "or pass a list of intersections such as ['0,0', '1,0', '1,1']")
+            name, nodes = route, NAMED_ROUTES[route]
+        else:
+            name, nodes = "->".join(route), list(route)
+        lanes = lanes_through(net, nodes)
+        xy, heading, s, start = [], [], [], 0.0
+        for k, idx in enumerate(lanes):
+            lane = net.get_lane(idx)
+            n = max(2, int(np.ceil(lane.length / SPACING)))
+            ls = np.linspace(0.0, lane.length, n + 1)[: None if k == len(lanes) - 1 else -1]
+            xy += [lane.position(v, 0.0) for v in ls]
+            heading += [lane.heading_at(v) for v in ls]
+            s.append(start + ls)
+            start += lane.length
+        return cls(name, lanes, np.array(xy), np.concatenate(s), np.unwrap(np.array(heading)))
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centre-line points (N, 2) and headings (N,) at arc lengths s (N,), clamped to the route."""
+        s = np.clip(s, 0.0, self.length)
+        x, y = np.interp(s, self.s, self.xy[:, 0]), np.interp(s, self.s, self.xy[:, 1])
+        return np.stack([x, y], -1), np.interp(s, self.s, self.heading)
+
+    def project(self, xy: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest centre-line point index (N,) and signed lateral offset (N,) [m, left positive] of xy (N, 2).
+
+        With ``hint`` (N,) the last indices, only a window around them is searched.
+        """
+        if hint is None:
+            d = ((xy[:, None, :] - self.xy[None]) ** 2).sum(-1)
+            idx = d.argmin(1)
+        else:
+            cand = np.clip(hint[:, None] + np.arange(*WINDOW)[None], 0, len(self.s) - 1)
+            d = ((xy[:, None, :] - self.xy[cand]) ** 2).sum(-1)
+            idx = cand[np.arange(len(xy)), d.argmin(1)]
+        h = self.heading[idx]
+        delta = xy - self.xy[idx]
+        return idx, np.cos(h) * delta[:, 1] - np.sin(h) * delta[:, 0]
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles [rad] wrapped into [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
