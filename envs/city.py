@@ -10,12 +10,12 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+
 from nerfgym.agents.pure_pursuit import pure_pursuit
+from nerfgym.cameras import Camera, poses_from_xyyaw
 from nerfgym.envs.car import bicycle_step, footprint
 from nerfgym.envs.config import CityConfig
 from nerfgym.envs.scene import load_scene
-
-from nerfgym.cameras import Camera, poses_from_xyyaw
 from nerfgym.errors import ConfigError
 from nerfgym.town.routes import Route, wrap_angle
 
@@ -51,7 +51,7 @@ class Fleet:
             return rgb
         parts: dict[str, spaces.Space] = {"rgb": rgb}
         if c.depth:
-            parts["depth"] = spaces.Box(0.0, c.max_depth, (c.height, c.width), np.float32)
+            parts["depth"] = spaces.Box(0, 255, (c.height, c.width, 1), np.uint8)
         if c.state:
             parts["state"] = spaces.Box(np.array([0.0, -c.max_steer], np.float32),
                                         np.array([max(c.max_speed, c.speed), c.max_steer], np.float32))
@@ -124,7 +124,7 @@ class Fleet:
         return np.where(active, reward, 0.0), terminated & active, info
 
     def heading_error(self) -> np.ndarray:
-        return wrap_angle(self.yaw - self.route.heading[self.idx])
+        return wrap_angle(self.yaw - np.interp(self.s, self.route.s, self.route.heading))
 
     def expert_action(self) -> np.ndarray:
         """(N, A) float32: the pure-pursuit expert's action at the current states."""
@@ -157,10 +157,18 @@ class Fleet:
             return rgb
         obs = {"rgb": rgb}
         if c.depth:
-            obs["depth"] = np.minimum(depth, c.max_depth).astype(np.float32)
+            obs["depth"] = depth_image(depth, c.max_depth)
         if c.state:
             obs["state"] = np.stack([self.speed, self.steer], -1).astype(np.float32)
         return obs
+
+
+def depth_image(depth: np.ndarray, max_depth: float) -> np.ndarray:
+    """Depth (..., H, W) [m] -> (..., H, W, 1) uint8, 255 at ``max_depth`` or beyond (and the sky).
+
+    An image, so that SB3's image extractors take it: metres = value / 255 * max_depth.
+    """
+    return (np.minimum(depth, max_depth) * (255.0 / max_depth) + 0.5).astype(np.uint8)[..., None]
 
 
 def _take(obs: Any, i: int) -> Any:
@@ -183,8 +191,8 @@ class NerfCityEnv(gym.Env):
     ## Observation space
     The car's camera image, ``Box(0, 255, (64, 64, 3), uint8)`` (HWC RGB; ``width``, ``height``, ``hfov``,
     ``camera_height``, ``camera_pitch`` configure it). With ``depth=True`` and/or ``state=True`` a
-    ``Dict`` with "rgb", "depth" ``(H, W)`` float32 [m, clipped to ``max_depth``] and "state"
-    [speed m/s, steering rad].
+    ``Dict`` with "rgb", "depth" ``(H, W, 1)`` uint8 (metres = value / 255 * ``max_depth``, the sky
+    reads 255; an image, as SB3's extractors expect) and "state" [speed m/s, steering rad] float32.
 
     ## Dynamics
     highway-env's kinematic bicycle model (:func:`nerfgym.envs.car.bicycle_step`) with a 0.33 m

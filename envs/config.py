@@ -30,11 +30,11 @@ class CityConfig:
     camera_pitch: float = -0.0873
     """Camera pitch [rad], negative looks down (-5 deg)."""
     depth: bool = False
-    """Add a depth image (H, W) float32 [m] to the observation, which becomes a Dict."""
+    """Add a depth image (H, W, 1) uint8 (value / 255 * max_depth [m]) to the observation, which becomes a Dict."""
     state: bool = False
     """Add the car state [speed m/s, steering rad] to the observation, which becomes a Dict."""
     max_depth: float = 10.0
-    """Depth observations are clipped to this [m] (the sky reads max_depth)."""
+    """Depth observations saturate at this distance [m] (the sky reads max_depth)."""
     control: str = "steer"
     """"steer": action [steering]; "steer_speed": action [steering, speed]."""
     speed: float = 0.5

@@ -41,7 +41,8 @@ class Scene:
             self.bounds = self.town.bounds
             self.houses = np.array([[h.x0, h.y0, h.x1, h.y1] for h in self.town.houses]).reshape(-1, 4)
         else:
-            pts = np.array([self.road.get_lane(i).position(s, 0) for i in lane_indices(self.road) for s in (0, 1e9)])
+            lanes = [self.road.get_lane(i) for i in lane_indices(self.road)]
+            pts = np.array([lane.position(s, 0) for lane in lanes for s in (0.0, lane.length)])
             lo, hi = pts.min(0) - 1.0, pts.max(0) + 1.0
             self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
         self.drivable = drivable_raster(self.road, self.bounds, RASTER)

@@ -38,6 +38,7 @@ def _px(xy: np.ndarray, bounds: tuple[float, float, float, float], scale: float)
 def map_frame(fleet, i: int, view: np.ndarray) -> np.ndarray:
     """(512, 512, 3) uint8: car i on the map, its camera view ``view`` (H, W, 3) inset at the top right."""
     import cv2
+
     from nerfgym.envs.car import footprint
 
     base, scale = _base(fleet)

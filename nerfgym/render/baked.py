@@ -71,14 +71,18 @@ class BakedField:
         try:
             with np.load(path, allow_pickle=False) as z:
                 header = json.loads(z["header"].tobytes().decode())
-                grid, empty, dense = z["grid"].transpose(2, 3, 1, 0), z["empty"], z["dense"]
+                if header.get("format") != BAKED_FORMAT or header.get("format_version") != BAKED_VERSION:
+                    raise ArtifactError(f"{path}: format {header.get('format')!r} version "
+                                        f"{header.get('format_version')!r}, expected {BAKED_FORMAT!r} version "
+                                        f"{BAKED_VERSION}; re-bake it with this nerfgym (`nerfgym bake`)")
+                planes, empty, dense = z["grid"], z["empty"], z["dense"]
         except FileNotFoundError:
             raise ArtifactError(f"{path}: baked field not found (make one with `nerfgym bake RUN --out DIR`)") from None
         except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
             raise ArtifactError(f"{path}: truncated or corrupt baked field ({type(e).__name__}: {e})") from None
-        if header.get("format") != BAKED_FORMAT or header.get("format_version") != BAKED_VERSION:
-            raise ArtifactError(f"{path}: format {header.get('format')!r} version {header.get('format_version')!r}, "
-                                f"expected {BAKED_FORMAT!r} version {BAKED_VERSION}; re-bake it with this nerfgym")
+        if planes.ndim != 4 or planes.shape[0] != 4:
+            raise ArtifactError(f"{path}: array 'grid' has shape {planes.shape}, expected (4, nz, nx, ny)")
+        grid = planes.transpose(2, 3, 1, 0)
         cells = tuple(n - 1 for n in grid.shape[:3])
         if (grid.dtype != np.uint8 or grid.ndim != 4 or grid.shape[3] != 4 or empty.shape != cells
                 or dense.shape != cells):

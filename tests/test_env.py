@@ -1,0 +1,206 @@
+"""NerfCity-v0: API checks, determinism, the vector env, the car, the expert, bad input, SB3."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import nerfgym  # noqa: F401  (registers NerfCity-v0)
+from nerfgym.envs.car import bicycle_step
+from nerfgym.envs.city import NerfCityEnv
+from nerfgym.errors import ArtifactError, ConfigError
+from nerfgym.town.routes import NAMED_ROUTES
+
+OBS_MODES = [{}, {"depth": True}, {"state": True}, {"depth": True, "state": True, "control": "steer_speed"}]
+
+
+@pytest.mark.parametrize("renderer", ["field", "reference"])
+@pytest.mark.parametrize("mode", OBS_MODES, ids=["rgb", "depth", "state", "all"])
+def test_gymnasium_and_sb3_checkers_pass_without_warnings(renderer, mode):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make("NerfCity-v0", renderer=renderer, render_mode="rgb_array", **mode).unwrapped)
+        sb3_check_env(gym.make("NerfCity-v0", renderer=renderer, **mode).unwrapped)
+
+
+def _rollout(env, steps, seed, action_seed=123):
+    """Observations of ``steps`` random actions, resetting (without a seed) whenever an episode ends."""
+    rng = np.random.default_rng(action_seed)
+    obs, _ = env.reset(seed=seed)
+    frames = [obs]
+    for _ in range(steps):
+        obs, _, term, trunc, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        if term or trunc:
+            obs, _ = env.reset()
+        frames.append(obs)
+    return np.stack(frames)
+
+
+def test_same_seed_same_actions_same_observations():
+    a = _rollout(gym.make("NerfCity-v0"), 1000, seed=7)
+    b = _rollout(gym.make("NerfCity-v0"), 1000, seed=7)
+    assert np.array_equal(a, b)
+    assert len({f.tobytes() for f in a[::50]}) > 15  # the car moved: frames differ
+    c = _rollout(gym.make("NerfCity-v0"), 20, seed=8)
+    assert not np.array_equal(a[:21], c)
+
+
+def test_vector_env_matches_single_envs():
+    n, steps = 3, 120
+    venv = gym.make_vec("NerfCity-v0", num_envs=n, start_lateral=0.05, start_heading=0.2)
+    singles = [gym.make("NerfCity-v0", start_lateral=0.05, start_heading=0.2) for _ in range(n)]
+    rng = np.random.default_rng(0)
+    vobs, _ = venv.reset(seed=10)
+    sobs = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
+    done = [False] * n
+    ends = 0
+    for _ in range(steps):
+        assert np.array_equal(vobs, np.stack(sobs))
+        actions = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        vobs, vrew, vterm, vtrunc, _ = venv.step(actions)
+        for i, e in enumerate(singles):
+            if done[i]:  # Gymnasium's next-step autoreset: this step resets the sub-env
+                sobs[i], _ = e.reset()
+                done[i] = False
+                assert vrew[i] == 0 and not vterm[i]
+                continue
+            sobs[i], r, term, trunc, _ = e.step(actions[i])
+            assert r == pytest.approx(vrew[i]) and term == vterm[i] and trunc == vtrunc[i]
+            done[i] = term or trunc
+            ends += done[i]
+    assert ends >= 2  # random steering ends episodes, so autoreset was exercised
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+
+
+def test_kinematics_match_highway_env():
+    from highway_env.road.road import Road
+    from highway_env.vehicle.kinematics import Vehicle
+
+    class Car(Vehicle):
+        LENGTH = 0.33  # highway-env's reference point sits mid-wheelbase: LENGTH plays the wheelbase
+
+    from nerfgym.envs.scene import load_scene
+
+    road = Road(load_scene().road)
+    car = Car(road, [0.3, 0.2], heading=0.4, speed=0.5)
+    x, y, yaw = np.array([0.3]), np.array([0.2]), np.array([0.4])
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        steer = rng.uniform(-0.6, 0.6)
+        car.act({"steering": steer, "acceleration": 0.0})
+        car.step(0.1)
+        x, y, yaw = bicycle_step(x, y, yaw, np.array([0.5]), np.array([steer]), 0.1, 0.33)
+        assert np.allclose([x[0], y[0], yaw[0]], [*car.position, car.heading], atol=1e-9)
+
+
+@pytest.mark.parametrize("route", sorted(NAMED_ROUTES))
+def test_expert_drives_every_named_route_to_the_end(route):
+    env = gym.make("NerfCity-v0", renderer="flat", route=route)
+    obs, info = env.reset(seed=0, options={"start": 0.0})
+    lateral = []
+    for _ in range(1000):
+        obs, _, term, trunc, info = env.step(info["expert_action"])
+        lateral.append(info["lateral_error"])
+        if term or trunc:
+            break
+    assert info["is_success"] and not info["off_road"] and not info["collision"]
+    assert np.sqrt(np.mean(np.square(lateral))) < 0.05  # [m], a ninth of the lane; 0.02-0.03 measured
+
+
+def test_leaving_the_road_terminates_with_a_penalty():
+    env = gym.make("NerfCity-v0", renderer="flat")
+    env.reset(seed=0, options={"start": 1.0})
+    for _ in range(200):
+        _, reward, term, _, info = env.step(np.array([1.0], np.float32))
+        if term:
+            break
+    assert term and info["off_road"] and not info["is_success"] and reward < -5
+
+
+def test_reset_options_place_the_car():
+    env = gym.make("NerfCity-v0", renderer="flat")
+    _, info = env.reset(seed=0, options={"start": 2.0, "offset": (0.1, 0.2)})
+    assert info["distance"] == pytest.approx(2.0) and info["lateral_error"] == pytest.approx(0.1, abs=1e-9)
+    assert info["heading_error"] == pytest.approx(0.2)
+    _, info2 = env.reset(options={"pose": tuple(info["pose"])})
+    assert np.allclose(info2["pose"], info["pose"]) and info2["lateral_error"] == pytest.approx(0.1, abs=0.01)
+
+
+def test_bad_actions_and_options():
+    env = gym.make("NerfCity-v0", renderer="flat")
+    env.reset(seed=0)
+    for bad in (np.array([np.nan], np.float32), np.array([np.inf], np.float32)):
+        with pytest.raises(ValueError, match="NaN or infinity"):
+            env.step(bad)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(2, np.float32))
+    with pytest.raises(ConfigError, match="unknown option"):
+        env.reset(options={"strat": 1.0})
+    with pytest.raises(ConfigError, match="unknown option"):
+        gym.make("NerfCity-v0", widht=32)
+    with pytest.raises(ConfigError, match="route"):
+        gym.make("NerfCity-v0", route="nowhere")
+
+
+def test_out_of_range_actions_are_clipped():
+    a, b = gym.make("NerfCity-v0", renderer="flat"), gym.make("NerfCity-v0", renderer="flat")
+    a.reset(seed=3), b.reset(seed=3)
+    for _ in range(5):
+        oa, *_, ia = a.step(np.array([7.0], np.float32))
+        ob, *_, ib = b.step(np.array([1.0], np.float32))
+    assert np.array_equal(oa, ob) and np.allclose(ia["pose"], ib["pose"])
+
+
+def test_missing_or_incompatible_scene_names_the_file(tmp_path):
+    with pytest.raises(ArtifactError, match=str(tmp_path / "nope")):
+        NerfCityEnv(scene=str(tmp_path / "nope"))
+    from nerfgym.envs.scene import default_scene
+
+    scene = tmp_path / "scene"
+    scene.mkdir()
+    (scene / "road_network.json").write_bytes((default_scene() / "road_network.json").read_bytes())
+    (scene / "baked.npz").write_bytes(b"not a zip file")
+    with pytest.raises(ArtifactError, match="baked.npz.*corrupt"):
+        NerfCityEnv(scene=str(scene))
+    old = np.frombuffer(b'{"format": "nerfgym.baked_field", "format_version": 0}', np.uint8)
+    np.savez(scene / "baked.npz", header=old, grid=np.zeros(1), empty=np.zeros(1), dense=np.zeros(1))
+    with pytest.raises(ArtifactError, match="baked.npz.*version 0"):
+        NerfCityEnv(scene=str(scene))
+    NerfCityEnv(scene=str(scene), renderer="flat")  # a road graph alone drives the flat renderer
+    with pytest.raises(ArtifactError, match="scene.json"):
+        NerfCityEnv(scene=str(scene), renderer="reference")
+
+
+def test_render_map_and_record_video(tmp_path):
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make("NerfCity-v0", render_mode="rgb_array", renderer="flat"), str(tmp_path / "videos"),
+                      episode_trigger=lambda e: True, disable_logger=True)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (512, 512, 3) and frame.dtype == np.uint8
+    for _ in range(30):
+        *_, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            break
+    env.close()
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
+
+
+def test_sb3_ppo_runs_end_to_end():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    vec = make_vec_env("NerfCity-v0", n_envs=2, seed=0)
+    model = PPO("CnnPolicy", vec, n_steps=256, batch_size=128, n_epochs=2, seed=0, device="cpu",
+                policy_kwargs={"features_extractor_kwargs": {"features_dim": 64}})
+    model.learn(total_timesteps=2048)
+    obs = vec.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (2, 1) and np.all(np.abs(action) <= 1)
+    assert model.num_timesteps >= 2048
