@@ -92,6 +92,18 @@ def _render(args: argparse.Namespace) -> None:
     print(f"rendered {len(poses)} views into {out}")
 
 
+def _bake(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from nerfgym.field.bake import BAKED_FILE, bake_run
+
+    baked = bake_run(args.run, args.out)
+    size = (Path(args.out) / BAKED_FILE).stat().st_size / 1e6
+    print(f"baked {args.run} into {args.out}: grid {baked.grid.shape[:3]}, {size:.1f} MB on disk, "
+          f"{baked.config['bake']['floater_vertices_removed']} floater vertices removed; "
+          f"gym.make('NerfCity-v0', scene={str(args.out)!r}) drives it")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from nerfgym.capture import CaptureConfig
     from nerfgym.town import TownConfig
@@ -133,6 +145,13 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--poses", required=True, help="transforms.json whose poses and intrinsics to render")
     render.add_argument("--out", required=True, help="output folder (images/, depth/)")
     render.set_defaults(func=_render)
+
+    bake = sub.add_parser("bake", help="freeze a fitted field into a scene folder for NerfCity-v0",
+                          description="Bake RUN's field (its moving-average weights) into OUT/baked.npz, beside the "
+                                      "road network and town layout it was fitted for.")
+    bake.add_argument("run")
+    bake.add_argument("--out", required=True, help="scene folder")
+    bake.set_defaults(func=_bake)
     return parser
 
 

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import TINY_FIT
 
 from nerfgym.capture import CaptureConfig, capture_town
 from nerfgym.errors import ArtifactError
@@ -17,27 +18,6 @@ from nerfgym.field.evaluate import evaluate
 from nerfgym.field.rays import road_prior_rays, sample_road_points
 from nerfgym.field.trainer import CHECKPOINT, Trainer, read_checkpoint
 from nerfgym.town import Label, TownConfig
-
-TINY_FIT = FieldConfig(backend="voxel", max_steps=160, batch_rays=1024, resolution=96, coarse_stages=1,
-                       upsample_steps=(60,), eval_every=80, holdout_every=8, lr_final=0.3)
-
-
-@pytest.fixture(scope="module")
-def tiny_aerial(tmp_path_factory):
-    """8 aerial images at 32x24 (4 lawnmower + 4 orbit) and 12 street views of the default town."""
-    out = tmp_path_factory.mktemp("fit_town")
-    cfg = CaptureConfig(aerial_width=32, aerial_height=24, lawnmower=2, orbit=6, ground_images=12,
-                        ground_width=32, ground_height=24)
-    capture_town(out, TownConfig(), cfg, progress=False, export_mesh=False)
-    return out
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tiny_aerial, tmp_path_factory):
-    run = tmp_path_factory.mktemp("run")
-    trainer = Trainer(tiny_aerial / "aerial", run, TINY_FIT)
-    trainer.run(progress=False)
-    return run, trainer
 
 
 def test_tiny_fit_passes_a_psnr_threshold(tiny_run):

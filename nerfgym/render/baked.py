@@ -33,6 +33,7 @@ BAKED_FORMAT = "nerfgym.baked_field"
 BAKED_VERSION = 1
 COLOUR_RANGE = 7.0  # raw colours are clipped to [-7, 7] (sigmoid 0.001 .. 0.999) before quantising
 MARGIN = 4  # cells around what the field sees that are still sampled (its occupancy grid's block)
+SPAN_ALPHA = 0.05  # a long sample through fog absorbs at most about this much
 T_MIN = 1e-3  # transmittance under which a ray stops: invisible in a uint8 image
 
 
@@ -247,8 +248,9 @@ def _render(c2w, dirs_cam, grid, empty, dense, lo, hi, step, max_span, optical, 
             fx, fy, fz = min(max(ux - i, 0.0), 1.0), min(max(uy - j, 0.0), 1.0), min(max(uz - m, 0.0), 1.0)
             tau = _lookup(optical, _trilinear_density(grid, i, j, m, fx, fy, fz))
             span = 1
-            if near_dense > 0:  # thin fog, no dense cell within near_dense cells: one long sample
-                span = min(max_span, max(1, int((near_dense * cell - diag) / step)))
+            if near_dense > 0:  # no dense cell within near_dense cells: in thin fog, one long sample
+                span = min(max_span, int((near_dense * cell - diag) / step), int(SPAN_ALPHA / max(tau, 1e-9)))
+                span = max(span, 1)
             k += span
             alpha = 1.0 - math.exp(-tau * span)
             if alpha < 1e-5:
