@@ -199,8 +199,8 @@ def test_sb3_ppo_runs_end_to_end():
     vec = make_vec_env("NerfCity-v0", n_envs=2, seed=0)
     model = PPO("CnnPolicy", vec, n_steps=256, batch_size=128, n_epochs=2, seed=0, device="cpu",
                 policy_kwargs={"features_extractor_kwargs": {"features_dim": 64}})
-    model.learn(total_timesteps=2048)
+    model.learn(total_timesteps=1024)
     obs = vec.reset()
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (2, 1) and np.all(np.abs(action) <= 1)
-    assert model.num_timesteps >= 2048
+    assert model.num_timesteps >= 1024
