@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -135,8 +136,6 @@ def test_road_prior_improves_street_views(default_capture, tmp_path):
     At this budget and above the prior helps; on much smaller fits (a 192-vertex grid, 128x96
     images, 700 steps) it was measured to hurt, see the note of issue 3.
     """
-    from dataclasses import replace
-
     street = {}
     for prior in (True, False):
         tr = Trainer(default_capture / "aerial", tmp_path / str(prior), replace(MEDIUM_FIT, road_prior=prior))
@@ -147,3 +146,23 @@ def test_road_prior_improves_street_views(default_capture, tmp_path):
     assert with_prior["road_depth_mae"] < without["road_depth_mae"]
     assert with_prior["psnr"] > MEDIUM_STREET_PSNR - 1.0
     assert with_prior["road_depth_mae"] < MEDIUM_ROAD_DEPTH_MAE + 0.05
+
+
+@pytest.mark.slow
+def test_pose_refinement_moves_noisy_poses_toward_the_truth(tmp_path):
+    """2 cm / 1 deg of pose noise, a 256-vertex fit of 1200 steps with refinement (about 4 minutes).
+
+    Measured on 2026-12-13 at this budget: rotation error 1.71 -> 0.70 deg, position error after the
+    rigid alignment 3.16 -> 2.13 cm (at the full default budget: 0.51 deg and 1.41 cm).
+    """
+    from nerfgym.field.evaluate import pose_errors
+
+    town = tmp_path / "town"
+    capture_town(town, TownConfig(), CaptureConfig(ground_images=4, pose_noise_m=0.02, pose_noise_deg=1.0),
+                 progress=False, export_mesh=False)
+    tr = Trainer(town / "aerial", tmp_path / "run", replace(MEDIUM_FIT, pose_refine=True))
+    tr.run(progress=False, save=False)
+    before = pose_errors(tr.ds.c2w[tr.train_idx], tr.ds.true_c2w[tr.train_idx])
+    after = pose_errors(tr.current_poses()[tr.train_idx], tr.ds.true_c2w[tr.train_idx])
+    assert after["rotation_deg"] < before["rotation_deg"] / 2
+    assert after["aligned_position_m"] < before["aligned_position_m"] / 1.3

@@ -201,7 +201,7 @@ class Trainer:
         np.add.at(grad[:, 3:], img, g_o[:n])
         return grad
 
-    def align_holdout(self, steps: int = 150) -> None:
+    def align_holdout(self, steps: int = 1000) -> None:
         """Test-time pose alignment of the held-out views against the frozen field (as BARF evaluates)."""
         for k in range(steps):
             img, o, d, jitter, rgb, depth, w_rgb, w_depth = self.batch(self.held_idx, prior=False)
