@@ -204,3 +204,8 @@ def test_sb3_ppo_runs_end_to_end():
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (2, 1) and np.all(np.abs(action) <= 1)
     assert model.num_timesteps >= 1024
+
+
+def test_module_prefixed_id_for_subprocesses():
+    env = gym.make("nerfgym:NerfCity-v0", renderer="flat")
+    assert env.spec.max_episode_steps == 1000 and env.observation_space.shape == (64, 64, 3)
