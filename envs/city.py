@@ -143,11 +143,12 @@ class Fleet:
                 "expert_action": self.expert_action()}
 
     # -- observations --------------------------------------------------------------------------------------
-    def camera_poses(self) -> np.ndarray:
-        """(N, 4, 4) c2w of the cars' cameras."""
+    def camera_poses(self, poses: np.ndarray | None = None) -> np.ndarray:
+        """(N, 4, 4) c2w of the cameras of cars at ``poses`` (N, 3) [x, y, yaw] (default: the fleet's)."""
         c = self.config
-        cx, cy = self.x + CAMERA_FORWARD * np.cos(self.yaw), self.y + CAMERA_FORWARD * np.sin(self.yaw)
-        return poses_from_xyyaw(cx, cy, self.yaw, c.camera_height, c.camera_pitch)
+        x, y, yaw = (self.x, self.y, self.yaw) if poses is None else poses.T
+        cx, cy = x + CAMERA_FORWARD * np.cos(yaw), y + CAMERA_FORWARD * np.sin(yaw)
+        return poses_from_xyyaw(cx, cy, yaw, c.camera_height, c.camera_pitch)
 
     def observe(self) -> Any:
         """Every car's observation, rendered in one call: (N, H, W, 3) uint8, or a dict of (N, ...) arrays."""

@@ -1,0 +1,70 @@
+"""Perturbation augmentation (the paper's Algorithm 2): off-path views labelled with recovery steering.
+
+Poses are drawn along the route with lateral and heading offsets, a share of them on the wrong
+side of the road; each is rendered from the field and labelled with the pure-pursuit steering
+that leads back onto the route.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from nerfgym.agents.pure_pursuit import pure_pursuit
+from nerfgym.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """How far from the route the perturbed views are. Lengths in metres, angles in radians."""
+
+    views: int = 2000
+    """Number of perturbed views."""
+    lateral_std: float = 0.08
+    """Standard deviation of the lateral offset [m]."""
+    heading_std: float = 0.25
+    """Standard deviation of the heading offset [rad]."""
+    wrong_side: float = 0.2
+    """Share of views shifted one lane width into the oncoming lane (driving on the wrong side)."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.views < 1 or min(self.lateral_std, self.heading_std) < 0 or not 0 <= self.wrong_side <= 1:
+            raise ConfigError(f"AugmentConfig: views >= 1, stds >= 0 and wrong_side in [0, 1] expected, got {self}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def perturbed_poses(fleet, cfg: AugmentConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Car poses (N, 3) [x, y, yaw] near the fleet's route, and their route positions s (N,) [m]."""
+    rng = np.random.default_rng(cfg.seed)
+    route = fleet.route
+    s = rng.uniform(0.0, route.length, cfg.views)
+    lateral = rng.normal(0.0, cfg.lateral_std, cfg.views)
+    lateral += np.where(rng.random(cfg.views) < cfg.wrong_side, fleet.lane_width, 0.0)  # left = oncoming lane
+    dyaw = rng.normal(0.0, cfg.heading_std, cfg.views)
+    xy, h = route.at(s)
+    x, y = xy[:, 0] - np.sin(h) * lateral, xy[:, 1] + np.cos(h) * lateral
+    return np.stack([x, y, h + dyaw], -1), s
+
+
+def recovery_steering(fleet, poses: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The expert's normalised steering (N,) in [-1, 1] at poses (N, 3) whose route positions are s (N,)."""
+    cfg = fleet.config
+    steer = pure_pursuit(fleet.route, s, poses[:, :2], poses[:, 2], cfg.lookahead, cfg.wheelbase)
+    return np.clip(steer / cfg.max_steer, -1.0, 1.0).astype(np.float32)
+
+
+def augmentation_views(env, cfg: AugmentConfig, batch: int = 64) -> dict[str, np.ndarray]:
+    """Render ``cfg.views`` perturbed views through ``env``'s renderer and camera, with their labels.
+
+    Returns images (N, H, W, 3) uint8, actions (N, 1) float32 (recovery steering), poses (N, 3).
+    """
+    fleet = env.unwrapped.fleet
+    poses, s = perturbed_poses(fleet, cfg)
+    c2w = fleet.camera_poses(poses)
+    images = np.concatenate([fleet.renderer.render(c2w[a:a + batch], fleet.camera)[0]
+                             for a in range(0, len(c2w), batch)])
+    return {"images": images, "actions": recovery_steering(fleet, poses, s)[:, None], "poses": poses}

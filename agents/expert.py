@@ -1,0 +1,40 @@
+"""The pure-pursuit expert as a policy: SB3's ``predict`` interface, privileged access to the car's pose."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nerfgym.agents.pure_pursuit import pure_pursuit
+
+
+class PurePursuitExpert:
+    """Pure pursuit on the env's route, with a first-order low-pass filter on the steering and constant speed.
+
+    It reads the true pose of the env's car(s) (privileged), so it takes the env: a ``NerfCityEnv``
+    (through any wrappers) or a ``NerfCityVectorEnv``. ``smoothing`` is the filter's time constant [s]
+    (0: the raw pure-pursuit command, as ``info["expert_action"]`` reports it).
+    """
+
+    def __init__(self, env, lookahead: float | None = None, smoothing: float = 0.1) -> None:
+        from gymnasium.vector import VectorEnv
+
+        self.fleet = env.unwrapped.fleet
+        self.batched = isinstance(env.unwrapped, VectorEnv)
+        cfg = self.fleet.config
+        self.lookahead = cfg.lookahead if lookahead is None else lookahead
+        self.gain = cfg.dt / (smoothing + cfg.dt)
+        self.steer = np.zeros(self.fleet.n)
+
+    def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
+        """(actions, None) for the fleet's cars now; ``episode_start`` (N,) bool resets the filter."""
+        f, cfg = self.fleet, self.fleet.config
+        if episode_start is not None:
+            self.steer[np.asarray(episode_start, bool).reshape(-1)] = 0.0
+        raw = pure_pursuit(f.route, f.s, np.stack([f.x, f.y], -1), f.yaw, self.lookahead, cfg.wheelbase)
+        self.steer += self.gain * (raw - self.steer)
+        action = [np.clip(self.steer / cfg.max_steer, -1, 1)]
+        if cfg.control == "steer_speed":
+            span = max(cfg.max_speed - cfg.min_speed, 1e-9)
+            action.append(np.full(f.n, np.clip(2 * (cfg.speed - cfg.min_speed) / span - 1, -1, 1)))
+        out = np.stack(action, -1).astype(np.float32)
+        return (out if self.batched else out[0]), None

@@ -1,0 +1,110 @@
+"""Agents: the pure-pursuit expert (analytic checks and full routes), perturbation labels."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import nerfgym  # noqa: F401  (registers NerfCity-v0)
+from nerfgym.agents.augment import AugmentConfig, augmentation_views, perturbed_poses, recovery_steering
+from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.agents.pure_pursuit import pure_pursuit
+from nerfgym.town.routes import NAMED_ROUTES, Route
+
+
+class _Line:
+    """A straight route along +x, or a circle of radius r turning left, as a Route."""
+
+    @staticmethod
+    def straight() -> Route:
+        s = np.linspace(0, 10, 1001)
+        return Route("line", [], np.stack([s, 0 * s], -1), s, 0 * s)
+
+    @staticmethod
+    def circle(r: float) -> Route:
+        phi = np.linspace(0, np.pi, 2001)
+        xy = np.stack([r * np.sin(phi), r * (1 - np.cos(phi))], -1)
+        return Route("circle", [], xy, r * phi, phi)
+
+
+def test_pure_pursuit_on_a_straight_lane():
+    route, lookahead, wheelbase = _Line.straight(), 0.4, 0.33
+    # on the line, heading along it: no steering
+    assert pure_pursuit(route, np.array([1.0]), np.array([[1.0, 0.0]]), np.array([0.0]), lookahead, wheelbase)[0] \
+        == pytest.approx(0.0, abs=1e-9)
+    # 0.1 m to the right of the line: the goal is 0.1 m left, 0.4 m ahead -> steer left by atan(2 L sin(a) / l_d)
+    steer = pure_pursuit(route, np.array([1.0]), np.array([[1.0, -0.1]]), np.array([0.0]), lookahead, wheelbase)[0]
+    ld = np.hypot(0.4, 0.1)
+    assert steer == pytest.approx(np.arctan(2 * wheelbase * (0.1 / ld) / ld), rel=1e-9) and steer > 0
+
+
+def test_pure_pursuit_on_a_curve_steers_the_curvature():
+    r, wheelbase = 1.5, 0.33
+    route = _Line.circle(r)
+    s = np.array([1.0])
+    xy, h = route.at(s)
+    steer = pure_pursuit(route, s, xy, h, 0.3, wheelbase)[0]
+    # on the circle the pursuit arc is the circle itself: steering = atan(L / r) (chord-interpolation error only)
+    assert steer == pytest.approx(np.arctan(wheelbase / r), rel=0.01)
+
+
+@pytest.mark.parametrize("renderer", ["field", "reference"])
+@pytest.mark.parametrize("route", sorted(NAMED_ROUTES))
+def test_filtered_expert_drives_each_route_in_both_renderers(route, renderer):
+    env = gym.make("NerfCity-v0", route=route, renderer=renderer)
+    expert = PurePursuitExpert(env)
+    obs, info = env.reset(seed=0, options={"start": 0.0})
+    lateral, start = [], True
+    for _ in range(1000):
+        action, _ = expert.predict(obs, episode_start=np.array([start]))
+        obs, _, term, trunc, info = env.step(action)
+        lateral.append(info["lateral_error"])
+        start = False
+        if term or trunc:
+            break
+    assert info["is_success"] and not info["off_road"] and not info["collision"]
+    assert np.sqrt(np.mean(np.square(lateral))) < 0.05
+
+
+def test_expert_drives_a_vector_env():
+    venv = gym.make_vec("NerfCity-v0", num_envs=3, renderer="flat")
+    expert = PurePursuitExpert(venv)
+    obs, _ = venv.reset(seed=0)
+    action, _ = expert.predict(obs)
+    assert action.shape == (3, 1)
+    rewards = []
+    for _ in range(50):
+        obs, reward, term, trunc, _ = venv.step(expert.predict(obs)[0])
+        rewards.append(reward)
+    assert np.mean(rewards) > 0.8  # about +1 per step on the centre line
+
+
+def test_recovery_labels_steer_back_toward_the_lane():
+    env = gym.make("NerfCity-v0", renderer="flat", route="outer")
+    fleet = env.unwrapped.fleet
+    poses, s = perturbed_poses(fleet, AugmentConfig(views=400, wrong_side=0.0, seed=1))
+    labels = recovery_steering(fleet, poses, s)
+    _, lateral = fleet.route.project(poses[:, :2], np.searchsorted(fleet.route.s, s))
+    heading = (poses[:, 2] - np.interp(s, fleet.route.s, fleet.route.heading) + np.pi) % (2 * np.pi) - np.pi
+    ahead = np.interp(s + 0.6, fleet.route.s, fleet.route.heading)
+    straight = np.abs(ahead - np.interp(s, fleet.route.s, fleet.route.heading)) < 1e-6  # no turn within reach
+    # left of the line (lateral > 0) and facing along it: steer right (negative), and the reverse
+    left = straight & (lateral > 0.05) & (np.abs(heading) < 0.05)
+    right = straight & (lateral < -0.05) & (np.abs(heading) < 0.05)
+    assert left.sum() > 5 and right.sum() > 5
+    assert np.all(labels[left] < 0) and np.all(labels[right] > 0)
+    # magnitude: a bigger offset asks for more steering
+    far = np.abs(lateral) > 0.12
+    near = np.abs(lateral) < 0.04
+    sel = straight & (np.abs(heading) < 0.05)
+    assert np.abs(labels[sel & far]).mean() > 2 * np.abs(labels[sel & near]).mean()
+
+
+def test_augmentation_views_are_seeded_and_include_the_wrong_side():
+    env = gym.make("NerfCity-v0", renderer="flat")
+    a = augmentation_views(env, AugmentConfig(views=40, seed=3))
+    b = augmentation_views(env, AugmentConfig(views=40, seed=3))
+    assert a["images"].shape == (40, 64, 64, 3) and a["actions"].shape == (40, 1)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    fleet = env.unwrapped.fleet
+    _, lateral = fleet.route.project(a["poses"][:, :2])
+    assert (lateral > 0.3).any()  # some views sit in the oncoming lane
