@@ -108,3 +108,38 @@ def test_augmentation_views_are_seeded_and_include_the_wrong_side():
     fleet = env.unwrapped.fleet
     _, lateral = fleet.route.project(a["poses"][:, :2])
     assert (lateral > 0.3).any()  # some views sit in the oncoming lane
+
+
+@pytest.fixture(scope="module")
+def views():
+    env = gym.make("NerfCity-v0", renderer="flat")
+    return augmentation_views(env, AugmentConfig(views=300, seed=0))
+
+
+def test_bc_two_epochs_lower_the_loss_and_round_trip(views, tmp_path):
+    from nerfgym.agents.bc import BCConfig, BCPolicy, train_bc
+
+    policy, history = train_bc(views["images"], views["actions"], BCConfig(epochs=3, batch=32), progress=False)
+    assert history[-1]["train_l1"] < history[0]["train_l1"]
+    action, _ = policy.predict(views["images"][0])
+    assert action.shape == (1,) and -1 <= action[0] <= 1
+    policy.save(tmp_path / "policy.pt")
+    again = BCPolicy.load(tmp_path / "policy.pt")
+    assert np.array_equal(again.predict(views["images"][:5])[0], policy.predict(views["images"][:5])[0])
+    (tmp_path / "bad.pt").write_bytes(b"garbage")
+    from nerfgym.errors import ArtifactError
+
+    with pytest.raises(ArtifactError, match="bad.pt"):
+        BCPolicy.load(tmp_path / "bad.pt")
+
+
+def test_bc_policy_runs_in_sb3_evaluate_policy(views):
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from nerfgym.agents.bc import BCConfig, train_bc
+
+    policy, _ = train_bc(views["images"], views["actions"], BCConfig(epochs=1), progress=False)
+    from stable_baselines3.common.monitor import Monitor
+
+    mean, _ = evaluate_policy(policy, Monitor(gym.make("NerfCity-v0", renderer="flat")), n_eval_episodes=2)
+    assert np.isfinite(mean)
