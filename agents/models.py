@@ -28,3 +28,4 @@ class DriveNet(nn.Module):
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         x = images.permute(0, 3, 1, 2).float() / 255.0
         return self.head(self.trunk(x))
+

@@ -197,8 +197,10 @@ def test_sb3_ppo_runs_end_to_end():
     from stable_baselines3.common.env_util import make_vec_env
 
     vec = make_vec_env("NerfCity-v0", n_envs=2, seed=0)
+    from nerfgym.agents.sb3 import PaperCNN
+
     model = PPO("CnnPolicy", vec, n_steps=256, batch_size=128, n_epochs=2, seed=0, device="cpu",
-                policy_kwargs={"features_extractor_kwargs": {"features_dim": 64}})
+                policy_kwargs={"features_extractor_class": PaperCNN})
     model.learn(total_timesteps=1024)
     obs = vec.reset()
     action, _ = model.predict(obs, deterministic=True)
