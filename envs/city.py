@@ -113,14 +113,16 @@ class Fleet:
         xy = np.stack([x, y], -1)
         corners = footprint(x, y, yaw, c.car_length, c.car_width).reshape(-1, 2)
         off_road = ~self.scene.on_road(xy)
+        off_route = np.abs(self.lateral) > c.max_lateral
         collision = self.scene.in_house(corners).reshape(self.n, 4).any(1)
-        success = self.s >= self.route.length - 1e-6
+        crash = off_road | off_route | collision
+        success = (self.s >= self.route.length - 1e-6) & ~crash
         heading_error = self.heading_error()
         reward = ((self.s - old_s) / (c.speed * c.dt) - c.lateral_weight * (self.lateral / self.lane_width) ** 2
-                  - c.heading_weight * heading_error**2 - c.crash_penalty * (off_road | collision))
-        terminated = off_road | collision | success
+                  - c.heading_weight * heading_error**2 - c.crash_penalty * crash)
+        terminated = crash | success
         info = self.info()
-        info.update(off_road=off_road, collision=collision, is_success=success)
+        info.update(off_road=off_road, off_route=off_route, collision=collision, is_success=success)
         return np.where(active, reward, 0.0), terminated & active, info
 
     def heading_error(self) -> np.ndarray:
@@ -202,17 +204,20 @@ class NerfCityEnv(gym.Env):
     ## Reward
     Progress along the route, in units of the distance driven per step at ``speed`` (about +1 per
     step on the centre line), minus ``lateral_weight * (lateral error / lane width)^2``, minus
-    ``heading_weight * heading error^2``, minus ``crash_penalty`` on leaving the road or hitting a house.
+    ``heading_weight * heading error^2``, minus ``crash_penalty`` on leaving the road or the route,
+    or hitting a house.
 
     ## Episode end
-    Terminated when the car's centre leaves the drivable surface, its body touches a house, or it
-    reaches the end of the route (``info["is_success"]``). Truncated by the registered time limit
+    Terminated when the car's centre leaves the drivable surface, or gets farther than
+    ``max_lateral`` (0.7 m) from the route's centre line (it took another street), its body touches
+    a house, or it reaches the end of the route (``info["is_success"]``). Truncated by the registered time limit
     (1000 steps).
 
     ## Info
     ``lateral_error`` [m, left positive], ``heading_error`` [rad], ``progress`` (fraction of the route),
     ``distance`` [m along the route], ``pose`` (x, y, yaw), ``speed``, ``expert_action`` (the
-    pure-pursuit expert's action here), and after a step ``off_road``, ``collision``, ``is_success``.
+    pure-pursuit expert's action here), and after a step ``off_road``, ``off_route``, ``collision``,
+    ``is_success``.
 
     ## Reset
     ``reset(seed=..., options=...)``: by default a start drawn uniformly over the first 80% of the

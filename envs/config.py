@@ -60,7 +60,10 @@ class CityConfig:
     heading_weight: float = 0.5
     """Reward penalty per (heading error [rad])^2."""
     crash_penalty: float = 10.0
-    """Reward penalty for leaving the road or hitting a house (the episode ends)."""
+    """Reward penalty for leaving the road or the route, or hitting a house (the episode ends)."""
+    max_lateral: float = 0.7
+    """Farther than this from the route's centre line [m] the car has left the route (taken another
+    street): the episode ends. The default keeps the whole road, oncoming lane included."""
     start: str | float = "random"
     """Start position along the route: "random" (uniform over the first 80%) or a distance [m]."""
     start_lateral: float = 0.0
@@ -79,7 +82,7 @@ class CityConfig:
             if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected a positive int")
         for name in ("speed", "min_speed", "max_speed", "dt", "wheelbase", "car_length", "car_width", "max_steer",
-                     "steer_rate", "max_depth", "lookahead", "hfov", "camera_height"):
+                     "steer_rate", "max_depth", "lookahead", "hfov", "camera_height", "max_lateral"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected > 0")
         if not self.min_speed <= self.max_speed:

@@ -34,8 +34,7 @@ def main() -> None:
             action = np.clip(0.9 * action + 0.3 * env.action_space.sample(), -1, 1).astype(np.float32)
             obs, reward, terminated, truncated, info = env.step(action)
             total, steps, done = total + reward, steps + 1, terminated or truncated
-        why = "success" if info["is_success"] else "off road" if info["off_road"] else "house" if info[
-            "collision"] else "time limit"
+        why = next((k for k in ("is_success", "off_road", "off_route", "collision") if info[k]), "time limit")
         print(f"episode {episode}: {steps} steps, return {total:.1f}, ended by {why}")
     env.close()
     print(f"videos in {args.out}")

@@ -143,3 +143,35 @@ def test_bc_policy_runs_in_sb3_evaluate_policy(views):
 
     mean, _ = evaluate_policy(policy, Monitor(gym.make("NerfCity-v0", renderer="flat")), n_eval_episodes=2)
     assert np.isfinite(mean)
+
+
+def test_demo_collection_is_seeded_and_round_trips(tmp_path):
+    from nerfgym.agents.demos import collect_demos, load_dataset, save_dataset
+
+    env = gym.make("NerfCity-v0", renderer="flat")
+    a = collect_demos(env, episodes=2, seed=4, noise=0.1, max_steps=60)
+    b = collect_demos(env, episodes=2, seed=4, noise=0.1, max_steps=60)
+    assert all(np.array_equal(a[k], b[k]) for k in a) and set(a["episodes"]) == {0, 1}
+    c = collect_demos(env, episodes=2, seed=5, noise=0.1, max_steps=60)
+    assert not np.array_equal(a["poses"][:60], c["poses"][:60])
+    save_dataset(tmp_path / "demos.npz", a, {"episodes": 2, "seed": 4})
+    data, header = load_dataset(tmp_path / "demos.npz")
+    assert header["config"]["seed"] == 4 and all(np.array_equal(data[k], a[k]) for k in a)
+
+
+def test_bad_dataset_files_name_the_problem(tmp_path):
+    from nerfgym.agents.demos import load_dataset, save_dataset
+    from nerfgym.errors import ArtifactError
+
+    images = np.zeros((4, 8, 8, 3), np.uint8)
+    save_dataset(tmp_path / "short.npz", {"images": images, "actions": np.zeros((3, 1), np.float32)}, {})
+    with pytest.raises(ArtifactError, match="'actions' has 3 rows"):
+        load_dataset(tmp_path / "short.npz")
+    save_dataset(tmp_path / "float.npz", {"images": images.astype(np.float32), "actions": np.zeros((4, 1))}, {})
+    with pytest.raises(ArtifactError, match="uint8"):
+        load_dataset(tmp_path / "float.npz")
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    with pytest.raises(ArtifactError, match="junk.npz.*corrupt"):
+        load_dataset(tmp_path / "junk.npz")
+    with pytest.raises(ArtifactError, match="not found"):
+        load_dataset(tmp_path / "none.npz")

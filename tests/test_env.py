@@ -121,6 +121,15 @@ def test_leaving_the_road_terminates_with_a_penalty():
     assert term and info["off_road"] and not info["is_success"] and reward < -5
 
 
+def test_taking_another_street_ends_the_episode():
+    env = gym.make("NerfCity-v0", renderer="flat", route="loop")
+    lane = env.unwrapped.fleet.scene.road.get_lane(("2,0>2,1:o", "2,0>2,1:i", 0))  # a street the loop never takes
+    x, y = lane.position(0.5, 0.0)
+    env.reset(seed=0, options={"pose": (x, y, lane.heading_at(0.5))})
+    _, reward, term, _, info = env.step(np.zeros(1, np.float32))
+    assert term and info["off_route"] and not info["off_road"] and not info["is_success"] and reward < -5
+
+
 def test_reset_options_place_the_car():
     env = gym.make("NerfCity-v0", renderer="flat")
     _, info = env.reset(seed=0, options={"start": 2.0, "offset": (0.1, 0.2)})

@@ -1,0 +1,85 @@
+"""Expert demonstrations: roll out the expert (optionally with human-like steering noise), record
+(image, expert action) pairs, and store them as a versioned dataset file.
+
+File: an .npz of ``images`` (N, H, W, 3) uint8, ``actions`` (N, A) float32 (the expert's clean
+command, also where noise was executed), ``poses`` (N, 3) [x, y, yaw], ``episodes`` (N,) int and a
+JSON ``header`` (format, version, the producing config). Minari would be the standard container, but
+it adds a dependency for what five arrays hold; the loader validates every array.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.errors import ArtifactError
+from nerfgym.io import atomic_write_npz
+
+DEMO_FORMAT, DEMO_VERSION = "nerfgym.demos", 1
+ARRAYS = ("images", "actions", "poses", "episodes")
+
+
+def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, max_steps: int = 1000) -> dict:
+    """Drive ``episodes`` episodes of ``env`` (a single NerfCity env) with the expert.
+
+    ``noise``: standard deviation of Gaussian noise added to the executed steering (a human driver
+    wobbling); the recorded label is always the expert's clean action. Episode k resets with seed + k.
+    """
+    expert = PurePursuitExpert(env)
+    rng = np.random.default_rng(seed)
+    out: dict[str, list] = {k: [] for k in ARRAYS}
+    for k in range(episodes):
+        obs, info = env.reset(seed=seed + k)
+        start = True
+        for _ in range(max_steps):
+            action, _ = expert.predict(obs, episode_start=np.array([start]))
+            out["images"].append(obs)
+            out["actions"].append(action)
+            out["poses"].append(info["pose"])
+            out["episodes"].append(k)
+            executed = np.clip(action + rng.normal(0.0, noise, action.shape), -1, 1).astype(np.float32)
+            obs, _, terminated, truncated, info = env.step(executed)
+            start = False
+            if terminated or truncated:
+                break
+    return {"images": np.stack(out["images"]), "actions": np.stack(out["actions"]).astype(np.float32),
+            "poses": np.stack(out["poses"]), "episodes": np.array(out["episodes"], np.int64)}
+
+
+def save_dataset(path: str | os.PathLike, data: dict, config: dict) -> None:
+    """Write a demo (or augmentation) dataset atomically, with its format version and config."""
+    header = {"format": DEMO_FORMAT, "format_version": DEMO_VERSION, "config": config, "samples": len(data["images"])}
+    arrays = {k: np.asarray(data[k]) for k in ARRAYS if k in data}
+    atomic_write_npz(path, {**arrays, "header": np.frombuffer(json.dumps(header).encode(), np.uint8)}, compress=True)
+
+
+def load_dataset(path: str | os.PathLike) -> tuple[dict, dict]:
+    """(arrays, header) of a dataset written by :func:`save_dataset`; ArtifactError on anything amiss."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(z["header"].tobytes().decode())
+            data = {k: z[k] for k in z.files if k != "header"}
+    except FileNotFoundError:
+        raise ArtifactError(f"{path}: dataset not found") from None
+    except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
+        raise ArtifactError(f"{path}: truncated or corrupt dataset ({type(e).__name__}: {e})") from None
+    if (header.get("format"), header.get("format_version")) != (DEMO_FORMAT, DEMO_VERSION):
+        raise ArtifactError(f"{path}: format {header.get('format')!r} version {header.get('format_version')!r}, "
+                            f"expected {DEMO_FORMAT!r} version {DEMO_VERSION}")
+    for k in ("images", "actions"):
+        if k not in data:
+            raise ArtifactError(f"{path}: array {k!r} missing")
+    n = len(data["images"])
+    if data["images"].dtype != np.uint8 or data["images"].ndim != 4 or data["images"].shape[-1] != 3:
+        raise ArtifactError(f"{path}: array 'images' is {data['images'].shape} {data['images'].dtype}, "
+                            "expected (N, H, W, 3) uint8")
+    for k, v in data.items():
+        if len(v) != n:
+            raise ArtifactError(f"{path}: array {k!r} has {len(v)} rows, 'images' has {n}")
+    return data, header
