@@ -175,3 +175,16 @@ def test_bad_dataset_files_name_the_problem(tmp_path):
         load_dataset(tmp_path / "junk.npz")
     with pytest.raises(ArtifactError, match="not found"):
         load_dataset(tmp_path / "none.npz")
+
+
+def test_dagger_aggregates_expert_labels(views):
+    from nerfgym.agents.bc import BCConfig
+    from nerfgym.agents.dagger import dagger
+
+    env = gym.make("NerfCity-v0", renderer="flat", start=0.0)
+    calls = []
+    policy, table = dagger(env, views["images"][:100], views["actions"][:100], iterations=2, episodes=1,
+                           bc=BCConfig(epochs=1), max_steps=40, evaluate=lambda p: calls.append(p) or {"ok": 1})
+    assert [row["iteration"] for row in table] == [0, 1, 2] and len(calls) == 3
+    assert table[1]["samples"] > 100 and table[2]["samples"] > table[1]["samples"]
+    assert 0 < table[2]["policy_share"] <= 1 and table[2]["policy_share"] >= table[1]["policy_share"] - 0.3

@@ -1,0 +1,56 @@
+"""DAgger in the baked field, judged in the reference town after every iteration.
+
+Starts from behaviour cloning on a few expert demos of one route, then iterates: drive with the
+policy (mixed with the expert, beta = 0.5 ** iteration), label every frame with the expert,
+aggregate, retrain. Prints one row per iteration: data size, the policy's share of the driving,
+and the policy's drive in the reference town (progress, success, lateral RMSE).
+
+Run: python examples/dagger.py --route loop --iterations 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import gymnasium as gym
+import numpy as np
+
+import nerfgym  # noqa: F401  (registers NerfCity-v0)
+from nerfgym.agents.bc import BCConfig
+from nerfgym.agents.dagger import dagger
+from nerfgym.agents.demos import collect_demos
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--route", default="loop")
+    parser.add_argument("--iterations", type=int, default=3)
+    parser.add_argument("--episodes", type=int, default=2, help="policy rollouts per iteration")
+    parser.add_argument("--epochs", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    env = gym.make("NerfCity-v0", route=args.route, start=0.0)
+    demos = collect_demos(env, 3, seed=args.seed, noise=0.1)
+
+    def in_reference_town(policy) -> dict:
+        real = gym.make("NerfCity-v0", route=args.route, renderer="reference")
+        obs, info = real.reset(seed=0, options={"start": 0.0})
+        lateral = []
+        for _ in range(1000):
+            obs, _, term, trunc, info = real.step(policy.predict(obs)[0])
+            lateral.append(info["lateral_error"])
+            if term or trunc:
+                break
+        return {"progress": round(float(info["progress"]), 3), "success": bool(info["is_success"]),
+                "lateral_rmse_m": round(float(np.sqrt(np.mean(np.square(lateral)))), 4)}
+
+    _, table = dagger(env, demos["images"], demos["actions"], iterations=args.iterations, episodes=args.episodes,
+                      bc=BCConfig(epochs=args.epochs, seed=args.seed), seed=args.seed, evaluate=in_reference_town)
+    for row in table:
+        print(json.dumps(row))
+
+
+if __name__ == "__main__":
+    main()
