@@ -31,16 +31,16 @@ class Scene:
         if not path.is_dir():
             raise ArtifactError(f"{path}: scene folder not found (expected baked.npz and road_network.json in it)")
         self.path = path
-        self.road = load_road_network(path / "road_network.json")
         self.has_town = (path / "scene.json").exists()
         self.houses = np.zeros((0, 4))
         if self.has_town:
             from nerfgym.town.layout import Town
 
-            self.town = Town.load(path)
-            self.bounds = self.town.bounds
+            self.town = Town.load(path)  # reads road_network.json too
+            self.road, self.bounds = self.town.road, self.town.bounds
             self.houses = np.array([[h.x0, h.y0, h.x1, h.y1] for h in self.town.houses]).reshape(-1, 4)
         else:
+            self.road = load_road_network(path / "road_network.json")
             lanes = [self.road.get_lane(i) for i in lane_indices(self.road)]
             pts = np.array([lane.position(s, 0) for lane in lanes for s in (0.0, lane.length)])
             lo, hi = pts.min(0) - 1.0, pts.max(0) + 1.0
