@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from nerfgym.agents.pure_pursuit import pure_pursuit
+from nerfgym.agents.pure_pursuit import expert_action, pure_pursuit
 from nerfgym.errors import ConfigError
 
 
@@ -51,20 +51,19 @@ def perturbed_poses(fleet, cfg: AugmentConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def recovery_steering(fleet, poses: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """The expert's normalised steering (N,) in [-1, 1] at poses (N, 3) whose route positions are s (N,)."""
+    """The expert's actions (N, A) (steering in [-1, 1] first) at poses (N, 3) whose route positions are s (N,)."""
     cfg = fleet.config
-    steer = pure_pursuit(fleet.route, s, poses[:, :2], poses[:, 2], cfg.lookahead, cfg.wheelbase)
-    return np.clip(steer / cfg.max_steer, -1.0, 1.0).astype(np.float32)
+    return expert_action(cfg, pure_pursuit(fleet.route, s, poses[:, :2], poses[:, 2], cfg.lookahead, cfg.wheelbase))
 
 
 def augmentation_views(env, cfg: AugmentConfig, batch: int = 64) -> dict[str, np.ndarray]:
     """Render ``cfg.views`` perturbed views through ``env``'s renderer and camera, with their labels.
 
-    Returns images (N, H, W, 3) uint8, actions (N, 1) float32 (recovery steering), poses (N, 3).
+    Returns images (N, H, W, 3) uint8, actions (N, A) float32 (recovery steering), poses (N, 3).
     """
     fleet = env.unwrapped.fleet
     poses, s = perturbed_poses(fleet, cfg)
     c2w = fleet.camera_poses(poses)
     images = np.concatenate([fleet.renderer.render(c2w[a:a + batch], fleet.camera)[0]
                              for a in range(0, len(c2w), batch)])
-    return {"images": images, "actions": recovery_steering(fleet, poses, s)[:, None], "poses": poses}
+    return {"images": images, "actions": recovery_steering(fleet, poses, s), "poses": poses}

@@ -9,16 +9,14 @@ it adds a dependency for what five arrays hold; the loader validates every array
 
 from __future__ import annotations
 
-import json
 import os
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from nerfgym.agents.expert import PurePursuitExpert
 from nerfgym.errors import ArtifactError
-from nerfgym.io import atomic_write_npz
+from nerfgym.io import read_npz_artifact, write_npz_artifact
 
 DEMO_FORMAT, DEMO_VERSION = "nerfgym.demos", 1
 ARRAYS = ("images", "actions", "poses", "episodes")
@@ -54,24 +52,13 @@ def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, max_ste
 def save_dataset(path: str | os.PathLike, data: dict, config: dict) -> None:
     """Write a demo (or augmentation) dataset atomically, with its format version and config."""
     header = {"format": DEMO_FORMAT, "format_version": DEMO_VERSION, "config": config, "samples": len(data["images"])}
-    arrays = {k: np.asarray(data[k]) for k in ARRAYS if k in data}
-    atomic_write_npz(path, {**arrays, "header": np.frombuffer(json.dumps(header).encode(), np.uint8)}, compress=True)
+    write_npz_artifact(path, header, {k: np.asarray(data[k]) for k in ARRAYS if k in data}, compress=True)
 
 
 def load_dataset(path: str | os.PathLike) -> tuple[dict, dict]:
     """(arrays, header) of a dataset written by :func:`save_dataset`; ArtifactError on anything amiss."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(z["header"].tobytes().decode())
-            data = {k: z[k] for k in z.files if k != "header"}
-    except FileNotFoundError:
-        raise ArtifactError(f"{path}: dataset not found") from None
-    except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
-        raise ArtifactError(f"{path}: truncated or corrupt dataset ({type(e).__name__}: {e})") from None
-    if (header.get("format"), header.get("format_version")) != (DEMO_FORMAT, DEMO_VERSION):
-        raise ArtifactError(f"{path}: format {header.get('format')!r} version {header.get('format_version')!r}, "
-                            f"expected {DEMO_FORMAT!r} version {DEMO_VERSION}")
+    header, data = read_npz_artifact(path, DEMO_FORMAT, DEMO_VERSION, "dataset")
     for k in ("images", "actions"):
         if k not in data:
             raise ArtifactError(f"{path}: array {k!r} missing")

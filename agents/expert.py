@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nerfgym.agents.pure_pursuit import pure_pursuit
+from nerfgym.agents.pure_pursuit import expert_action, pure_pursuit
 
 
 class PurePursuitExpert:
@@ -32,9 +32,5 @@ class PurePursuitExpert:
             self.steer[np.asarray(episode_start, bool).reshape(-1)] = 0.0
         raw = pure_pursuit(f.route, f.s, np.stack([f.x, f.y], -1), f.yaw, self.lookahead, cfg.wheelbase)
         self.steer += self.gain * (raw - self.steer)
-        action = [np.clip(self.steer / cfg.max_steer, -1, 1)]
-        if cfg.control == "steer_speed":
-            span = max(cfg.max_speed - cfg.min_speed, 1e-9)
-            action.append(np.full(f.n, np.clip(2 * (cfg.speed - cfg.min_speed) / span - 1, -1, 1)))
-        out = np.stack(action, -1).astype(np.float32)
+        out = expert_action(cfg, self.steer)
         return (out if self.batched else out[0]), None

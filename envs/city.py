@@ -11,7 +11,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from nerfgym.agents.pure_pursuit import pure_pursuit
+from nerfgym.agents.pure_pursuit import expert_action, pure_pursuit
 from nerfgym.cameras import Camera, poses_from_xyyaw
 from nerfgym.envs.car import bicycle_step, footprint
 from nerfgym.envs.config import CityConfig
@@ -132,11 +132,7 @@ class Fleet:
         """(N, A) float32: the pure-pursuit expert's action at the current states."""
         c = self.config
         steer = pure_pursuit(self.route, self.s, np.stack([self.x, self.y], -1), self.yaw, c.lookahead, c.wheelbase)
-        out = [np.clip(steer / c.max_steer, -1, 1)]
-        if c.control == "steer_speed":
-            out.append(np.full(self.n, np.clip(2 * (c.speed - c.min_speed) / (c.max_speed - c.min_speed + 1e-9) - 1,
-                                               -1, 1)))
-        return np.stack(out, -1).astype(np.float32)
+        return expert_action(c, steer)
 
     def info(self) -> dict[str, np.ndarray]:
         return {"lateral_error": self.lateral.copy(), "heading_error": self.heading_error(),

@@ -59,6 +59,35 @@ def atomic_write_npz(path: str | os.PathLike, arrays: dict[str, np.ndarray], com
         (np.savez_compressed if compress else np.savez)(f, **arrays)  # type: ignore[arg-type]
 
 
+def write_npz_artifact(path: str | os.PathLike, header: dict, arrays: dict[str, np.ndarray],
+                       compress: bool = False) -> None:
+    """Arrays plus a JSON ``header`` (format, version, config, ...) in one .npz, written atomically."""
+    blob = np.frombuffer(json.dumps(header, default=_jsonable).encode(), dtype=np.uint8)
+    atomic_write_npz(path, {**arrays, "header": blob}, compress)
+
+
+def read_npz_artifact(path: str | os.PathLike, fmt: str, version: int, what: str, arrays: bool = True,
+                      hint: str = "") -> tuple[dict, dict[str, np.ndarray]]:
+    """(header, arrays) of a file written by :func:`write_npz_artifact`; the format and version are
+    checked before any array is read (``arrays=False`` reads none). ArtifactError names the file."""
+    import zipfile
+
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(z["header"].tobytes().decode())
+            if not isinstance(header, dict) or (header.get("format"), header.get("format_version")) != (fmt, version):
+                got = (header.get("format"), header.get("format_version")) if isinstance(header, dict) else (None, None)
+                raise ArtifactError(f"{path}: format {got[0]!r} version {got[1]!r}, expected {fmt!r} version "
+                                    f"{version}{'; ' + hint if hint else ''}")
+            data = {k: z[k] for k in z.files if k != "header"} if arrays else {}
+    except FileNotFoundError:
+        raise ArtifactError(f"{path}: {what} not found{' (' + hint + ')' if hint else ''}") from None
+    except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
+        raise ArtifactError(f"{path}: truncated or corrupt {what} ({type(e).__name__}: {e})") from None
+    return header, data
+
+
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()

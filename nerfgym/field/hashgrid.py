@@ -196,11 +196,12 @@ class HashGridField:
         """The EMA model sampled at the vertices of a voxel grid of ``config.resolution`` along the box's
         longest side, in the voxel field's raw convention (colour seen from the horizontal directions'
         average), and that grid's sample step [m]: what a bake freezes."""
+        from nerfgym.field.voxel import grid_shape
         from nerfgym.field.voxel_kernels import DENSITY_SCALE, DENSITY_SHIFT
 
         lo, hi = self.box.cpu().numpy().astype(np.float64)
         extent = hi - lo
-        shape = np.maximum(2, np.round(extent / extent.max() * (self.config.resolution - 1)).astype(int) + 1)
+        shape = np.array(grid_shape(np.stack([lo, hi]), self.config.resolution))
         axes = [torch.linspace(0, 1, int(n), device=self.device) for n in shape]
         u = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
         out = torch.empty((len(u), 4), device=self.device)

@@ -28,7 +28,7 @@ from nerfgym.field.rays import (
     sample_road_points,
     world_rays,
 )
-from nerfgym.io import atomic_write_json, atomic_write_npz
+from nerfgym.io import atomic_write_json, read_npz_artifact, write_npz_artifact
 
 CHECKPOINT = "checkpoint.npz"
 CHECKPOINT_FORMAT = "nerfgym.field_checkpoint"
@@ -143,9 +143,8 @@ class Trainer:
 
     def save(self) -> None:
         arrays = {f"field/{k}": v for k, v in self.field.state().items()}
-        arrays.update({"poses/x": self.poses.x, "poses/m": self.poses.m, "poses/v": self.poses.v,
-                       "header": np.frombuffer(json.dumps(self.header()).encode(), dtype=np.uint8)})
-        atomic_write_npz(self.out / CHECKPOINT, arrays)
+        arrays.update({"poses/x": self.poses.x, "poses/m": self.poses.m, "poses/v": self.poses.v})
+        write_npz_artifact(self.out / CHECKPOINT, self.header(), arrays)
         atomic_write_json(self.out / "history.json", {"config": self.config.to_dict(), "history": self.history})
 
     def resume(self) -> bool:
@@ -267,18 +266,4 @@ def read_checkpoint(path: str | os.PathLike, arrays: bool = True) -> tuple[dict,
 
     With ``arrays=False`` only the header is read (the arrays of a 512-vertex grid are ~1 GB).
     """
-    import zipfile
-
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(z["header"].tobytes().decode())
-            data = {k: z[k] for k in z.files if k != "header"} if arrays else {}
-    except FileNotFoundError:
-        raise ArtifactError(f"{path}: checkpoint not found") from None
-    except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
-        raise ArtifactError(f"{path}: truncated or corrupt checkpoint ({type(e).__name__}: {e})") from None
-    if header.get("format") != CHECKPOINT_FORMAT or header.get("format_version") != CHECKPOINT_VERSION:
-        raise ArtifactError(f"{path}: format {header.get('format')!r} version {header.get('format_version')!r}, "
-                            f"expected {CHECKPOINT_FORMAT!r} version {CHECKPOINT_VERSION}")
-    return header, data
+    return read_npz_artifact(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", arrays)

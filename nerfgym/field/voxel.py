@@ -11,6 +11,13 @@ OCC_DIV = 4  # voxels per occupancy cell along each axis
 EMA_EVERY = 8  # steps between updates of the weights' moving average
 
 
+def grid_shape(box: np.ndarray, resolution: int) -> tuple[int, int, int]:
+    """Vertices per axis of a grid over ``box`` (2, 3) with ``resolution`` along its longest side."""
+    extent = np.asarray(box[1], np.float64) - np.asarray(box[0], np.float64)
+    n = np.maximum(2, np.round(extent / extent.max() * (resolution - 1)).astype(int) + 1)
+    return int(n[0]), int(n[1]), int(n[2])
+
+
 class VoxelField:
     """Density and colour at the vertices of a grid spanning the scene box.
 
@@ -28,9 +35,7 @@ class VoxelField:
 
     # -- grid bookkeeping ----------------------------------------------------------------------------
     def _shape(self, resolution: int) -> tuple[int, int, int]:
-        extent = self.box[1] - self.box[0]
-        n = np.maximum(2, np.round(extent / extent.max() * (resolution - 1)).astype(int) + 1)
-        return int(n[0]), int(n[1]), int(n[2])
+        return grid_shape(self.box, resolution)
 
     def _allocate(self, shape: tuple[int, int, int], grid: np.ndarray | None = None) -> None:
         if grid is None:  # nearly empty space at first: what no ray ever reaches stays empty (no haze)

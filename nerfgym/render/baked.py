@@ -14,10 +14,8 @@ and the arrays ``grid`` (4, nz, nx, ny) uint8 (planes compress better; (nx, ny, 
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +25,7 @@ from numba import njit, prange
 from nerfgym.cameras import Camera
 from nerfgym.errors import ArtifactError
 from nerfgym.field.voxel_kernels import DENSITY_SCALE, DENSITY_SHIFT
-from nerfgym.io import atomic_write_npz
+from nerfgym.io import read_npz_artifact, write_npz_artifact
 
 BAKED_FORMAT = "nerfgym.baked_field"
 BAKED_VERSION = 1
@@ -63,24 +61,17 @@ class BakedField:
                   "box": self.box.tolist(), "density_range": list(self.density_range), "step": self.step,
                   "background": [c.tolist() for c in self.background]}
         planes = np.ascontiguousarray(self.grid.transpose(3, 2, 0, 1))  # one plane per channel and height: compresses
-        atomic_write_npz(path, {"grid": planes, "empty": self.empty, "dense": self.dense,
-                                "header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}, compress=True)
+        write_npz_artifact(path, header, {"grid": planes, "empty": self.empty, "dense": self.dense}, compress=True)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> BakedField:
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                header = json.loads(z["header"].tobytes().decode())
-                if header.get("format") != BAKED_FORMAT or header.get("format_version") != BAKED_VERSION:
-                    raise ArtifactError(f"{path}: format {header.get('format')!r} version "
-                                        f"{header.get('format_version')!r}, expected {BAKED_FORMAT!r} version "
-                                        f"{BAKED_VERSION}; re-bake it with this nerfgym (`nerfgym bake`)")
-                planes, empty, dense = z["grid"], z["empty"], z["dense"]
-        except FileNotFoundError:
-            raise ArtifactError(f"{path}: baked field not found (make one with `nerfgym bake RUN --out DIR`)") from None
-        except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:
-            raise ArtifactError(f"{path}: truncated or corrupt baked field ({type(e).__name__}: {e})") from None
+        header, data = read_npz_artifact(path, BAKED_FORMAT, BAKED_VERSION, "baked field",
+                                         hint="make one with `nerfgym bake RUN --out DIR`")
+        missing = {"grid", "empty", "dense"} - set(data)
+        if missing:
+            raise ArtifactError(f"{path}: array(s) {sorted(missing)} missing from the baked field")
+        planes, empty, dense = data["grid"], data["empty"], data["dense"]
         if planes.ndim != 4 or planes.shape[0] != 4:
             raise ArtifactError(f"{path}: array 'grid' has shape {planes.shape}, expected (4, nz, nx, ny)")
         grid = planes.transpose(2, 3, 1, 0)
