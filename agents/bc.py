@@ -1,4 +1,5 @@
-"""Behaviour cloning: the paper's network regressed onto expert steering (L1 loss, Adam at 1e-2)."""
+"""Behaviour cloning: the paper's network regressed onto expert steering (L1 loss, Adam at 1e-2), and the
+training loop the pose network shares."""
 
 from __future__ import annotations
 
@@ -49,59 +50,92 @@ class BCPolicy:
         return (out[0] if obs.ndim == 3 else out), None
 
     def save(self, path: str | os.PathLike) -> None:
-        buf = io.BytesIO()
-        torch.save({"format": POLICY_FORMAT, "format_version": POLICY_VERSION, "config": self.config,
-                    "state_dict": self.net.state_dict()}, buf)
-        atomic_write_bytes(path, buf.getvalue())
+        save_network(path, POLICY_FORMAT, POLICY_VERSION, self.net, self.config)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> BCPolicy:
-        try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
-        except FileNotFoundError:
-            raise ArtifactError(f"{path}: policy checkpoint not found") from None
-        except Exception as e:  # torch raises many kinds on a truncated or foreign file
-            raise ArtifactError(f"{path}: not a readable policy checkpoint ({type(e).__name__}: {e})") from None
-        got = (data.get("format"), data.get("format_version")) if isinstance(data, dict) else type(data).__name__
-        if got != (POLICY_FORMAT, POLICY_VERSION):
-            raise ArtifactError(f"{path}: format {got}, expected {POLICY_FORMAT!r} version {POLICY_VERSION}")
-        shape = data["config"]["image_shape"]
-        net = DriveNet(1, shape[0], shape[1])
-        net.load_state_dict(data["state_dict"])
-        return cls(net, data["config"])
+        return cls(*load_network(path, POLICY_FORMAT, POLICY_VERSION, "policy"))
 
 
-def train_bc(images: np.ndarray, actions: np.ndarray, config: BCConfig = BCConfig(),
-             progress: bool = True) -> tuple[BCPolicy, list[dict]]:
-    """Fit the network to (images (N, H, W, 3) uint8, actions (N, 1)); returns the policy and per-epoch losses."""
-    images, actions = np.asarray(images), np.asarray(actions, np.float32).reshape(len(images), -1)
+def save_network(path: str | os.PathLike, fmt: str, version: int, net: DriveNet, config: dict) -> None:
+    """Write a network checkpoint atomically: format, version, the config that produced it, the weights.
+
+    ``config`` must hold ``image_shape`` (H, W); the output count is read from the weights on load."""
+    buf = io.BytesIO()
+    torch.save({"format": fmt, "format_version": version, "config": config, "state_dict": net.state_dict()}, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_network(path: str | os.PathLike, fmt: str, version: int, what: str) -> tuple[DriveNet, dict]:
+    """(network, config) of a checkpoint written by :func:`save_network`; ArtifactError naming the file otherwise."""
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise ArtifactError(f"{path}: {what} checkpoint not found") from None
+    except Exception as e:  # torch raises many kinds on a truncated or foreign file
+        raise ArtifactError(f"{path}: not a readable {what} checkpoint ({type(e).__name__}: {e})") from None
+    got = (data.get("format"), data.get("format_version")) if isinstance(data, dict) else type(data).__name__
+    if got != (fmt, version):
+        raise ArtifactError(f"{path}: format {got}, expected {fmt!r} version {version}")
+    try:
+        shape, weights = data["config"]["image_shape"], data["state_dict"]
+        net = DriveNet(int(weights["head.4.bias"].shape[0]), shape[0], shape[1])
+        net.load_state_dict(weights)
+    except (KeyError, RuntimeError, TypeError) as e:
+        raise ArtifactError(f"{path}: {what} checkpoint's config or weights do not fit the network ({e})") from None
+    return net.eval(), data["config"]
+
+
+def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss: str = "l1",
+                progress: bool = True, desc: str = "bc") -> tuple[DriveNet, list[dict]]:
+    """Fit the paper's network to (images (N, H, W, 3) uint8, targets (N, K)) with an L1 or L2 loss.
+
+    A ``config.holdout`` share is kept out and reported per epoch as ``val_loss``. Returns the
+    network (in eval mode) and one row per epoch.
+    """
+    images, targets = np.asarray(images), np.asarray(targets, np.float32).reshape(len(images), -1)
     if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
-        raise ConfigError(f"train_bc: images must be (N, H, W, 3) uint8, got {images.shape} {images.dtype}")
+        raise ConfigError(f"{desc}: images must be (N, H, W, 3) uint8, got {images.shape} {images.dtype}")
+    if loss not in ("l1", "l2"):
+        raise ConfigError(f"{desc}: loss={loss!r}, expected 'l1' or 'l2'")
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     order = rng.permutation(len(images))
     n_val = int(round(config.holdout * len(images)))
-    val, train = order[:n_val], order[n_val:]
-    x, y = torch.from_numpy(images), torch.from_numpy(actions)
-    net = DriveNet(actions.shape[1], images.shape[1], images.shape[2])
+    val, train = torch.from_numpy(order[:n_val]), order[n_val:]
+    x, y = torch.from_numpy(images), torch.from_numpy(targets)
+    net = DriveNet(targets.shape[1], images.shape[1], images.shape[2])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+
+    def error(pred: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+        d = pred - truth
+        return d.abs().mean() if loss == "l1" else d.square().sum(1).mean()
+
     history = []
-    for epoch in tqdm(range(config.epochs), desc="bc", unit="epoch", disable=not progress):
+    for epoch in tqdm(range(config.epochs), desc=desc, unit="epoch", disable=not progress):
         net.train()
         perm = train[rng.permutation(len(train))]
         losses = []
         for a in range(0, len(perm), config.batch):
             idx = torch.from_numpy(perm[a:a + config.batch])
-            loss = (net(x[idx]) - y[idx]).abs().mean()  # L1, as the paper
+            batch_loss = error(net(x[idx]), y[idx])
             opt.zero_grad()
-            loss.backward()
+            batch_loss.backward()
             opt.step()
-            losses.append(loss.item())
-        entry = {"epoch": epoch + 1, "train_l1": float(np.mean(losses))}
+            losses.append(batch_loss.item())
+        entry = {"epoch": epoch + 1, "train_loss": float(np.mean(losses))}
         if n_val:
             net.eval()
             with torch.no_grad():
-                entry["val_l1"] = float((net(x[torch.from_numpy(val)]) - y[torch.from_numpy(val)]).abs().mean())
+                entry["val_loss"] = float(error(net(x[val]), y[val]))
         history.append(entry)
-    cfg = {**asdict(config), "image_shape": list(images.shape[1:3]), "samples": len(images), "history": history}
+    return net.eval(), history
+
+
+def train_bc(images: np.ndarray, actions: np.ndarray, config: BCConfig = BCConfig(),
+             progress: bool = True) -> tuple[BCPolicy, list[dict]]:
+    """Fit the steering network to (images (N, H, W, 3) uint8, actions (N, 1)) with the paper's L1 loss;
+    returns the policy and per-epoch losses."""
+    net, history = fit_network(images, actions, config, "l1", progress, "bc")
+    cfg = {**asdict(config), "image_shape": list(np.shape(images)[1:3]), "samples": len(images), "history": history}
     return BCPolicy(net, cfg), history

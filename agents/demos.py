@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from nerfgym.agents.expert import PurePursuitExpert
 from nerfgym.errors import ArtifactError
@@ -22,7 +23,8 @@ DEMO_FORMAT, DEMO_VERSION = "nerfgym.demos", 1
 ARRAYS = ("images", "actions", "poses", "episodes")
 
 
-def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, max_steps: int = 1000) -> dict:
+def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, max_steps: int = 1000,
+                  progress: bool = False) -> dict:
     """Drive ``episodes`` episodes of ``env`` (a single NerfCity env) with the expert.
 
     ``noise``: standard deviation of Gaussian noise added to the executed steering (a human driver
@@ -31,7 +33,7 @@ def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, max_ste
     expert = PurePursuitExpert(env)
     rng = np.random.default_rng(seed)
     out: dict[str, list] = {k: [] for k in ARRAYS}
-    for k in range(episodes):
+    for k in tqdm(range(episodes), desc="demos", unit="episode", disable=not progress):
         obs, info = env.reset(seed=seed + k)
         start = True
         for _ in range(max_steps):

@@ -1,15 +1,19 @@
-"""Stable-Baselines3 pieces (needs the ``rl`` extra): the paper's network as a features extractor.
+"""Stable-Baselines3 pieces (needs the ``rl`` extra): the paper's network as a features extractor, and
+the batched env as an SB3 ``VecEnv``.
 
 ``PPO("CnnPolicy", env, policy_kwargs={"features_extractor_class": PaperCNN})``
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from nerfgym.agents.models import conv_trunk
+from nerfgym.envs.city import NerfCityVectorEnv, sub_env
 
 
 class PaperCNN(BaseFeaturesExtractor):
@@ -27,3 +31,63 @@ class PaperCNN(BaseFeaturesExtractor):
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         return self.fc(self.trunk(observations))
+
+
+class NerfCityVecEnv(VecEnv):
+    """SB3's ``VecEnv`` over one natively batched :class:`~nerfgym.envs.city.NerfCityVectorEnv`.
+
+    Every car is stepped and rendered in one call (SB3's ``DummyVecEnv`` would render them one by
+    one). SB3 resets a finished episode in the same step and hands its last observation over as
+    ``info["terminal_observation"]``; Gymnasium's vector env resets on the next step, so this adapter
+    resets the finished cars at once (``reset_mask``).
+
+    ``NerfCityVecEnv(num_envs=8, seed=0, route="loop")`` takes the env's options as keywords.
+    """
+
+    def __init__(self, num_envs: int, seed: int = 0, max_episode_steps: int = 1000, **options) -> None:
+        self.venv = NerfCityVectorEnv(num_envs, max_episode_steps=max_episode_steps, **options)
+        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self._seed, self._actions = seed, np.zeros((num_envs, *self.venv.single_action_space.shape), np.float32)
+        self._returns, self._lengths = np.zeros(num_envs), np.zeros(num_envs, np.int64)
+
+    def reset(self):
+        seeds = [self._seed + i if s is None else s for i, s in enumerate(self._seeds)]
+        self._seed += self.num_envs  # a second reset() starts fresh episodes, as DummyVecEnv's does
+        obs, _ = self.venv.reset(seed=seeds)
+        self._reset_seeds()
+        self._returns[:], self._lengths[:] = 0.0, 0
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, info = self.venv.step(self._actions)
+        done = terminated | truncated
+        self._returns += reward
+        self._lengths += 1
+        infos: list[dict] = [{k: v[i] for k, v in info.items() if not k.startswith("_")} for i in range(self.num_envs)]
+        if done.any():
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = sub_env(obs, i)
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                infos[i]["episode"] = {"r": float(self._returns[i]), "l": int(self._lengths[i])}  # as Monitor reports
+            obs, _ = self.venv.reset(options={"reset_mask": done})
+            self._returns[done], self._lengths[done] = 0.0, 0
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return [getattr(self.venv, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        raise AttributeError(f"NerfCityVecEnv: set_attr({attr_name!r}) is not supported; the cars share one config")
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        return [getattr(self.venv, method_name)(*method_args, **method_kwargs)] * len(list(self._get_indices(indices)))
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(list(self._get_indices(indices)))
+

@@ -170,7 +170,8 @@ def depth_image(depth: np.ndarray, max_depth: float) -> np.ndarray:
     return (np.minimum(depth, max_depth) * (255.0 / max_depth) + 0.5).astype(np.uint8)[..., None]
 
 
-def _take(obs: Any, i: int) -> Any:
+def sub_env(obs: Any, i: int) -> Any:
+    """Car i's part of a batched observation (an array or a dict of arrays)."""
     return {k: v[i] for k, v in obs.items()} if isinstance(obs, dict) else obs[i]
 
 
@@ -243,12 +244,12 @@ class NerfCityEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.fleet.reset(0, self.np_random, options)
-        self._obs = _take(self.fleet.observe(), 0)
-        return self._obs, _take(self.fleet.info(), 0)
+        self._obs = sub_env(self.fleet.observe(), 0)
+        return self._obs, sub_env(self.fleet.info(), 0)
 
     def step(self, action):
         reward, terminated, info = self.fleet.step(np.asarray(action)[None], np.ones(1, bool))
-        self._obs = _take(self.fleet.observe(), 0)
+        self._obs = sub_env(self.fleet.observe(), 0)
         return self._obs, float(reward[0]), bool(terminated[0]), False, {k: _scalar(v[0]) for k, v in info.items()}
 
     def render(self):
@@ -337,5 +338,5 @@ class NerfCityVectorEnv(VectorEnv):
             return None
         from nerfgym.envs.viz import map_frame
 
-        return tuple(map_frame(self.fleet, i, _take(self._obs, i) if not isinstance(self._obs, dict)
+        return tuple(map_frame(self.fleet, i, sub_env(self._obs, i) if not isinstance(self._obs, dict)
                                else self._obs["rgb"][i]) for i in range(self.num_envs))

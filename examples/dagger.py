@@ -3,7 +3,7 @@
 Starts from behaviour cloning on a few expert demos of one route, then iterates: drive with the
 policy (mixed with the expert, beta = 0.5 ** iteration), label every frame with the expert,
 aggregate, retrain. Prints one row per iteration: data size, the policy's share of the driving,
-and the policy's drive in the reference town (progress, success, lateral RMSE).
+and the policy's drive in the reference town with a safety driver (interventions, path RMSE).
 
 Run: python examples/dagger.py --route loop --iterations 3
 """
@@ -14,12 +14,12 @@ import argparse
 import json
 
 import gymnasium as gym
-import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.bc import BCConfig
 from nerfgym.agents.dagger import dagger
 from nerfgym.agents.demos import collect_demos
+from nerfgym.agents.deploy import deploy
 
 
 def main() -> None:
@@ -35,16 +35,8 @@ def main() -> None:
     demos = collect_demos(env, 3, seed=args.seed, noise=0.1)
 
     def in_reference_town(policy) -> dict:
-        real = gym.make("NerfCity-v0", route=args.route, renderer="reference")
-        obs, info = real.reset(seed=0, options={"start": 0.0})
-        lateral = []
-        for _ in range(1000):
-            obs, _, term, trunc, info = real.step(policy.predict(obs)[0])
-            lateral.append(info["lateral_error"])
-            if term or trunc:
-                break
-        return {"progress": round(float(info["progress"]), 3), "success": bool(info["is_success"]),
-                "lateral_rmse_m": round(float(np.sqrt(np.mean(np.square(lateral)))), 4)}
+        r = deploy(policy, args.route, "reference")
+        return {k: round(r[k], 4) for k in ("interventions", "position_rmse_m", "yaw_rmse_deg")}
 
     _, table = dagger(env, demos["images"], demos["actions"], iterations=args.iterations, episodes=args.episodes,
                       bc=BCConfig(epochs=args.epochs, seed=args.seed), seed=args.seed, evaluate=in_reference_town)

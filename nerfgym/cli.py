@@ -104,7 +104,33 @@ def _bake(args: argparse.Namespace) -> None:
           f"gym.make('NerfCity-v0', scene={str(args.out)!r}) drives it")
 
 
+def _collect(args: argparse.Namespace) -> None:
+    import gymnasium as gym
+    import numpy as np
+
+    import nerfgym  # noqa: F401  (registers NerfCity-v0)
+    from nerfgym.agents.augment import AugmentConfig, augmentation_views
+    from nerfgym.agents.demos import collect_demos, save_dataset
+
+    env = gym.make("NerfCity-v0", scene=args.scene, route=args.route, renderer=args.renderer)
+    data = collect_demos(env, args.episodes, seed=args.seed, noise=args.noise, progress=not args.quiet)
+    augment = None
+    if args.perturbations:
+        augment = AugmentConfig(**{f.name: getattr(args, f.name) for f in fields(AugmentConfig)
+                                   if f.name not in ("views", "seed")}, views=args.perturbations, seed=args.seed)
+        aug = augmentation_views(env, augment)
+        aug["episodes"] = np.full(len(aug["images"]), -1)  # -1: a perturbation view, not from an episode
+        data = {k: np.concatenate([data[k], aug[k]]) for k in data}
+    env_config = env.unwrapped.config.to_dict()  # type: ignore[attr-defined]
+    config = {"env": env_config, "episodes": args.episodes, "noise": args.noise, "seed": args.seed,
+              "augment": augment.to_dict() if augment else None}
+    save_dataset(args.out, data, config)
+    print(f"wrote {args.out}: {len(data['images'])} images ({int((data['episodes'] >= 0).sum())} from "
+          f"{args.episodes} expert episodes, {int((data['episodes'] < 0).sum())} perturbation views)")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from nerfgym.agents.augment import AugmentConfig
     from nerfgym.capture import CaptureConfig
     from nerfgym.town import TownConfig
 
@@ -152,6 +178,23 @@ def build_parser() -> argparse.ArgumentParser:
     bake.add_argument("run")
     bake.add_argument("--out", required=True, help="scene folder")
     bake.set_defaults(func=_bake)
+
+    collect = sub.add_parser("collect", help="record expert demos (and perturbation views) in NerfCity-v0",
+                             description="Drive the pure-pursuit expert along a route and record (image, expert "
+                                         "action) pairs; --perturbations N adds N off-path views labelled with "
+                                         "recovery steering (Algorithm 2). Writes one dataset file (.npz).")
+    collect.add_argument("--out", required=True, help="dataset file to write (.npz)")
+    collect.add_argument("--scene", default=None, help="scene folder (default: the town shipped with nerfgym)")
+    collect.add_argument("--route", default="loop", help="named route (loop, outer, zigzag) (default: loop)")
+    collect.add_argument("--renderer", default="field", choices=("field", "reference", "flat"))
+    collect.add_argument("--episodes", type=int, default=3, help="expert episodes (default: 3)")
+    collect.add_argument("--noise", type=float, default=0.1,
+                         help="std of the steering noise executed while the clean label is recorded (default: 0.1)")
+    collect.add_argument("--perturbations", type=int, default=0, help="perturbation views to add (default: 0)")
+    _add_dataclass_args(collect, AugmentConfig, skip=("views", "seed"))
+    collect.add_argument("--seed", type=int, default=0)
+    collect.add_argument("--quiet", action="store_true", help="no progress bar")
+    collect.set_defaults(func=_collect)
     return parser
 
 

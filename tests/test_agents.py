@@ -120,7 +120,7 @@ def test_bc_two_epochs_lower_the_loss_and_round_trip(views, tmp_path):
     from nerfgym.agents.bc import BCConfig, BCPolicy, train_bc
 
     policy, history = train_bc(views["images"], views["actions"], BCConfig(epochs=3, batch=32), progress=False)
-    assert history[-1]["train_l1"] < history[0]["train_l1"]
+    assert history[-1]["train_loss"] < history[0]["train_loss"]
     action, _ = policy.predict(views["images"][0])
     assert action.shape == (1,) and -1 <= action[0] <= 1
     policy.save(tmp_path / "policy.pt")

@@ -1,0 +1,70 @@
+"""Closed-loop deployment with a safety driver: interventions and path RMSE along a route.
+
+The protocol of ``DESIGN.md`` ("Experiments"): the policy drives the route from its start; when the
+car is farther than ``max_lateral`` from the route's centre line, or its heading error exceeds
+``max_heading``, or the env ends the episode early (off the road, into a house), the safety driver
+puts it back on the nearest centre-line point, heading along the route, and counts one
+intervention. Path RMSE: the distance to the centre line and the heading error to its tangent,
+over every step of the run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class SafetyDriver:
+    """When the safety driver steps in. Lengths in metres, angles in radians."""
+
+    max_lateral: float = 0.2
+    """Farther than this from the centre line (about the car leaving its lane) is an intervention."""
+    max_heading: float = 0.8
+    """A heading error beyond this (about 45 deg) is an intervention."""
+    max_steps: int = 3000
+    """The run stops here even if the route is not finished."""
+
+    def __post_init__(self) -> None:
+        if not (self.max_lateral > 0 and self.max_heading > 0 and self.max_steps > 0):
+            raise ConfigError(f"SafetyDriver: positive limits expected, got {self}")
+
+
+def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver = SafetyDriver(),
+           seed: int = 0, **options) -> dict:
+    """Drive ``policy`` (anything with SB3's ``predict``; None: the pure-pursuit expert) along ``route``.
+
+    ``renderer``: "reference" (the reference town, the default) or "field"; ``options`` go to the env.
+    Returns interventions, path RMSE (position [m], yaw [deg]), steps, whether the route was finished,
+    and the driven path (T, 3) [x, y, yaw].
+    """
+    env = gym.make("NerfCity-v0", route=route, renderer=renderer, **options).unwrapped  # no time limit: ours
+    policy = PurePursuitExpert(env) if policy is None else policy
+    obs, info = env.reset(seed=seed, options={"start": 0.0})
+    lateral, heading, path = [], [], [info["pose"]]
+    interventions, start, finished = 0, True, False
+    for _ in range(safety.max_steps):
+        action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
+        obs, _, terminated, _, info = env.step(action)
+        start = False
+        lateral.append(info["lateral_error"])
+        heading.append(info["heading_error"])
+        path.append(info["pose"])
+        if info["is_success"]:
+            finished = True
+            break
+        strayed = abs(info["lateral_error"]) > safety.max_lateral or abs(info["heading_error"]) > safety.max_heading
+        if terminated or strayed:
+            interventions += 1
+            obs, info = env.reset(options={"start": float(info["distance"])})  # back on the centre line here
+            start = True
+    lateral_a, heading_a = np.asarray(lateral), np.asarray(heading)
+    return {"route": route, "renderer": renderer, "interventions": interventions,
+            "position_rmse_m": float(np.sqrt(np.mean(lateral_a**2))),
+            "yaw_rmse_deg": float(np.degrees(np.sqrt(np.mean(heading_a**2)))),
+            "steps": len(lateral), "finished": finished, "safety_driver": asdict(safety), "path": np.stack(path)}

@@ -1,0 +1,175 @@
+"""Localization, the paper's second task: regress the car's pose from one image, and fuse it with an IMU.
+
+The pose network is the paper's network with a pose head (x, y, cos yaw, sin yaw; L2 loss),
+trained on field views at poses drawn over every lane of the road graph, both directions and the
+intersections' connecting lanes included. An extended Kalman filter then fuses its per-frame
+estimates with a simulated IMU: a gyro (yaw rate, with noise and a constant bias the filter
+estimates) and a wheel-speed sensor (with noise and a scale error).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from nerfgym.agents.bc import BCConfig, fit_network, load_network, save_network
+from nerfgym.agents.models import DriveNet
+from nerfgym.errors import ConfigError
+from nerfgym.town.roads import lane_indices
+from nerfgym.town.routes import wrap_angle
+
+POSE_FORMAT, POSE_VERSION = "nerfgym.pose_net", 1
+
+
+def drivable_poses(road, n: int, rng: np.random.Generator, heading_std: float = 0.15,
+                   lateral_share: float = 0.9) -> np.ndarray:
+    """(n, 3) car poses [x, y, yaw] drawn uniformly over the road graph's lanes (by length).
+
+    The lateral offset is uniform over ``lateral_share`` of the lane width, and the heading follows the
+    lane's with Gaussian noise of ``heading_std`` [rad].
+    """
+    lanes = [road.get_lane(i) for i in lane_indices(road)]
+    lengths = np.array([lane.length for lane in lanes])
+    pick = rng.choice(len(lanes), n, p=lengths / lengths.sum())
+    u, v, noise = rng.random(n), rng.uniform(-0.5, 0.5, n), rng.normal(0.0, heading_std, n)
+    out = np.empty((n, 3))
+    for k in range(n):
+        lane = lanes[pick[k]]
+        s, lat = u[k] * lane.length, v[k] * lateral_share * lane.width_at(0.0)
+        out[k, :2] = lane.position(s, lat)
+        out[k, 2] = lane.heading_at(s) + noise[k]
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out
+
+
+class PoseNet:
+    """The pose network: images (N, H, W, 3) uint8 -> poses (N, 3) [x, y, yaw] in the world."""
+
+    def __init__(self, net: DriveNet, config: dict) -> None:
+        self.net, self.config = net.eval(), config
+        self.centre, self.scale = np.asarray(config["centre"], np.float64), float(config["scale"])
+
+    def targets(self, poses: np.ndarray) -> np.ndarray:
+        """Poses (N, 3) -> the network's outputs (N, 4): x, y scaled into about [-1, 1], cos yaw, sin yaw."""
+        xy = (poses[:, :2] - self.centre) / self.scale
+        return np.concatenate([xy, np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])], 1).astype(np.float32)
+
+    def predict(self, images: np.ndarray, batch: int = 256) -> np.ndarray:
+        images = np.asarray(images)
+        single = images.ndim == 3
+        images = images[None] if single else images
+        with torch.no_grad():
+            out = np.concatenate([self.net(torch.from_numpy(np.ascontiguousarray(images[a:a + batch]))).numpy()
+                                  for a in range(0, len(images), batch)]).astype(np.float64)
+        poses = np.stack([out[:, 0] * self.scale + self.centre[0], out[:, 1] * self.scale + self.centre[1],
+                          np.arctan2(out[:, 3], out[:, 2])], -1)
+        return poses[0] if single else poses
+
+    def save(self, path: str | os.PathLike) -> None:
+        save_network(path, POSE_FORMAT, POSE_VERSION, self.net, self.config)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> PoseNet:
+        return cls(*load_network(path, POSE_FORMAT, POSE_VERSION, "pose network"))
+
+
+def train_pose(images: np.ndarray, poses: np.ndarray, bounds: tuple[float, float, float, float],
+               config: BCConfig | None = None, progress: bool = True) -> tuple[PoseNet, list[dict]]:
+    """Fit the pose network to (images (N, H, W, 3) uint8, poses (N, 3)); ``bounds`` (x0, y0, x1, y1) of the
+    town set the position scaling. Returns the network and per-epoch losses."""
+    config = config or BCConfig()
+    centre = [(bounds[0] + bounds[2]) / 2, (bounds[1] + bounds[3]) / 2]
+    scale = max(bounds[2] - bounds[0], bounds[3] - bounds[1]) / 2
+    cfg = {**asdict(config), "image_shape": list(np.shape(images)[1:3]), "samples": len(images),
+           "centre": centre, "scale": scale}
+    helper = PoseNet(DriveNet(4), cfg)  # only its target scaling
+    net, history = fit_network(images, helper.targets(np.asarray(poses, np.float64)), config, "l2", progress, "pose")
+    cfg["history"] = history
+    return PoseNet(net, cfg), history
+
+
+@dataclass(frozen=True)
+class ImuConfig:
+    """The simulated IMU. Rates in rad/s, speeds in m/s."""
+
+    gyro_noise: float = 0.05
+    """Standard deviation of the gyro's white noise per sample [rad/s]."""
+    gyro_bias: float = 0.03
+    """Standard deviation of the gyro's constant bias, drawn once per trajectory [rad/s]."""
+    speed_noise: float = 0.03
+    """Standard deviation of the wheel speed's white noise per sample [m/s]."""
+    speed_scale: float = 0.03
+    """Standard deviation of the wheel speed's scale error, drawn once per trajectory."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if min(self.gyro_noise, self.gyro_bias, self.speed_noise, self.speed_scale) < 0:
+            raise ConfigError(f"ImuConfig: noise levels must be >= 0, got {self}")
+
+
+def simulate_imu(poses: np.ndarray, dt: float, config: ImuConfig = ImuConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """Gyro yaw rate and wheel speed (T-1,) each, measured between consecutive true poses (T, 3)."""
+    rng = np.random.default_rng(config.seed)
+    true_rate = wrap_angle(np.diff(poses[:, 2])) / dt
+    true_speed = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1) / dt
+    bias, scale = rng.normal(0.0, config.gyro_bias), 1.0 + rng.normal(0.0, config.speed_scale)
+    rate = true_rate + bias + rng.normal(0.0, config.gyro_noise, len(true_rate))
+    speed = true_speed * scale + rng.normal(0.0, config.speed_noise, len(true_speed))
+    return rate, speed
+
+
+def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float, meas_std: np.ndarray,
+              imu: ImuConfig = ImuConfig(), gate: float = 16.3, reinit_after: int = 5) -> tuple[np.ndarray, dict]:
+    """Fuse per-frame pose estimates (T, 3) with the IMU's (T-1,) rates and speeds in an EKF.
+
+    State: x, y, yaw, the gyro bias and the wheel speed's scale. Prediction integrates the scaled wheel
+    speed along the heading and the bias-corrected yaw rate; each frame's estimate updates it, unless its
+    Mahalanobis distance exceeds ``gate`` (chi-square, 3 dof, 99.9%: an estimate that far off is an
+    outlier). ``meas_std`` (3,) is the estimates' standard deviation [m, m, rad]. The filter starts at the
+    first estimate; after ``reinit_after`` rejections in a row (it started on an outlier, or lost track)
+    it restarts at the current one. Returns the filtered poses (T, 3) and counts of used and rejected
+    estimates and restarts, and the final bias and scale.
+    """
+    R = np.diag(np.asarray(meas_std, np.float64) ** 2)
+    x = np.array([*measured[0], 0.0, 1.0])
+    P = np.diag([*np.diag(R), imu.gyro_bias**2 + 1e-6, imu.speed_scale**2 + 1e-6])
+    H = np.eye(3, 5)
+    Q = np.diag([imu.speed_noise**2, imu.gyro_noise**2])
+    out, used, rejected, streak, restarts = [x[:3].copy()], 0, 0, 0, 0
+    for k in range(len(rate)):
+        c, s = np.cos(x[2]), np.sin(x[2])
+        v, w = x[4] * speed[k], rate[k] - x[3]
+        x = x + np.array([v * c * dt, v * s * dt, w * dt, 0.0, 0.0])
+        F = np.eye(5)
+        F[0, 2], F[1, 2], F[2, 3] = -v * s * dt, v * c * dt, -dt
+        F[0, 4], F[1, 4] = speed[k] * c * dt, speed[k] * s * dt
+        G = np.array([[x[4] * c * dt, 0.0], [x[4] * s * dt, 0.0], [0.0, dt], [0.0, 0.0], [0.0, 0.0]])
+        P = F @ P @ F.T + G @ Q @ G.T
+        innovation = measured[k + 1] - x[:3]
+        innovation[2] = wrap_angle(innovation[2])
+        S = H @ P @ H.T + R
+        if innovation @ np.linalg.solve(S, innovation) <= gate:
+            K = P @ H.T @ np.linalg.inv(S)
+            x = x + K @ innovation
+            P = (np.eye(5) - K @ H) @ P
+            used, streak = used + 1, 0
+        else:
+            rejected, streak = rejected + 1, streak + 1
+            if streak >= reinit_after:
+                x[:3], P[:3, :], P[:, :3], streak, restarts = measured[k + 1], 0.0, 0.0, 0, restarts + 1
+                P[:3, :3] = R
+        x[2] = wrap_angle(x[2])
+        out.append(x[:3].copy())
+    return np.array(out), {"used": used, "rejected": rejected, "restarts": restarts,
+                           "gyro_bias_estimate": float(x[3]), "speed_scale_estimate": float(x[4])}
+
+
+def pose_rmse(estimate: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """Position RMSE [m] and yaw RMSE [deg] of poses (T, 3) against the truth (T, 3)."""
+    d = np.linalg.norm(estimate[:, :2] - truth[:, :2], axis=1)
+    dyaw = wrap_angle(estimate[:, 2] - truth[:, 2])
+    return {"position_rmse_m": float(np.sqrt(np.mean(d**2))),
+            "yaw_rmse_deg": float(np.degrees(np.sqrt(np.mean(dyaw**2))))}

@@ -1,0 +1,122 @@
+"""Localization (pose sampling, pose network, IMU, EKF), deployment with a safety driver, the SB3 vec env
+and ``nerfgym collect``."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import nerfgym  # noqa: F401  (registers NerfCity-v0)
+from nerfgym.agents.localize import ImuConfig, drivable_poses, ekf_track, pose_rmse, simulate_imu
+from nerfgym.envs.scene import load_scene
+from nerfgym.town.routes import Route, wrap_angle
+
+
+def test_drivable_poses_cover_the_roads_both_ways():
+    scene = load_scene()
+    poses = drivable_poses(scene.road, 2000, np.random.default_rng(0), heading_std=0.0)
+    assert scene.on_road(poses[:, :2]).all()
+    # both directions of every street: headings fall near all four axis directions
+    nearest = np.round(poses[:, 2] / (np.pi / 2)) % 4
+    assert {0, 1, 2, 3} <= set(nearest.astype(int).tolist())
+    again = drivable_poses(scene.road, 2000, np.random.default_rng(0), heading_std=0.0)
+    assert np.array_equal(poses, again)
+
+
+def _route_poses(route: str = "outer", step: float = 0.05) -> tuple[np.ndarray, float]:
+    r = Route.build(load_scene().road, route)
+    s = np.arange(0.0, r.length, step)
+    xy, h = r.at(s)
+    return np.concatenate([xy, h[:, None]], 1), 0.1
+
+
+def test_noise_free_imu_integrates_back_to_the_path():
+    truth, dt = _route_poses()
+    rate, speed = simulate_imu(truth, dt, ImuConfig(gyro_noise=0, gyro_bias=0, speed_noise=0, speed_scale=0))
+    x, y, yaw = truth[0]
+    for k in range(len(rate)):
+        x, y = x + speed[k] * np.cos(yaw + rate[k] * dt / 2) * dt, y + speed[k] * np.sin(yaw + rate[k] * dt / 2) * dt
+        yaw += rate[k] * dt
+    assert np.hypot(x - truth[-1, 0], y - truth[-1, 1]) < 0.05 and abs(wrap_angle(yaw - truth[-1, 2])) < 1e-6
+
+
+def test_ekf_beats_noisy_estimates_and_finds_the_gyro_bias():
+    truth, dt = _route_poses()
+    rng = np.random.default_rng(0)
+    std = np.array([0.15, 0.15, 0.1])
+    measured = truth + rng.normal(0, 1, truth.shape) * std
+    measured[::25, :2] += 3.0  # outliers the gate must reject; the first estimate is one (the filter restarts)
+    imu = ImuConfig(gyro_bias=0.1, speed_scale=0.05, seed=3)
+    rate, speed = simulate_imu(truth, dt, imu)
+    true_bias = np.mean(rate - wrap_angle(np.diff(truth[:, 2])) / dt)
+    true_scale = np.mean(speed) / np.mean(np.linalg.norm(np.diff(truth[:, :2], axis=0), axis=1) / dt)
+    fused, stats = ekf_track(measured, rate, speed, dt, std, imu)
+    alone, filtered = pose_rmse(measured[10:], truth[10:]), pose_rmse(fused[10:], truth[10:])
+    assert filtered["position_rmse_m"] < 0.2 * alone["position_rmse_m"]
+    assert filtered["yaw_rmse_deg"] < 0.5 * alone["yaw_rmse_deg"]
+    assert stats["restarts"] == 1 and stats["rejected"] >= len(truth) // 25 - 1
+    assert abs(stats["gyro_bias_estimate"] - true_bias) < 0.2 * abs(true_bias)
+    assert abs(stats["speed_scale_estimate"] - 1 / true_scale) < 0.02
+
+
+def test_pose_network_loss_falls_and_round_trips(tmp_path):
+    from nerfgym.agents.bc import BCConfig
+    from nerfgym.agents.localize import PoseNet, train_pose
+    from nerfgym.errors import ArtifactError
+
+    fleet = gym.make("NerfCity-v0", renderer="flat").unwrapped.fleet
+    poses = drivable_poses(fleet.scene.road, 256, np.random.default_rng(0))
+    images = fleet.renderer.render(fleet.camera_poses(poses), fleet.camera)[0]
+    net, history = train_pose(images, poses, fleet.scene.bounds, BCConfig(epochs=4, batch=32), progress=False)
+    assert history[-1]["train_loss"] < history[0]["train_loss"]
+    est = net.predict(images[:8])
+    assert est.shape == (8, 3) and np.isfinite(est).all()
+    net.save(tmp_path / "pose.pt")
+    assert np.allclose(PoseNet.load(tmp_path / "pose.pt").predict(images[:8]), est)
+    from nerfgym.agents.bc import BCPolicy
+
+    with pytest.raises(ArtifactError, match="pose.pt.*nerfgym.bc_policy"):
+        BCPolicy.load(tmp_path / "pose.pt")
+
+
+def test_safety_driver_counts_interventions():
+    from nerfgym.agents.deploy import deploy
+
+    expert = deploy(None, "loop", renderer="flat")
+    assert expert["finished"] and expert["interventions"] == 0 and expert["position_rmse_m"] < 0.05
+
+    class Left:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.array([1.0], np.float32), None
+
+    left = deploy(Left(), "loop", renderer="flat")
+    assert left["interventions"] >= 10 and left["position_rmse_m"] > expert["position_rmse_m"]
+
+
+def test_sb3_vec_env_resets_in_the_same_step():
+    from nerfgym.agents.sb3 import NerfCityVecEnv
+
+    vec = NerfCityVecEnv(3, seed=0, renderer="flat")
+    obs = vec.reset()
+    assert obs.shape == (3, 64, 64, 3)
+    done_seen = False
+    for _ in range(200):
+        obs, reward, done, infos = vec.step(np.ones((3, 1), np.float32))  # hard left: episodes end soon
+        assert reward.shape == (3,) and obs.shape == (3, 64, 64, 3)
+        for i in np.flatnonzero(done):
+            done_seen = True
+            assert infos[i]["terminal_observation"].shape == (64, 64, 3) and infos[i]["episode"]["l"] > 0
+            assert not np.array_equal(infos[i]["terminal_observation"], obs[i])  # obs[i]: the new episode's first
+    assert done_seen
+
+
+def test_collect_cli_writes_demos_and_perturbations(tmp_path):
+    from nerfgym.agents.demos import load_dataset
+    from nerfgym.cli import main
+
+    out = tmp_path / "demos.npz"
+    assert main(["collect", "--out", str(out), "--renderer", "flat", "--episodes", "1", "--perturbations", "32",
+                 "--quiet"]) == 0
+    data, header = load_dataset(out)
+    assert (data["episodes"] == -1).sum() == 32 and (data["episodes"] == 0).sum() > 50
+    assert header["config"]["augment"]["views"] == 32 and header["config"]["env"]["renderer"] == "flat"
+    assert main(["collect", "--out", str(out), "--renderer", "flat", "--route", "nowhere"]) == 2
