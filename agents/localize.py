@@ -122,20 +122,22 @@ def simulate_imu(poses: np.ndarray, dt: float, config: ImuConfig = ImuConfig()) 
 
 
 def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float, meas_std: np.ndarray,
-              imu: ImuConfig = ImuConfig(), gate: float = 16.3, reinit_after: int = 5) -> tuple[np.ndarray, dict]:
+              imu: ImuConfig = ImuConfig(), gate: float = 16.3, start: np.ndarray | None = None,
+              reinit_after: int | None = 5) -> tuple[np.ndarray, dict]:
     """Fuse per-frame pose estimates (T, 3) with the IMU's (T-1,) rates and speeds in an EKF.
 
     State: x, y, yaw, the gyro bias and the wheel speed's scale. Prediction integrates the scaled wheel
     speed along the heading and the bias-corrected yaw rate; each frame's estimate updates it, unless its
     Mahalanobis distance exceeds ``gate`` (chi-square, 3 dof, 99.9%: an estimate that far off is an
-    outlier). ``meas_std`` (3,) is the estimates' standard deviation [m, m, rad]. The filter starts at the
-    first estimate; after ``reinit_after`` rejections in a row (it started on an outlier, or lost track)
-    it restarts at the current one. Returns the filtered poses (T, 3) and counts of used and rejected
+    outlier). ``meas_std`` (3,) is the estimates' standard deviation [m, m, rad]. The filter starts at
+    ``start`` (3,), a known pose, or else at the first estimate; after ``reinit_after`` rejections in a
+    row (it started on an outlier, or lost track) it restarts at the current estimate (None: never). Returns the filtered poses (T, 3) and counts of used and rejected
     estimates and restarts, and the final bias and scale.
     """
     R = np.diag(np.asarray(meas_std, np.float64) ** 2)
-    x = np.array([*measured[0], 0.0, 1.0])
-    P = np.diag([*np.diag(R), imu.gyro_bias**2 + 1e-6, imu.speed_scale**2 + 1e-6])
+    x = np.array([*(measured[0] if start is None else start), 0.0, 1.0])
+    P = np.diag([*(np.diag(R) if start is None else np.full(3, 1e-6)), imu.gyro_bias**2 + 1e-6,
+                 imu.speed_scale**2 + 1e-6])
     H = np.eye(3, 5)
     Q = np.diag([imu.speed_noise**2, imu.gyro_noise**2])
     out, used, rejected, streak, restarts = [x[:3].copy()], 0, 0, 0, 0
@@ -158,7 +160,7 @@ def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: flo
             used, streak = used + 1, 0
         else:
             rejected, streak = rejected + 1, streak + 1
-            if streak >= reinit_after:
+            if reinit_after is not None and streak >= reinit_after:
                 x[:3], P[:3, :], P[:, :3], streak, restarts = measured[k + 1], 0.0, 0.0, 0, restarts + 1
                 P[:3, :3] = R
         x[2] = wrap_angle(x[2])

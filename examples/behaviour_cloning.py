@@ -28,6 +28,9 @@ from nerfgym.town.routes import NAMED_ROUTES
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--views", type=int, default=2000, help="perturbed views per route")
+    parser.add_argument("--lateral-std", type=float, default=AugmentConfig.lateral_std, help="[m]")
+    parser.add_argument("--heading-std", type=float, default=AugmentConfig.heading_std, help="[rad]")
+    parser.add_argument("--wrong-side", type=float, default=AugmentConfig.wrong_side, help="share in the oncoming lane")
     parser.add_argument("--demos", type=int, default=3, help="expert episodes per route")
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
@@ -37,7 +40,9 @@ def main() -> None:
         t0 = time.perf_counter()
         env = gym.make("NerfCity-v0", route=route, start=0.0)
         demos = collect_demos(env, args.demos, seed=args.seed, noise=0.1)
-        aug = augmentation_views(env, AugmentConfig(views=args.views, seed=args.seed))
+        aug = augmentation_views(env, AugmentConfig(views=args.views, lateral_std=args.lateral_std,
+                                                    heading_std=args.heading_std, wrong_side=args.wrong_side,
+                                                    seed=args.seed))
         data = {"demos only": (demos["images"], demos["actions"]),
                 "demos + perturbations": (np.concatenate([demos["images"], aug["images"]]),
                                           np.concatenate([demos["actions"], aug["actions"]]))}

@@ -2,7 +2,8 @@
 
 Trains the pose network on field views at poses drawn over every lane of the default town, then
 drives the expert along a route in the *reference* town, regresses the pose from each frame, and
-filters those estimates with a simulated gyro and wheel-speed sensor. Prints the position and yaw
+filters those estimates with a simulated gyro and wheel-speed sensor, starting from the drive's known
+start pose (tracking, not global localization). Prints the position and yaw
 RMSE of both and draws the three paths on the map (``--out``/localization.png).
 
 Run: python examples/localize.py --route loop --views 4000 --epochs 40
@@ -97,7 +98,8 @@ def main() -> None:
     estimates = net.predict(frames)
     imu = ImuConfig(seed=args.seed)
     rate, speed = simulate_imu(truth, dt, imu)
-    fused, stats = ekf_track(estimates, rate, speed, dt, meas_std, imu)
+    # tracking: the filter knows where the drive starts (the network alone never does)
+    fused, stats = ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
     alone, with_imu = pose_rmse(estimates, truth), pose_rmse(fused, truth)
     result = {"route": args.route, "views": args.views, "epochs": args.epochs, "seed": args.seed,
               "frames": len(frames), "field_val_std": meas_std.tolist(), "network": alone,

@@ -6,13 +6,16 @@ Trains within a wall-clock budget, evaluates the deterministic policy on fixed s
 against environment steps) to ``--out``.
 
 Run: python examples/train_ppo.py --minutes 20 --out runs/ppo
-(needs the rl extra: `pip install nerfgym[rl]`)
+(needs the rl extra: `pip install nerfgym[rl]`). The hyperparameters are rl-zoo3's file
+examples/hyperparams/ppo.py, which rl-zoo3 also takes (see that file).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import runpy
 import time
 from pathlib import Path
 
@@ -22,12 +25,12 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
-from nerfgym.agents.sb3 import NerfCityVecEnv, PaperCNN
+from nerfgym.agents.sb3 import NerfCityVecEnv
 from nerfgym.io import atomic_write_bytes
 
-# the values of examples/hyperparams/ppo.yml (the rl-zoo3 file)
-HYPERPARAMS = dict(n_steps=128, batch_size=256, n_epochs=4, learning_rate=3e-4, gamma=0.98, gae_lambda=0.95,
-                   clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5)
+# PPO's arguments, from the rl-zoo3 file (the zoo's own keys left out)
+ZOO = runpy.run_path(str(Path(__file__).parent / "hyperparams" / "ppo.py"))["hyperparams"]["NerfCity-v0"]
+HYPERPARAMS = {k: v for k, v in ZOO.items() if k not in ("policy", "n_envs", "n_timesteps", "policy_kwargs")}
 
 
 def evaluate(env, act, starts: int) -> float:
@@ -120,14 +123,12 @@ def main() -> None:
     print(f"random policy: mean return {random_return:.1f} over {args.eval_starts} fixed starts", flush=True)
 
     vec = NerfCityVecEnv(args.num_envs, seed=args.seed, route=args.route)
-    model = PPO("CnnPolicy", vec, seed=args.seed, device="cpu", verbose=0,
-                policy_kwargs={"features_extractor_class": PaperCNN}, **HYPERPARAMS)
+    model = PPO(ZOO["policy"], vec, seed=args.seed, device="cpu", verbose=0, policy_kwargs=ZOO["policy_kwargs"],
+                **HYPERPARAMS)
     cb = Curve(eval_env, args.eval_every, args.eval_starts, args.minutes * 60)
     model.learn(total_timesteps=args.timesteps, callback=cb)
     cb._evaluate()
     model.save(out / "ppo_nerfcity")
-
-    import os
 
     curve = {"route": args.route, "seed": args.seed, "num_envs": args.num_envs, "hyperparams": HYPERPARAMS,
              "minutes": (time.perf_counter() - cb.t0) / 60, "cpus": os.cpu_count(), "steps": model.num_timesteps,

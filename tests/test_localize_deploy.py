@@ -120,3 +120,13 @@ def test_collect_cli_writes_demos_and_perturbations(tmp_path):
     assert (data["episodes"] == -1).sum() == 32 and (data["episodes"] == 0).sum() > 50
     assert header["config"]["augment"]["views"] == 32 and header["config"]["env"]["renderer"] == "flat"
     assert main(["collect", "--out", str(out), "--renderer", "flat", "--route", "nowhere"]) == 2
+
+
+def test_ekf_from_a_known_start_rides_out_wrong_estimates():
+    truth, dt = _route_poses()
+    imu = ImuConfig(gyro_noise=0.01, gyro_bias=0.005, speed_scale=0.01, seed=1)  # a good IMU: drifts slowly
+    rate, speed = simulate_imu(truth, dt, imu)
+    wrong = truth + np.array([2.5, -2.0, 1.0])  # a network that always picks the wrong street
+    fused, stats = ekf_track(wrong, rate, speed, dt, np.array([0.1, 0.1, 0.05]), imu, start=truth[0],
+                             reinit_after=None)
+    assert stats["used"] == 0 and pose_rmse(fused, truth)["position_rmse_m"] < 0.3
