@@ -131,8 +131,9 @@ def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: flo
     Mahalanobis distance exceeds ``gate`` (chi-square, 3 dof, 99.9%: an estimate that far off is an
     outlier). ``meas_std`` (3,) is the estimates' standard deviation [m, m, rad]. The filter starts at
     ``start`` (3,), a known pose, or else at the first estimate; after ``reinit_after`` rejections in a
-    row (it started on an outlier, or lost track) it restarts at the current estimate (None: never). Returns the filtered poses (T, 3) and counts of used and rejected
-    estimates and restarts, and the final bias and scale.
+    row (it started on an outlier, or lost track) it restarts at the current estimate (None: never).
+    Returns the filtered poses (T, 3) and counts of used and rejected estimates and restarts, and the
+    final bias and scale.
     """
     R = np.diag(np.asarray(meas_std, np.float64) ** 2)
     x = np.array([*(measured[0] if start is None else start), 0.0, 1.0])
