@@ -129,6 +129,15 @@ def _collect(args: argparse.Namespace) -> None:
           f"{args.episodes} expert episodes, {int((data['episodes'] < 0).sum())} perturbation views)")
 
 
+def _reproduce(args: argparse.Namespace) -> None:
+    from nerfgym.reproduce import Protocol, reproduce
+
+    protocol = {"quick": Protocol.quick, "full": Protocol.full, "tiny": Protocol.tiny}[args.mode](args.seed)
+    command = "nerfgym " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else "nerfgym reproduce"
+    results = reproduce(args.out, protocol, quiet=args.quiet, command=command)
+    print(f"wrote {args.out}/report.md and results.json in {results['wall_seconds'] / 60:.1f} min")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from nerfgym.agents.augment import AugmentConfig
     from nerfgym.capture import CaptureConfig
@@ -195,6 +204,22 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--seed", type=int, default=0)
     collect.add_argument("--quiet", action="store_true", help="no progress bar")
     collect.set_defaults(func=_collect)
+
+    rep = sub.add_parser("reproduce", help="the paper's two tables in the reference town, end to end",
+                         description="Build and capture the three scenarios, fit and bake the fields, make the "
+                                     "data, train every method, deploy each in the reference town and write "
+                                     "OUT/report.md and OUT/results.json. Finished stages are cached in OUT: "
+                                     "rerun the same command to resume.")
+    rep.add_argument("--out", required=True, help="report folder")
+    mode = rep.add_mutually_exclusive_group()
+    mode.add_argument("--quick", dest="mode", action="store_const", const="quick",
+                      help="small budgets (about 20 minutes on 2 cores)")
+    mode.add_argument("--tiny", dest="mode", action="store_const", const="tiny",
+                      help="a toy configuration of the whole protocol (tests; minutes)")
+    rep.set_defaults(mode="full")
+    rep.add_argument("--seed", type=int, default=0)
+    rep.add_argument("--quiet", action="store_true", help="no progress bars (the log still goes to OUT/reproduce.log)")
+    rep.set_defaults(func=_reproduce)
     return parser
 
 
