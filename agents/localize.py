@@ -3,8 +3,8 @@
 The pose network is the paper's network with a pose head (x, y, cos yaw, sin yaw; L2 loss),
 trained on field views at poses drawn over every lane of the road graph, both directions and the
 intersections' connecting lanes included. An extended Kalman filter then fuses its per-frame
-estimates with a simulated IMU: a gyro (yaw rate, with noise and a constant bias the filter
-estimates) and a wheel-speed sensor (with noise and a scale error).
+estimates with a simulated IMU: a gyro (yaw rate, with noise and a constant bias) and a
+wheel-speed sensor (with noise and a scale error); the filter estimates the bias and the scale.
 """
 
 from __future__ import annotations
@@ -45,17 +45,18 @@ def drivable_poses(road, n: int, rng: np.random.Generator, heading_std: float = 
     return out
 
 
+def pose_targets(poses: np.ndarray, centre, scale: float) -> np.ndarray:
+    """Poses (N, 3) -> the network's outputs (N, 4): x, y scaled into about [-1, 1], cos yaw, sin yaw."""
+    xy = (poses[:, :2] - np.asarray(centre)) / scale
+    return np.concatenate([xy, np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])], 1).astype(np.float32)
+
+
 class PoseNet:
     """The pose network: images (N, H, W, 3) uint8 -> poses (N, 3) [x, y, yaw] in the world."""
 
     def __init__(self, net: DriveNet, config: dict) -> None:
         self.net, self.config = net.eval(), config
         self.centre, self.scale = np.asarray(config["centre"], np.float64), float(config["scale"])
-
-    def targets(self, poses: np.ndarray) -> np.ndarray:
-        """Poses (N, 3) -> the network's outputs (N, 4): x, y scaled into about [-1, 1], cos yaw, sin yaw."""
-        xy = (poses[:, :2] - self.centre) / self.scale
-        return np.concatenate([xy, np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])], 1).astype(np.float32)
 
     def predict(self, images: np.ndarray, batch: int = 256) -> np.ndarray:
         images = np.asarray(images)
@@ -85,8 +86,8 @@ def train_pose(images: np.ndarray, poses: np.ndarray, bounds: tuple[float, float
     scale = max(bounds[2] - bounds[0], bounds[3] - bounds[1]) / 2
     cfg = {**asdict(config), "image_shape": list(np.shape(images)[1:3]), "samples": len(images),
            "centre": centre, "scale": scale}
-    helper = PoseNet(DriveNet(4), cfg)  # only its target scaling
-    net, history = fit_network(images, helper.targets(np.asarray(poses, np.float64)), config, "l2", progress, "pose")
+    targets = pose_targets(np.asarray(poses, np.float64), centre, scale)
+    net, history = fit_network(images, targets, config, "l2", progress, "pose")
     cfg["history"] = history
     return PoseNet(net, cfg), history
 

@@ -130,11 +130,15 @@ def _collect(args: argparse.Namespace) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> None:
+    from dataclasses import replace
+
     from nerfgym.reproduce import Protocol, reproduce
 
     protocol = {"quick": Protocol.quick, "full": Protocol.full, "tiny": Protocol.tiny}[args.mode](args.seed)
+    if args.route:
+        protocol = replace(protocol, routes=tuple(args.route), localization_route=args.route[0])
     command = "nerfgym " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else "nerfgym reproduce"
-    results = reproduce(args.out, protocol, quiet=args.quiet, command=command)
+    results = reproduce(args.out, protocol, quiet=args.quiet, command=command, aerial=args.aerial, roads=args.roads)
     print(f"wrote {args.out}/report.md and results.json in {results['wall_seconds'] / 60:.1f} min")
 
 
@@ -218,6 +222,12 @@ def build_parser() -> argparse.ArgumentParser:
                       help="a toy configuration of the whole protocol (tests; minutes)")
     rep.set_defaults(mode="full")
     rep.add_argument("--seed", type=int, default=0)
+    rep.add_argument("--aerial", default=None,
+                     help="your own capture: the aerial transforms.json (or its folder) instead of the generated towns")
+    rep.add_argument("--roads", default=None, help="your road network (default: road_network.json beside --aerial)")
+    rep.add_argument("--route", action="append", default=None,
+                     help="a trajectory: a named route or intersections separated by spaces, e.g. '0,0 1,0 1,1' "
+                          "(repeat for more; default: loop, outer, zigzag)")
     rep.add_argument("--quiet", action="store_true", help="no progress bars (the log still goes to OUT/reproduce.log)")
     rep.set_defaults(func=_reproduce)
     return parser

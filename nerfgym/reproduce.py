@@ -137,8 +137,17 @@ class Stages:
         return result
 
 
-def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command: str = "") -> dict:
-    """Run every stage of ``protocol`` into folder ``out``; returns results.json's content."""
+def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command: str = "",
+              aerial: str | Path | None = None, roads: str | Path | None = None) -> dict:
+    """Run every stage of ``protocol`` into folder ``out``; returns results.json's content.
+
+    With ``aerial`` (a folder or file: a user's aerial ``transforms.json``) the same protocol runs on
+    that capture instead of the three generated scenarios: one field (the road network ``roads``,
+    by default ``road_network.json`` beside the dataset), ``protocol.routes`` as the trajectories
+    (named routes or intersections separated by spaces). Where no reference town sits beside the
+    dataset (``scene.json``), there is no ground truth to deploy in: the field-trained methods are
+    driven in the field and the reference-trained ones (Imit, Baseline) are left out.
+    """
     from nerfgym.capture import CaptureConfig
     from nerfgym.field.config import FieldConfig
 
@@ -151,41 +160,61 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         fit = FieldConfig.from_dict({**FieldConfig().to_dict(), **protocol.fit, "seed": protocol.seed})
     except (TypeError, ConfigError) as e:
         raise ConfigError(f"reproduce: protocol's capture or fit options are invalid: {e}") from None
-    towns = {k: out / "towns" / f"s{k}" for k in protocol.scenarios}
-    scenes = {k: out / "scenes" / f"aerial{k}" for k in protocol.scenarios}
-    for k in protocol.scenarios:
-        stages.run(f"town{k}", {"scenario": k, "seed": protocol.seed, "capture": p["capture"]},
-                   lambda k=k: _town(towns[k], k, protocol.seed, capture, quiet))
-        stages.run(f"field{k}", {"town": p["capture"], "fit": fit.to_dict()},
-                   lambda k=k: _field(towns[k] / "aerial", out / "fields" / f"aerial{k}", scenes[k], fit, quiet))
-    first = protocol.scenarios[0]
-    gv_scene = out / "scenes" / f"ground{first}"
-    stages.run(f"gv{first}", {"town": p["capture"], "fit": fit.to_dict()},
-               lambda: _field(towns[first] / "ground", out / "fields" / f"ground{first}", gv_scene, fit, quiet))
     noprior = replace(fit, road_prior=False)
-    stages.run(f"field{first}_noprior", {"town": p["capture"], "fit": noprior.to_dict()},
-               lambda: _field(towns[first] / "aerial", out / "fields" / f"aerial{first}_noprior",
-                              out / "scenes" / f"aerial{first}_noprior", noprior, quiet))
+    gv_scene: Path | None = None
+    noprior_scene: Path | None = None
+    if aerial is None:
+        scenarios = list(protocol.scenarios)
+        towns = {k: out / "towns" / f"s{k}" for k in scenarios}
+        scenes = {k: out / "scenes" / f"aerial{k}" for k in scenarios}
+        for k in scenarios:
+            stages.run(f"town{k}", {"scenario": k, "seed": protocol.seed, "capture": p["capture"]},
+                       lambda k=k: _town(towns[k], k, protocol.seed, capture, quiet))
+            stages.run(f"field{k}", {"town": p["capture"], "fit": fit.to_dict()},
+                       lambda k=k: _field(towns[k] / "aerial", out / "fields" / f"aerial{k}", scenes[k], fit, quiet))
+        first = scenarios[0]
+        gv_scene = out / "scenes" / f"ground{first}"
+        stages.run(f"gv{first}", {"town": p["capture"], "fit": fit.to_dict()},
+                   lambda: _field(towns[first] / "ground", out / "fields" / f"ground{first}", gv_scene, fit, quiet))
+        noprior_scene = out / "scenes" / f"aerial{first}_noprior"
+        stages.run(f"field{first}_noprior", {"town": p["capture"], "fit": noprior.to_dict()},
+                   lambda: _field(towns[first] / "aerial", out / "fields" / f"aerial{first}_noprior",
+                                  noprior_scene, noprior, quiet))
+        source: dict[str, Any] = {"scenarios": scenarios}
+    else:
+        dataset = Path(aerial)
+        dataset = dataset.parent if dataset.name == "transforms.json" else dataset
+        first, scenarios = 1, [1]
+        scenes = {1: out / "scenes" / "own"}
+        source = {"aerial": str(dataset.resolve()), "roads": str(Path(roads).resolve()) if roads else None}
+        stages.run("field_own", {"fit": fit.to_dict(), **source},
+                   lambda: _field(dataset, out / "fields" / "own", scenes[1], fit, quiet, roads))
+    real = "reference" if (scenes[first] / "scene.json").exists() else "field"
 
     driving = {}
     for route in protocol.routes:
-        driving[route] = stages.run(f"driving_{route}", {"protocol": p, "fit": fit.to_dict()},
-                                    lambda route=route: _driving(out, scenes[first], gv_scene, route, protocol))
+        key = {"protocol": p, "fit": fit.to_dict(), **source}
+        driving[route] = stages.run(f"driving_{route.replace(' ', '_')}", key, lambda route=route: _driving(
+            out, scenes[first], gv_scene, route, protocol, real))
     localization = {}
-    for k in protocol.scenarios:
-        localization[k] = stages.run(f"localization{k}", {"protocol": p, "fit": fit.to_dict()},
-                                     lambda k=k: _localization(out, scenes[k], protocol))
+    for k in scenarios:
+        localization[k] = stages.run(f"localization{k}", {"protocol": p, "fit": fit.to_dict(), **source},
+                                     lambda k=k: _localization(out, scenes[k], protocol, real,
+                                                               protocol.localization_route))
 
-    results: dict[str, Any] = {"format": "nerfgym.reproduce_results", "format_version": 1, "command": command,
-               "protocol": p, "seed": protocol.seed, "versions": _versions(),
-               "table_i": {str(k): v["table"] for k, v in localization.items()},
-               "table_ii": {str(t): {"route": r, **driving[r]["table"]} for t, r in enumerate(protocol.routes, 1)},
-               "sanity": {r: driving[r]["sanity"] for r in protocol.routes},
-               "stage_seconds": dict(stages.seconds), "wall_seconds": time.perf_counter() - t_start}
+    results: dict[str, Any] = {
+        "format": "nerfgym.reproduce_results", "format_version": 1, "command": command, "protocol": p,
+        "source": source, "deployed_in": real, "seed": protocol.seed, "versions": _versions(),
+        "table_i": {str(k): v["table"] for k, v in localization.items()},
+        "table_ii": {str(t): {"route": r, **driving[r]["table"]} for t, r in enumerate(protocol.routes, 1)},
+        "sanity": {r: driving[r]["sanity"] for r in protocol.routes},
+        "stage_seconds": dict(stages.seconds), "wall_seconds": time.perf_counter() - t_start}
     _figures(out, scenes[first], driving, protocol)
     best = _best(results["table_ii"])
-    _street_views(out, scenes[first], out / "scenes" / f"aerial{first}_noprior", protocol.routes[0])
-    _video(out, scenes[first], driving[best[1]]["paths"][best[2]], best[1], out / "best_method.gif")
+    results["street_views"] = noprior_scene is not None and real == "reference"
+    if noprior_scene is not None and real == "reference":
+        _street_views(out, scenes[first], noprior_scene, protocol.routes[0])
+    _video(out, scenes[first], driving[best[1]]["paths"][best[2]], best[1], real, out / "best_method.gif")
     results["best"] = {"trajectory": best[0], "route": best[1], "method": best[2]}
     atomic_write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
     atomic_write_bytes(out / "report.md", _report(results).encode())
@@ -204,12 +233,12 @@ def _town(folder: Path, scenario: int, seed: int, capture, quiet: bool) -> dict:
     return {"folder": str(folder), "seconds": times}
 
 
-def _field(dataset: Path, run: Path, scene: Path, fit, quiet: bool) -> dict:
+def _field(dataset: Path, run: Path, scene: Path, fit, quiet: bool, roads: str | Path | None = None) -> dict:
     from nerfgym.field.bake import bake_run
     from nerfgym.field.evaluate import evaluate
     from nerfgym.field.trainer import Trainer
 
-    trainer = Trainer(dataset, run, fit)
+    trainer = Trainer(dataset, run, fit, roads=roads)
     trainer.resume()
     trainer.run(progress=not quiet)
     metrics = evaluate(run, trainer=trainer, n_street=10)
@@ -217,7 +246,17 @@ def _field(dataset: Path, run: Path, scene: Path, fit, quiet: bool) -> dict:
     return {"run": str(run), "scene": str(scene), "steps": trainer.step, "metrics": metrics}
 
 
-def _driving(out: Path, scene: Path, gv_scene: Path, route: str, protocol: Protocol) -> dict:
+def route_arg(spec: str) -> str | list[str]:
+    """A route as given on the command line: a name ("loop") or intersections separated by spaces ("0,0 1,0")."""
+    parts = spec.split()
+    return parts[0] if len(parts) == 1 else parts
+
+
+def _driving(out: Path, scene: Path, gv_scene: Path | None, route: str, protocol: Protocol, real: str) -> dict:
+    """Train the driving methods the data allows on ``route`` and deploy each where ``real`` says.
+
+    ``real``: "reference" (a reference town: every method, deployed there) or "field" (a user's capture:
+    no ground truth to collect Imit demos in, so Ours only, driven in the field)."""
     import gymnasium as gym
 
     import nerfgym  # noqa: F401  (registers NerfCity-v0)
@@ -226,22 +265,31 @@ def _driving(out: Path, scene: Path, gv_scene: Path, route: str, protocol: Proto
     from nerfgym.agents.demos import collect_demos
     from nerfgym.agents.deploy import deploy
 
-    seed, n = protocol.seed, protocol.perturbations
-    env = {kind: gym.make("NerfCity-v0", scene=str(s), route=route, renderer=r, start=0.0)
-           for kind, s, r in (("real", scene, "reference"), ("aerial", scene, "field"), ("gv", gv_scene, "field"))}
-    imit = collect_demos(env["real"], protocol.demos, seed=seed, noise=protocol.noise)
-    ours = collect_demos(env["aerial"], protocol.demos, seed=seed, noise=protocol.noise)
-    ours_pert = augmentation_views(env["aerial"], AugmentConfig(views=n, seed=seed))
-    gv_pert = augmentation_views(env["gv"], AugmentConfig(views=n, seed=seed + 1))
-    data = {"Imit": [imit], "Imit+GV": [imit, gv_pert], "Ours": [ours, ours_pert],
-            "Ours+GV": [imit, gv_pert, ours, ours_pert]}
+    seed, n, where = protocol.seed, protocol.perturbations, route_arg(route)
+
+    def make(s: Path, renderer: str):
+        return gym.make("NerfCity-v0", scene=str(s), route=where, renderer=renderer, start=0.0)
+
+    aerial = make(scene, "field")
+    ours = collect_demos(aerial, protocol.demos, seed=seed, noise=protocol.noise)
+    ours_pert = augmentation_views(aerial, AugmentConfig(views=n, seed=seed))
+    data: dict[str, list[dict]] = {"Ours": [ours, ours_pert]}
+    if real == "reference":
+        imit = collect_demos(make(scene, "reference"), protocol.demos, seed=seed, noise=protocol.noise)
+        data["Imit"] = [imit]
+        if gv_scene is not None:
+            gv_pert = augmentation_views(make(gv_scene, "field"), AugmentConfig(views=n, seed=seed + 1))
+            data["Imit+GV"] = [imit, gv_pert]
+            data["Ours+GV"] = [imit, gv_pert, ours, ours_pert]
     table, paths = {}, {}
-    for method, parts in data.items():
+    tag = route.replace(" ", "_").replace(",", "-")
+    for method in [m for m in METHODS if m in data]:
+        parts = data[method]
         images = np.concatenate([d["images"] for d in parts])
         actions = np.concatenate([d["actions"] for d in parts])
         policy, _ = train_bc(images, actions, BCConfig(epochs=protocol.epochs, seed=seed), progress=False)
-        policy.save(out / "policies" / f"{route}_{method}.pt")
-        r = deploy(policy, route, "reference", seed=seed, scene=str(scene))
+        policy.save(out / "policies" / f"{tag}_{method}.pt")
+        r = deploy(policy, where, real, seed=seed, scene=str(scene))
         paths[method] = r.pop("path").tolist()
         table[method] = {"position_rmse_m": r["position_rmse_m"], "yaw_rmse_deg": r["yaw_rmse_deg"],
                          "interventions": r["interventions"], "samples": len(images), "steps": r["steps"]}
@@ -252,15 +300,15 @@ def _driving(out: Path, scene: Path, gv_scene: Path, route: str, protocol: Proto
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
             return self.rng.uniform(-1, 1, 1).astype(np.float32), None
 
-    expert = deploy(None, route, "reference", seed=seed, scene=str(scene))
-    rand = deploy(Random(), route, "reference", seed=seed, scene=str(scene))
+    expert = deploy(None, where, real, seed=seed, scene=str(scene))
+    rand = deploy(Random(), where, real, seed=seed, scene=str(scene))
     paths["expert"] = expert.pop("path").tolist()
     sanity = {name: {"interventions": r["interventions"], "position_rmse_m": r["position_rmse_m"]}
               for name, r in (("expert", expert), ("random", rand))}
-    return {"table": table, "sanity": sanity, "paths": paths}
+    return {"table": table, "sanity": sanity, "paths": paths, "deployed_in": real}
 
 
-def _localization(out: Path, scene: Path, protocol: Protocol) -> dict:
+def _localization(out: Path, scene: Path, protocol: Protocol, real: str, route: str) -> dict:
     import gymnasium as gym
 
     import nerfgym  # noqa: F401  (registers NerfCity-v0)
@@ -278,8 +326,7 @@ def _localization(out: Path, scene: Path, protocol: Protocol) -> dict:
         renderer, c2w = fleet.scene.renderer(kind), fleet.camera_poses(at)
         return np.concatenate([renderer.render(c2w[a:a + 64], fleet.camera)[0] for a in range(0, len(c2w), 64)])
 
-    env = gym.make("NerfCity-v0", scene=str(scene), route=protocol.localization_route, renderer="reference",
-                   start=0.0)
+    env = gym.make("NerfCity-v0", scene=str(scene), route=route_arg(route), renderer=real, start=0.0)
     expert = PurePursuitExpert(env)
     obs, info = env.reset(seed=seed)
     frames, truth, done, start = [obs], [info["pose"]], False, True
@@ -290,7 +337,8 @@ def _localization(out: Path, scene: Path, protocol: Protocol) -> dict:
         done, start = term or trunc, False
     frames_a, truth_a, dt = np.stack(frames), np.stack(truth), fleet.config.dt
     table = {}
-    for method, kind in (("Baseline", "reference"), ("Ours", "field")):
+    methods = (("Baseline", "reference"), ("Ours", "field")) if real == "reference" else (("Ours", "field"),)
+    for method, kind in methods:
         net, _ = train_pose(views(kind, poses), poses, fleet.scene.bounds, BCConfig(epochs=protocol.epochs, seed=seed),
                             progress=False)
         net.save(out / "policies" / f"pose_{scene.name}_{method}.pt")
@@ -304,7 +352,7 @@ def _localization(out: Path, scene: Path, protocol: Protocol) -> dict:
             fused, stats = ekf_track(estimates, rate, speed, dt, np.sqrt(np.mean(err**2, axis=0)), imu,
                                      start=truth_a[0], reinit_after=None)
             table["Ours+IMU"] = {**pose_rmse(fused, truth_a), "estimates_used": stats["used"]}
-    return {"table": table, "frames": len(frames_a)}
+    return {"table": table, "frames": len(frames_a), "deployed_in": real}
 
 
 # -- report ---------------------------------------------------------------------------------------------
@@ -353,7 +401,7 @@ def _figures(out: Path, scene: Path, driving: dict, protocol: Protocol) -> None:
 def _best(table_ii: dict) -> tuple[str, str, str]:
     """(trajectory, route, method) of the best drive: fewest interventions, then the lowest position RMSE."""
     cells = [(r[m]["interventions"], r[m]["position_rmse_m"], t, r["route"], m)
-             for t, r in table_ii.items() for m in METHODS]
+             for t, r in table_ii.items() for m in METHODS if m in r]
     return min(cells)[2:]
 
 
@@ -381,8 +429,8 @@ def _street_views(out: Path, scene: Path, noprior: Path, route: str, n: int = 4)
     write_png(out / "street_views.png", np.ascontiguousarray(grid))
 
 
-def _video(out: Path, scene: Path, path: list, route: str, target: Path, every: int = 2) -> None:
-    """An animated GIF of a driven path: the map with the car and its reference-town view inset."""
+def _video(out: Path, scene: Path, path: list, route: str, renderer: str, target: Path, every: int = 2) -> None:
+    """An animated GIF of a driven path: the map with the car and its camera's view (``renderer``) inset."""
     import io
 
     from PIL import Image
@@ -391,7 +439,7 @@ def _video(out: Path, scene: Path, path: list, route: str, target: Path, every: 
     from nerfgym.envs.config import CityConfig
     from nerfgym.envs.viz import map_frame
 
-    fleet = Fleet(CityConfig(scene=str(scene), route=route, renderer="reference"), 1)
+    fleet = Fleet(CityConfig(scene=str(scene), route=route_arg(route), renderer=renderer), 1)
     frames = []
     for x, y, yaw in np.asarray(path)[::every]:
         fleet.x[0], fleet.y[0], fleet.yaw[0] = x, y, yaw
@@ -411,7 +459,9 @@ def _report(results: dict) -> str:
              "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items()), "",
              f"Wall time: {results['wall_seconds'] / 60:.1f} min (stages: "
              + ", ".join(f"{k} {v:.0f} s" for k, v in results["stage_seconds"].items()) + ")", "",
-             "## Table I: localization in the reference town (ours | paper)", "",
+             "Deployed in: " + ("the reference town." if results["deployed_in"] == "reference"
+                                else "the field (no reference town beside the capture)."), "",
+             "## Table I: localization (ours | paper)", "",
              "| scenario | method | position RMSE [m] | yaw RMSE [deg] |", "|---|---|---|---|"]
     for k, rows in results["table_i"].items():
         for method, r in rows.items():
@@ -419,11 +469,11 @@ def _report(results: dict) -> str:
             ref, ref_yaw = (f" \\| {pi[0]:.2f}", f" \\| {pi[1]:.2f}") if pi else ("", "")
             lines.append(f"| {k} | {method} | {_cell(r['position_rmse_m'])}{ref} | "
                          f"{_cell(r['yaw_rmse_deg'])}{ref_yaw} |")
-    lines += ["", "## Table II: end-to-end driving in the reference town (ours | paper)", "",
+    lines += ["", "## Table II: end-to-end driving (ours | paper)", "",
               "| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |", "|---|---|---|---|---|"]
     for t, rows in results["table_ii"].items():
         route = rows["route"]
-        for method in METHODS:
+        for method in [m for m in METHODS if m in rows]:
             r = rows[method]
             pii = PAPER_TABLE_II.get(int(t), {}).get(method)
             pr = (f" \\| {pii[0]:.2f}", f" \\| {pii[1]:.2f}", f" \\| {pii[2]}") if pii else ("", "", "")
@@ -433,7 +483,8 @@ def _report(results: dict) -> str:
                                          f"{s['random']['interventions']}" for route, s in results["sanity"].items()),
               f"Best drive: trajectory {results['best']['trajectory']} ({results['best']['route']}), "
               f"{results['best']['method']}: `best_method.gif`.", "",
-              "![trajectories](trajectories.png)", "",
-              "Street views along trajectory 1: the aerial field with the road prior | without it | the reference.",
-              "", "![street views](street_views.png)", ""]
+              "![trajectories](trajectories.png)", ""]
+    if results["street_views"]:
+        lines += ["Street views along trajectory 1: the aerial field with the road prior | without it | the reference.",
+                  "", "![street views](street_views.png)", ""]
     return "\n".join(lines)

@@ -30,3 +30,27 @@ def test_tiny_protocol_end_to_end_and_cached(tmp_path):
     again = json.loads((out / "results.json").read_text())
     assert again["table_i"] == results["table_i"] and again["table_ii"] == results["table_ii"]
     assert "cached" in (out / "reproduce.log").read_text()
+
+
+def test_own_capture_without_a_reference_town(tmp_path):
+    """A user's capture: an aerial transforms.json and a road network, no reference town beside it."""
+    from nerfgym.capture import capture_town
+    from nerfgym.reproduce import Protocol
+    from nerfgym.town import TownConfig
+
+    tiny = Protocol.tiny()
+    from dataclasses import replace
+
+    from nerfgym.capture import CaptureConfig
+
+    capture_town(tmp_path / "mine", TownConfig(), replace(CaptureConfig(), **tiny.capture), progress=False,
+                 export_mesh=False)
+    (tmp_path / "mine" / "aerial" / "scene.json").unlink()  # a user's capture has no reference town
+    out = tmp_path / "report"
+    assert main(["reproduce", "--tiny", "--aerial", str(tmp_path / "mine" / "aerial" / "transforms.json"),
+                 "--route", "0,0 1,0 1,1", "--out", str(out), "--quiet"]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["deployed_in"] == "field"
+    assert set(results["table_ii"]["1"]) == {"route", "Ours"} and set(results["table_i"]["1"]) == {"Ours", "Ours+IMU"}
+    assert results["sanity"]["0,0 1,0 1,1"]["expert"]["interventions"] == 0
+    assert "no reference town" in (out / "report.md").read_text()
