@@ -26,13 +26,17 @@ class BCConfig:
     """Adam learning rate."""
     batch: int = 64
     """Images per step."""
+    lr_final: float | None = None
+    """Learning rate at the last epoch, reached by cosine decay; None: constant ``lr``."""
     holdout: float = 0.1
     """Share of the data kept out of training to report the validation loss."""
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.epochs < 1 or self.batch < 1 or not 0 <= self.holdout < 1 or not self.lr > 0:
-            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0 and holdout in [0, 1) expected, got {self}")
+        if (self.epochs < 1 or self.batch < 1 or not 0 <= self.holdout < 1 or not self.lr > 0
+                or (self.lr_final is not None and not 0 <= self.lr_final <= self.lr)):
+            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0, lr_final in [0, lr] and holdout in [0, 1) "
+                              f"expected, got {self}")
 
 
 class BCPolicy:
@@ -106,6 +110,9 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
     x, y = torch.from_numpy(images), torch.from_numpy(targets)
     net = DriveNet(targets.shape[1], images.shape[1], images.shape[2])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    steps = config.epochs * max(1, -(-len(train) // config.batch))
+    sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=config.lr_final)
+             if config.lr_final is not None else None)
 
     def error(pred: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
         d = pred - truth
@@ -122,8 +129,10 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
             opt.zero_grad()
             batch_loss.backward()
             opt.step()
+            if sched is not None:
+                sched.step()
             losses.append(batch_loss.item())
-        entry = {"epoch": epoch + 1, "train_loss": float(np.mean(losses))}
+        entry = {"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "lr": opt.param_groups[0]["lr"]}
         if n_val:
             net.eval()
             with torch.no_grad():

@@ -74,6 +74,7 @@ def main() -> None:
     parser.add_argument("--route", default="loop")
     parser.add_argument("--views", type=int, default=4000, help="field views to train the pose network on")
     parser.add_argument("--epochs", type=int, default=40)
+    parser.add_argument("--lr-final", type=float, default=1e-4, help="cosine decay of the learning rate to this")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/localize")
     args = parser.parse_args()
@@ -85,7 +86,8 @@ def main() -> None:
     poses = drivable_poses(fleet.scene.road, args.views, rng)
     print(f"rendering {len(poses)} field views ...", flush=True)
     images = field_views(fleet, poses)
-    net, history = train_pose(images, poses, fleet.scene.bounds, BCConfig(epochs=args.epochs, seed=args.seed))
+    config = BCConfig(epochs=args.epochs, lr_final=args.lr_final, seed=args.seed)
+    net, history = train_pose(images, poses, fleet.scene.bounds, config)
     net.save(out / "pose_net.pt")
 
     # the measurement noise the EKF assumes: the network's error on held-out field views

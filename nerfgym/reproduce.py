@@ -72,6 +72,8 @@ class Protocol:
     """Training epochs of every network (steering and pose)."""
     pose_views: int = 4000
     """Training views of each pose network."""
+    pose_lr_final: float | None = 1e-4
+    """The pose networks' learning rate decays (cosine) from 1e-2 to this; None: constant."""
     localization_route: str = "outer"
 
     @classmethod
@@ -339,8 +341,8 @@ def _localization(out: Path, scene: Path, protocol: Protocol, real: str, route: 
     table = {}
     methods = (("Baseline", "reference"), ("Ours", "field")) if real == "reference" else (("Ours", "field"),)
     for method, kind in methods:
-        net, _ = train_pose(views(kind, poses), poses, fleet.scene.bounds, BCConfig(epochs=protocol.epochs, seed=seed),
-                            progress=False)
+        cfg = BCConfig(epochs=protocol.epochs, lr_final=protocol.pose_lr_final, seed=seed)
+        net, _ = train_pose(views(kind, poses), poses, fleet.scene.bounds, cfg, progress=False)
         net.save(out / "policies" / f"pose_{scene.name}_{method}.pt")
         estimates = net.predict(frames_a)
         table[method] = pose_rmse(estimates, truth_a)
@@ -457,7 +459,8 @@ def _cell(v: float, digits: int = 2) -> str:
 def _report(results: dict) -> str:
     lines = ["# nerfgym reproduce: report", "", f"Command: `{results['command']}`  ", f"Seed: {results['seed']}  ",
              "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items()), "",
-             f"Wall time: {results['wall_seconds'] / 60:.1f} min (stages: "
+             f"Wall time: {results['wall_seconds'] / 60:.1f} min this run; the stages took "
+             f"{sum(results['stage_seconds'].values()) / 60:.1f} min when they ran ("
              + ", ".join(f"{k} {v:.0f} s" for k, v in results["stage_seconds"].items()) + ")", "",
              "Deployed in: " + ("the reference town." if results["deployed_in"] == "reference"
                                 else "the field (no reference town beside the capture)."), "",

@@ -66,8 +66,10 @@ def test_pose_network_loss_falls_and_round_trips(tmp_path):
     fleet = gym.make("NerfCity-v0", renderer="flat").unwrapped.fleet
     poses = drivable_poses(fleet.scene.road, 256, np.random.default_rng(0))
     images = fleet.renderer.render(fleet.camera_poses(poses), fleet.camera)[0]
-    net, history = train_pose(images, poses, fleet.scene.bounds, BCConfig(epochs=4, batch=32), progress=False)
+    net, history = train_pose(images, poses, fleet.scene.bounds, BCConfig(epochs=4, batch=32, lr_final=1e-4),
+                              progress=False)
     assert history[-1]["train_loss"] < history[0]["train_loss"]
+    assert history[-1]["lr"] == pytest.approx(1e-4, rel=1e-6) and history[0]["lr"] < 1e-2  # cosine decay
     est = net.predict(images[:8])
     assert est.shape == (8, 3) and np.isfinite(est).all()
     net.save(tmp_path / "pose.pt")
