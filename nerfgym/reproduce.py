@@ -148,7 +148,8 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
     by default ``road_network.json`` beside the dataset), ``protocol.routes`` as the trajectories
     (named routes or intersections separated by spaces). Where no reference town sits beside the
     dataset (``scene.json``), there is no ground truth to deploy in: the field-trained methods are
-    driven in the field and the reference-trained ones (Imit, Baseline) are left out.
+    driven in the field and those that need the reference town or its ground images (Imit, Imit+GV,
+    Ours+GV, Baseline) are left out.
     """
     from nerfgym.capture import CaptureConfig
     from nerfgym.field.config import FieldConfig
@@ -193,16 +194,18 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
                    lambda: _field(dataset, out / "fields" / "own", scenes[1], fit, quiet, roads))
     real = "reference" if (scenes[first] / "scene.json").exists() else "field"
 
+    # each stage's key: the protocol fields it reads, and what it was built on
+    base = {"seed": protocol.seed, "epochs": protocol.epochs, "capture": p["capture"], "fit": fit.to_dict(), **source}
+    drive_key = {**base, **{k: p[k] for k in ("demos", "noise", "perturbations")}}
+    pose_key = {**base, **{k: p[k] for k in ("pose_views", "pose_lr_final", "localization_route")}}
     driving = {}
     for route in protocol.routes:
-        key = {"protocol": p, "fit": fit.to_dict(), **source}
-        driving[route] = stages.run(f"driving_{route.replace(' ', '_')}", key, lambda route=route: _driving(
+        driving[route] = stages.run(f"driving_{route.replace(' ', '_')}", drive_key, lambda route=route: _driving(
             out, scenes[first], gv_scene, route, protocol, real))
     localization = {}
     for k in scenarios:
-        localization[k] = stages.run(f"localization{k}", {"protocol": p, "fit": fit.to_dict(), **source},
-                                     lambda k=k: _localization(out, scenes[k], protocol, real,
-                                                               protocol.localization_route))
+        localization[k] = stages.run(f"localization{k}", pose_key, lambda k=k: _localization(
+            out, scenes[k], protocol, real, protocol.localization_route))
 
     results: dict[str, Any] = {
         "format": "nerfgym.reproduce_results", "format_version": 1, "command": command, "protocol": p,
