@@ -76,14 +76,17 @@ class Protocol:
     """The pose networks' learning rate decays (cosine) from 1e-2 to this; None: constant."""
     localization_route: str = "outer"
 
+    # fits stop at a step count, not at a time budget, so that a seed gives the same fields on any
+    # machine (max_minutes is only a safety cap): 3600 steps take about 9 minutes on 2 cores
     @classmethod
     def full(cls, seed: int = 0) -> Protocol:
-        return cls(seed=seed)
+        return cls(seed=seed, fit={"max_steps": 3600, "max_minutes": 30.0})
 
     @classmethod
     def quick(cls, seed: int = 0) -> Protocol:
         return cls(seed=seed, capture={"lawnmower": 6, "orbit": 24, "ground_images": 100},
-                   fit={"max_minutes": 1.5, "resolution": 256, "coarse_stages": 1, "upsample_steps": [150]},
+                   fit={"max_steps": 900, "max_minutes": 10.0, "resolution": 256, "coarse_stages": 1,
+                        "upsample_steps": [150]},
                    demos=2, perturbations=800, epochs=15, pose_views=2000)
 
     @classmethod

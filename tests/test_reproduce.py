@@ -30,6 +30,11 @@ def test_tiny_protocol_end_to_end_and_cached(tmp_path):
     again = json.loads((out / "results.json").read_text())
     assert again["table_i"] == results["table_i"] and again["table_ii"] == results["table_ii"]
     assert "cached" in (out / "reproduce.log").read_text()
+    # the same seed from scratch, elsewhere: the same numbers (fits stop at a step count, not a time)
+    fresh = tmp_path / "again"
+    assert main(["reproduce", "--tiny", "--out", str(fresh), "--quiet"]) == 0
+    other = json.loads((fresh / "results.json").read_text())
+    assert other["table_i"] == results["table_i"] and other["table_ii"] == results["table_ii"]
 
 
 def test_own_capture_without_a_reference_town(tmp_path):
