@@ -63,7 +63,4 @@ def augmentation_views(env, cfg: AugmentConfig, batch: int = 64) -> dict[str, np
     """
     fleet = env.unwrapped.fleet
     poses, s = perturbed_poses(fleet, cfg)
-    c2w = fleet.camera_poses(poses)
-    images = np.concatenate([fleet.renderer.render(c2w[a:a + batch], fleet.camera)[0]
-                             for a in range(0, len(c2w), batch)])
-    return {"images": images, "actions": recovery_steering(fleet, poses, s), "poses": poses}
+    return {"images": fleet.views(poses, batch=batch), "actions": recovery_steering(fleet, poses, s), "poses": poses}

@@ -34,3 +34,16 @@ class PurePursuitExpert:
         self.steer += self.gain * (raw - self.steer)
         out = expert_action(cfg, self.steer)
         return (out if self.batched else out[0]), None
+
+
+def expert_drive(env, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """One episode of ``env`` driven by the expert: the observations (T, ...) and the true poses (T, 3)."""
+    expert = PurePursuitExpert(env)
+    obs, info = env.reset(seed=seed)
+    frames, poses, done, start = [obs], [info["pose"]], False, True
+    while not done:
+        obs, _, terminated, truncated, info = env.step(expert.predict(obs, episode_start=np.array([start]))[0])
+        frames.append(obs)
+        poses.append(info["pose"])
+        done, start = terminated or truncated, False
+    return np.stack(frames), np.stack(poses)

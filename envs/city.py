@@ -148,6 +148,13 @@ class Fleet:
         cx, cy = x + CAMERA_FORWARD * np.cos(yaw), y + CAMERA_FORWARD * np.sin(yaw)
         return poses_from_xyyaw(cx, cy, yaw, c.camera_height, c.camera_pitch)
 
+    def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64) -> np.ndarray:
+        """Camera images (N, H, W, 3) uint8 of cars at ``poses`` (N, 3), rendered ``batch`` at a time by the
+        fleet's renderer or the scene's ``renderer`` ("field", "reference", "flat")."""
+        r = self.renderer if renderer is None else self.scene.renderer(renderer)
+        c2w = self.camera_poses(poses)
+        return np.concatenate([r.render(c2w[a:a + batch], self.camera)[0] for a in range(0, len(c2w), batch)])
+
     def observe(self) -> Any:
         """Every car's observation, rendered in one call: (N, H, W, 3) uint8, or a dict of (N, ...) arrays."""
         c = self.config

@@ -20,29 +20,17 @@ import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.bc import BCConfig
-from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.agents.expert import expert_drive
 from nerfgym.agents.localize import ImuConfig, drivable_poses, ekf_track, pose_rmse, simulate_imu, train_pose
 from nerfgym.io import atomic_write_bytes
 from nerfgym.town.routes import wrap_angle
 
 
-def field_views(fleet, poses: np.ndarray, batch: int = 64) -> np.ndarray:
-    c2w = fleet.camera_poses(poses)
-    return np.concatenate([fleet.renderer.render(c2w[a:a + batch], fleet.camera)[0] for a in range(0, len(c2w), batch)])
-
-
 def drive(route: str, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
     """The expert's drive along ``route`` in the reference town: frames (T, H, W, 3), true poses (T, 3), dt."""
     env = gym.make("NerfCity-v0", route=route, renderer="reference", start=0.0)
-    expert = PurePursuitExpert(env)
-    obs, info = env.reset(seed=seed)
-    frames, poses, done, start = [obs], [info["pose"]], False, True
-    while not done:
-        obs, _, term, trunc, info = env.step(expert.predict(obs, episode_start=np.array([start]))[0])
-        frames.append(obs)
-        poses.append(info["pose"])
-        done, start = term or trunc, False
-    return np.stack(frames), np.stack(poses), env.unwrapped.config.dt
+    frames, poses = expert_drive(env, seed)
+    return frames, poses, env.unwrapped.config.dt
 
 
 def plot(fleet, truth, net, fused, path: Path) -> None:
@@ -85,14 +73,14 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     poses = drivable_poses(fleet.scene.road, args.views, rng)
     print(f"rendering {len(poses)} field views ...", flush=True)
-    images = field_views(fleet, poses)
+    images = fleet.views(poses)
     config = BCConfig(epochs=args.epochs, lr_final=args.lr_final, seed=args.seed)
     net, history = train_pose(images, poses, fleet.scene.bounds, config)
     net.save(out / "pose_net.pt")
 
     # the measurement noise the EKF assumes: the network's error on held-out field views
     val = drivable_poses(fleet.scene.road, 500, np.random.default_rng(args.seed + 1))
-    err = net.predict(field_views(fleet, val)) - val
+    err = net.predict(fleet.views(val)) - val
     err[:, 2] = wrap_angle(err[:, 2])
     meas_std = np.sqrt(np.mean(err**2, axis=0))
 

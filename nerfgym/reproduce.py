@@ -321,7 +321,7 @@ def _localization(out: Path, scene: Path, protocol: Protocol, real: str, route: 
 
     import nerfgym  # noqa: F401  (registers NerfCity-v0)
     from nerfgym.agents.bc import BCConfig
-    from nerfgym.agents.expert import PurePursuitExpert
+    from nerfgym.agents.expert import expert_drive
     from nerfgym.agents.localize import ImuConfig, drivable_poses, ekf_track, pose_rmse, simulate_imu, train_pose
     from nerfgym.town.routes import wrap_angle
 
@@ -330,30 +330,19 @@ def _localization(out: Path, scene: Path, protocol: Protocol, real: str, route: 
     poses = drivable_poses(fleet.scene.road, protocol.pose_views, np.random.default_rng(seed))
     val = drivable_poses(fleet.scene.road, max(64, protocol.pose_views // 8), np.random.default_rng(seed + 1))
 
-    def views(kind: str, at: np.ndarray) -> np.ndarray:
-        renderer, c2w = fleet.scene.renderer(kind), fleet.camera_poses(at)
-        return np.concatenate([renderer.render(c2w[a:a + 64], fleet.camera)[0] for a in range(0, len(c2w), 64)])
-
     env = gym.make("NerfCity-v0", scene=str(scene), route=route_arg(route), renderer=real, start=0.0)
-    expert = PurePursuitExpert(env)
-    obs, info = env.reset(seed=seed)
-    frames, truth, done, start = [obs], [info["pose"]], False, True
-    while not done:
-        obs, _, term, trunc, info = env.step(expert.predict(obs, episode_start=np.array([start]))[0])
-        frames.append(obs)
-        truth.append(info["pose"])
-        done, start = term or trunc, False
-    frames_a, truth_a, dt = np.stack(frames), np.stack(truth), fleet.config.dt
+    frames_a, truth_a = expert_drive(env, seed)
+    dt = fleet.config.dt
     table = {}
     methods = (("Baseline", "reference"), ("Ours", "field")) if real == "reference" else (("Ours", "field"),)
     for method, kind in methods:
         cfg = BCConfig(epochs=protocol.epochs, lr_final=protocol.pose_lr_final, seed=seed)
-        net, _ = train_pose(views(kind, poses), poses, fleet.scene.bounds, cfg, progress=False)
+        net, _ = train_pose(fleet.views(poses, kind), poses, fleet.scene.bounds, cfg, progress=False)
         net.save(out / "policies" / f"pose_{scene.name}_{method}.pt")
         estimates = net.predict(frames_a)
         table[method] = pose_rmse(estimates, truth_a)
         if method == "Ours":
-            err = net.predict(views("field", val)) - val
+            err = net.predict(fleet.views(val, "field")) - val
             err[:, 2] = wrap_angle(err[:, 2])
             imu = ImuConfig(seed=seed)
             rate, speed = simulate_imu(truth_a, dt, imu)
