@@ -69,6 +69,13 @@ class PoseNet:
                           np.arctan2(out[:, 3], out[:, 2])], -1)
         return poses[0] if single else poses
 
+    def error_std(self, images: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """(3,) root-mean-square error [m, m, rad] of x, y and yaw on held-out (images, true poses): the
+        measurement noise an EKF can assume."""
+        err = self.predict(images) - poses
+        err[:, 2] = wrap_angle(err[:, 2])
+        return np.sqrt(np.mean(err**2, axis=0))
+
     def save(self, path: str | os.PathLike) -> None:
         save_network(path, POSE_FORMAT, POSE_VERSION, self.net, self.config)
 

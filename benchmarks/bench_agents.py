@@ -74,12 +74,10 @@ def main() -> None:
     data = augmentation_views(env, cfg)
     ours_views = args.views / (time.perf_counter() - t0)
     fleet = env.unwrapped.fleet
-    c2w = fleet.camera_poses(perturbed_poses(fleet, cfg)[0])
-    reference = fleet.scene.renderer("reference")
-    reference.render(c2w[:8], fleet.camera)
+    poses = perturbed_poses(fleet, cfg)[0]
+    fleet.views(poses[:8], "reference")  # build the reference scene
     t0 = time.perf_counter()
-    for a in range(0, len(c2w), 64):
-        reference.render(c2w[a:a + 64], fleet.camera)
+    fleet.views(poses, "reference")
     peer_views = args.views / (time.perf_counter() - t0)
 
     reps = -(-args.images // len(data["images"]))

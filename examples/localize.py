@@ -23,7 +23,7 @@ from nerfgym.agents.bc import BCConfig
 from nerfgym.agents.expert import expert_drive
 from nerfgym.agents.localize import ImuConfig, drivable_poses, ekf_track, pose_rmse, simulate_imu, train_pose
 from nerfgym.io import atomic_write_bytes
-from nerfgym.town.routes import wrap_angle
+from nerfgym.plots import draw_roads, pyplot, save_figure
 
 
 def drive(route: str, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -34,27 +34,14 @@ def drive(route: str, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def plot(fleet, truth, net, fused, path: Path) -> None:
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    x0, y0, x1, y1 = fleet.scene.bounds
-    fig, ax = plt.subplots(figsize=(5, 5), dpi=120)
-    ax.imshow(fleet.scene.drivable, origin="lower", extent=(x0, x1, y0, y1), cmap="Greys", alpha=0.3)
+    fig, ax = pyplot().subplots(figsize=(5, 5), dpi=120)
+    draw_roads(ax, fleet.scene)
     ax.plot(net[:, 0], net[:, 1], ".", ms=2, color="C3", label="network alone")
     ax.plot(fused[:, 0], fused[:, 1], "-", lw=1.2, color="C0", label="network + IMU (EKF)")
     ax.plot(truth[:, 0], truth[:, 1], "-", lw=1, color="k", label="true path")
-    ax.set_aspect("equal")
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title("Localization in the reference town")
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save_figure(fig, path)
 
 
 def main() -> None:
@@ -80,9 +67,7 @@ def main() -> None:
 
     # the measurement noise the EKF assumes: the network's error on held-out field views
     val = drivable_poses(fleet.scene.road, 500, np.random.default_rng(args.seed + 1))
-    err = net.predict(fleet.views(val)) - val
-    err[:, 2] = wrap_angle(err[:, 2])
-    meas_std = np.sqrt(np.mean(err**2, axis=0))
+    meas_std = net.error_std(fleet.views(val), val)
 
     frames, truth, dt = drive(args.route, args.seed)
     estimates = net.predict(frames)

@@ -27,6 +27,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.sb3 import NerfCityVecEnv
 from nerfgym.io import atomic_write_bytes
+from nerfgym.plots import pyplot, save_figure
 
 # PPO's arguments, from the rl-zoo3 file (the zoo's own keys left out)
 ZOO = runpy.run_path(str(Path(__file__).parent / "hyperparams" / "ppo.py"))["hyperparams"]["NerfCity-v0"]
@@ -75,14 +76,7 @@ class Curve(BaseCallback):
 
 
 def plot(curve: dict, path: Path) -> None:
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
+    fig, ax = pyplot().subplots(figsize=(6, 3.5), dpi=120)
     if curve["episodes"]:
         ep = np.array([[e["steps"], e["return"]] for e in curve["episodes"]])
         k = max(1, len(ep) // 30)
@@ -95,11 +89,7 @@ def plot(curve: dict, path: Path) -> None:
     ax.set_ylabel("episode return")
     ax.set_title(f"PPO on NerfCity-v0 ({curve['route']}), {curve['minutes']:.0f} min on {curve['cpus']} CPUs")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save_figure(fig, path)
 
 
 def main() -> None:

@@ -323,7 +323,6 @@ def _localization(out: Path, scene: Path, protocol: Protocol, real: str, route: 
     from nerfgym.agents.bc import BCConfig
     from nerfgym.agents.expert import expert_drive
     from nerfgym.agents.localize import ImuConfig, drivable_poses, ekf_track, pose_rmse, simulate_imu, train_pose
-    from nerfgym.town.routes import wrap_angle
 
     seed = protocol.seed
     fleet = gym.make("NerfCity-v0", scene=str(scene)).unwrapped.fleet  # type: ignore[attr-defined]
@@ -342,11 +341,9 @@ def _localization(out: Path, scene: Path, protocol: Protocol, real: str, route: 
         estimates = net.predict(frames_a)
         table[method] = pose_rmse(estimates, truth_a)
         if method == "Ours":
-            err = net.predict(fleet.views(val, "field")) - val
-            err[:, 2] = wrap_angle(err[:, 2])
             imu = ImuConfig(seed=seed)
             rate, speed = simulate_imu(truth_a, dt, imu)
-            fused, stats = ekf_track(estimates, rate, speed, dt, np.sqrt(np.mean(err**2, axis=0)), imu,
+            fused, stats = ekf_track(estimates, rate, speed, dt, net.error_std(fleet.views(val, "field"), val), imu,
                                      start=truth_a[0], reinit_after=None)
             table["Ours+IMU"] = {**pose_rmse(fused, truth_a), "estimates_used": stats["used"]}
     return {"table": table, "frames": len(frames_a), "deployed_in": real}
@@ -367,32 +364,21 @@ def _versions() -> dict:
 
 
 def _figures(out: Path, scene: Path, driving: dict, protocol: Protocol) -> None:
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from nerfgym.envs.scene import load_scene
+    from nerfgym.plots import draw_roads, pyplot, save_figure
 
     s = load_scene(str(scene))
-    x0, y0, x1, y1 = s.bounds
-    fig, axes = plt.subplots(1, len(protocol.routes), figsize=(4 * len(protocol.routes), 4), dpi=110, squeeze=False)
+    n = len(protocol.routes)
+    fig, axes = pyplot().subplots(1, n, figsize=(4 * n, 4), dpi=110, squeeze=False)
     for ax, (t, route) in zip(axes[0], enumerate(protocol.routes, 1), strict=True):
-        ax.imshow(s.drivable, origin="lower", extent=(x0, x1, y0, y1), cmap="Greys", alpha=0.3)
+        draw_roads(ax, s)
         for i, (name, path) in enumerate(driving[route]["paths"].items()):
             xy = np.asarray(path)[:, :2]
             ax.plot(xy[:, 0], xy[:, 1], lw=2 if name == "expert" else 1, color="k" if name == "expert" else f"C{i}",
                     label=name)
         ax.set_title(f"trajectory {t} ({route})")
-        ax.set_aspect("equal")
     axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(out / "trajectories.png", buf.getvalue())
+    save_figure(fig, out / "trajectories.png")
 
 
 def _best(table_ii: dict) -> tuple[str, str, str]:

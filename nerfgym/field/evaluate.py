@@ -93,26 +93,15 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
 
 def plot_history(history: list[dict], path: Path) -> None:
     """Held-out aerial PSNR against wall time, as a PNG."""
-    import io
+    from nerfgym.plots import pyplot, save_figure
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from nerfgym.io import atomic_write_bytes
-
-    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    fig, ax = pyplot().subplots(figsize=(5, 3.2), dpi=120)
     ax.plot([h["seconds"] / 60 for h in history], [h["holdout_psnr"] for h in history], marker="o", ms=3)
     ax.axhline(28, color="grey", ls="--", lw=0.8)
     ax.set_xlabel("wall time [min]")
     ax.set_ylabel("held-out aerial PSNR [dB]")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    save_figure(fig, path)
 
 
 def _street(tr: Trainer, ground_path: Path, n: int, run: Path) -> dict:
