@@ -4,8 +4,11 @@ The protocol of ``DESIGN.md`` ("Experiments"): the policy drives the route from 
 car is farther than ``max_lateral`` from the route's centre line, or its heading error exceeds
 ``max_heading``, or the env ends the episode early (off the road, into a house), the safety driver
 puts it back on the nearest centre-line point, heading along the route, and counts one
-intervention. Path RMSE: the distance to the centre line and the heading error to its tangent,
-over every step of the run.
+intervention. Path RMSE: the distance to the centre line, and the angle between the car's direction
+of travel and the line's tangent, over every step of the run. The bicycle model's reference point is
+mid-wheelbase, where the direction of travel is the body's yaw plus the slip angle
+``atan(tan(steering) / 2)`` (up to 20 deg in a tight corner), so a car exactly on the line has a body
+yaw off its tangent in every curve; ``body_yaw_rmse_deg`` reports that angle too.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
     env = gym.make("NerfCity-v0", route=route, renderer=renderer, **options).unwrapped  # no time limit: ours
     policy = PurePursuitExpert(env) if policy is None else policy
     obs, info = env.reset(seed=seed, options={"start": 0.0})
-    lateral, heading, path = [], [], [info["pose"]]
+    lateral, heading, course, path = [], [], [], [info["pose"]]
     interventions, start, finished = 0, True, False
     for _ in range(safety.max_steps):
         action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
@@ -54,6 +57,7 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
         start = False
         lateral.append(info["lateral_error"])
         heading.append(info["heading_error"])
+        course.append(info["heading_error"] + float(np.arctan(0.5 * np.tan(env.fleet.steer[0]))))
         path.append(info["pose"])
         if info["is_success"]:
             finished = True
@@ -63,8 +67,10 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
             interventions += 1
             obs, info = env.reset(options={"start": float(info["distance"])})  # back on the centre line here
             start = True
-    lateral_a, heading_a = np.asarray(lateral), np.asarray(heading)
+    def rms_deg(angles: list[float]) -> float:
+        return float(np.degrees(np.sqrt(np.mean(np.square(angles)))))
+
     return {"route": route, "renderer": renderer, "interventions": interventions,
-            "position_rmse_m": float(np.sqrt(np.mean(lateral_a**2))),
-            "yaw_rmse_deg": float(np.degrees(np.sqrt(np.mean(heading_a**2)))),
+            "position_rmse_m": float(np.sqrt(np.mean(np.square(lateral)))),
+            "yaw_rmse_deg": rms_deg(course), "body_yaw_rmse_deg": rms_deg(heading),
             "steps": len(lateral), "finished": finished, "safety_driver": asdict(safety), "path": np.stack(path)}

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -15,9 +16,11 @@ from conftest import TINY_FIT
 from nerfgym.capture import CaptureConfig, capture_town
 from nerfgym.errors import ArtifactError
 from nerfgym.field.config import FieldConfig
-from nerfgym.field.evaluate import evaluate
+from nerfgym.field.evaluate import evaluate, load_run
 from nerfgym.field.rays import road_prior_rays, sample_road_points
 from nerfgym.field.trainer import CHECKPOINT, Trainer, read_checkpoint
+from nerfgym.field.voxel import VoxelField
+from nerfgym.io import write_npz_artifact
 from nerfgym.town import Label, TownConfig
 
 
@@ -66,6 +69,26 @@ def test_checkpoint_carries_config_and_version(tiny_run):
     header, arrays = read_checkpoint(run / CHECKPOINT)
     assert header["format_version"] == 1 and FieldConfig.from_dict(header["config"]) == TINY_FIT
     assert arrays["field/grid"].dtype == np.float32
+
+
+def test_checkpoint_from_before_a_config_field_still_loads(tiny_run, tmp_path):
+    run, trainer = tiny_run
+    header, arrays = read_checkpoint(run / CHECKPOINT)
+    del header["config"]["haze_threshold"]  # added later; older checkpoints lack it
+    shutil.copytree(run, tmp_path / "old")
+    write_npz_artifact(tmp_path / "old" / CHECKPOINT, header, arrays)
+    old = load_run(tmp_path / "old")
+    assert old.step == trainer.step and old.config.haze_threshold == 0.0
+
+
+def test_clearing_the_air_empties_haze_in_the_grid_and_its_average():
+    cfg = replace(TINY_FIT, resolution=32, coarse_stages=0, upsample_steps=(), haze_threshold=2.0)
+    field = VoxelField(cfg, np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.5]]), np.zeros(3))
+    for grid in (field.grid, field.ema):
+        grid[:, :, :2, 0] = 3.0  # a ground surface (25 /m)
+        grid[:, :, 2:, 0] = 0.0  # haze over it (1.2 /m)
+    assert field.clear_air() == 2 * 32 * 32 * (field.grid.shape[2] - 3)
+    assert (field.ema[:, :, 3:, 0] == cfg.initial_density).all() and (field.grid[:, :, :2, 0] == 3.0).all()
 
 
 def test_corrupt_checkpoint_is_a_clear_error(tiny_run, tmp_path):

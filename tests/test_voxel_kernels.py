@@ -131,3 +131,18 @@ def test_ema_update():
     grid, ema = np.ones((3, 2, 2, 4), np.float32), np.zeros((3, 2, 2, 4), np.float32)
     vk.ema_update(grid, ema, 0.25)
     assert np.allclose(ema, 0.25)
+
+
+def test_clear_air_empties_haze_above_surfaces_only():
+    grid = np.zeros((6, 6, 10, 4), np.float32)
+    grid[..., 0] = -3.0
+    grid[:, :, :2, 0] = 5.0  # the ground, a surface
+    grid[:, :, 2:, 0] = 0.0  # haze above it everywhere
+    grid[0, 0, 7, 0] = 5.0  # a canopy over column (0, 0): the haze under it stays
+    grid[1, 1, 5, 0] = 2.0  # denser than the haze threshold: stays
+    cleared = vk.clear_air(grid, solid=4.0, haze=1.0, floor=-3.0)
+    assert (grid[:, :, :2, 0] == 5.0).all() and grid[0, 0, 7, 0] == 5.0 and grid[1, 1, 5, 0] == 2.0
+    assert (grid[0, 0, 2:7, 0] == 0.0).all()  # under the canopy (the vertex just above a surface stays too)
+    assert (grid[0, 0, 9, 0] == -3.0)  # above it, cleared
+    assert (grid[2:, 2:, 3:, 0] == -3.0).all() and (grid[2:, 2:, 2, 0] == 0.0).all()
+    assert cleared == 35 * 7 - 1 + 1  # 35 plain columns x 7 vertices, less the dense one; 1 over the canopy

@@ -61,6 +61,11 @@ class FieldConfig:
     """Weight of the road-prior rays' colour loss."""
     road_prior_depth_weight: float = 1.0
     """Weight of the road-prior rays' depth loss [1/m^2]."""
+    haze_threshold: float = 0.0
+    """Density [1/m] under which the air above each column's topmost surface (5 /m) is emptied, every 64
+    steps of the finest stage (0: never). Aerial views barely see a thin haze, street views look through
+    metres of it: on the default town, 2 sharpens the road (road depth error 0.12 -> 0.05 m) and renders
+    1.4x faster baked, but costs 2.3 dB of aerial PSNR (benchmarks/RESULTS.md)."""
     road_height: float = 2.5
     """Distance above the road from which the prior rays start [m] (the drone's height)."""
     holdout_every: int = 10
@@ -102,6 +107,7 @@ class FieldConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> FieldConfig:
+        """The config a dict (a checkpoint's) describes; fields it predates take their defaults."""
         names = {f.name for f in fields(cls)}
         if set(d) - names:
             raise ConfigError(f"FieldConfig: unknown field(s) {sorted(set(d) - names)}")

@@ -6,7 +6,6 @@ A run folder holds ``checkpoint.npz`` (the whole training state, its config and 
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from dataclasses import dataclass
@@ -153,7 +152,7 @@ class Trainer:
         if not path.exists():
             return False
         header, arrays = read_checkpoint(path)
-        if header["config"] != json.loads(json.dumps(self.config.to_dict())):
+        if FieldConfig.from_dict(header["config"]) != self.config:
             raise ArtifactError(f"{path}: was written with another config; fit into a new --out folder, "
                                 "or pass the same options")
         self.field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})

@@ -9,6 +9,37 @@ from nerfgym.field.config import FieldConfig
 
 OCC_DIV = 4  # voxels per occupancy cell along each axis
 EMA_EVERY = 8  # steps between updates of the weights' moving average
+SOLID = 5.0  # [1/m]: density of a surface (the bake's dense cells)
+CLEAR_EVERY = 64  # steps between clearings of the air, in the finest stage
+
+
+def cells_touching(vertex_mask: np.ndarray) -> np.ndarray:
+    """(nx-1, ny-1, nz-1): cells with at least one of their 8 vertices in the mask."""
+    v = vertex_mask
+    out = np.zeros(tuple(n - 1 for n in v.shape), bool)
+    for a, b, c in np.ndindex(2, 2, 2):
+        out |= v[a:a + out.shape[0], b:b + out.shape[1], c:c + out.shape[2]]
+    return out
+
+
+def vertices_of(cell_mask: np.ndarray) -> np.ndarray:
+    """(nx, ny, nz): vertices of at least one cell of the mask."""
+    out = np.zeros(tuple(n + 1 for n in cell_mask.shape), bool)
+    for a, b, c in np.ndindex(2, 2, 2):
+        out[a:a + cell_mask.shape[0], b:b + cell_mask.shape[1], c:c + cell_mask.shape[2]] |= cell_mask
+    return out
+
+
+def ground_connected(sigma: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Floaters of a density grid (nx, ny, nz) [1/m]: vertices (bool, same shape) of dense cells (a vertex
+    over ``threshold``) not connected (26-neighbours) to the ground layer, and the connected cells."""
+    from scipy import ndimage
+
+    dense = cells_touching(sigma > threshold)
+    labels, _ = ndimage.label(dense, structure=np.ones((3, 3, 3)))
+    grounded = np.unique(labels[:, :, 0])
+    keep = np.isin(labels, grounded[grounded > 0])
+    return vertices_of(dense & ~keep) & ~vertices_of(keep), keep
 
 
 def grid_shape(box: np.ndarray, resolution: int) -> tuple[int, int, int]:
@@ -75,6 +106,20 @@ class VoxelField:
         self.ema[:] = ema
         self.update_occupancy()
 
+    def clear_air(self) -> int:
+        """Empty the air (grid and EMA): density under haze_threshold above each column's topmost surface
+        goes back to initial_density. Returns how many vertices it cleared.
+
+        Aerial views barely see a thin haze over the ground; street views look through metres of it.
+        Done during the fit, so that the unbaked field and its bake agree, and the bake's rays leap.
+        """
+        cfg = self.config
+        def raw(sigma: float) -> float:
+            return float(np.log(np.expm1(sigma / vk.DENSITY_SCALE)) - vk.DENSITY_SHIFT)
+
+        return sum(int(vk.clear_air(g, raw(SOLID), raw(cfg.haze_threshold), cfg.initial_density))
+                   for g in (self.grid, self.ema))
+
     def update_occupancy(self) -> None:
         occ = vk.occupancy(self.grid, OCC_DIV, self.config.occupancy_threshold)
         # dilate by one cell so that surfaces can still grow into their neighbourhood
@@ -107,6 +152,8 @@ class VoxelField:
             vk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**EMA_EVERY)
         if self.step % cfg.occupancy_every == 0 and self.step >= cfg.occupancy_warmup:
             self.update_occupancy()
+        if cfg.haze_threshold > 0 and self.stage == cfg.coarse_stages and self.step % CLEAR_EVERY == 0:
+            self.clear_air()
         if self.stage < cfg.coarse_stages and self.step >= cfg.upsample_steps[self.stage]:
             self.upsample()
         return rgb, loss, g_o, g_d

@@ -327,3 +327,24 @@ def occupancy(grid, div, threshold):
                             best = max(best, grid[i, j, k, 0])
                 occ[a, b, c] = best > raw_thr
     return occ
+
+
+@njit(parallel=True, cache=True)
+def clear_air(grid, solid, haze, floor):
+    """Set raw density to ``floor`` where it is under ``haze`` above the topmost vertex over ``solid`` (raw
+    values) of its column, in place; returns how many vertices were cleared."""
+    nx, ny, nz = grid.shape[:3]
+    count = np.zeros(nx, np.int64)
+    for i in prange(nx):
+        for j in range(ny):
+            top = -1
+            for k in range(nz - 1, -1, -1):
+                if grid[i, j, k, 0] > solid:
+                    top = k
+                    break
+            for k in range(top + 2, nz):
+                x = grid[i, j, k, 0]
+                if floor < x < haze:
+                    grid[i, j, k, 0] = floor
+                    count[i] += 1
+    return count.sum()

@@ -24,13 +24,13 @@ from numba import njit, prange
 
 from nerfgym.cameras import Camera
 from nerfgym.errors import ArtifactError
+from nerfgym.field.voxel import SOLID, cells_touching, ground_connected, vertices_of
 from nerfgym.field.voxel_kernels import DENSITY_SCALE, DENSITY_SHIFT
 from nerfgym.io import read_npz_artifact, write_npz_artifact
 
 BAKED_FORMAT = "nerfgym.baked_field"
 BAKED_VERSION = 1
 COLOUR_RANGE = 7.0  # raw colours are clipped to [-7, 7] (sigmoid 0.001 .. 0.999) before quantising
-MARGIN = 4  # cells around what the field sees that are still sampled (its occupancy grid's block)
 SPAN_ALPHA = 0.05  # a long sample through fog absorbs at most about this much
 T_MIN = 1e-3  # transmittance under which a ray stops: invisible in a uint8 image
 
@@ -87,11 +87,12 @@ class BakedField:
 
 
 def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict, fog_threshold: float = 0.5,
-         dense_threshold: float = 5.0, max_span: int = 16) -> BakedField:
+         dense_threshold: float = SOLID, max_span: int = 16, margin: int = 4) -> BakedField:
     """Quantise a raw grid (nx, ny, nz, 4) float32 and build its skipping data; floaters go.
 
-    Cells within ``MARGIN`` cells of a vertex denser than ``fog_threshold`` [1/m] are *seen* (as the
-    field's own dilated occupancy grid sees them); the rest is empty space, which rays leap. A cell
+    Cells within ``margin`` cells of a vertex denser than ``fog_threshold`` [1/m] are *seen* (as the
+    field's own occupancy blocks see them; a field whose air was cleared during the fit holds too little
+    beyond one cell to see); the rest is empty space, which rays leap. A cell
     is *dense* when one of its 8 vertices exceeds ``dense_threshold``; between dense cells, rays cross
     thin fog in samples of up to ``max_span`` steps. Dense cells not connected (26-neighbours) to the
     ground layer are floaters and go.
@@ -101,13 +102,9 @@ def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict
     raw = np.asarray(raw, np.float32)
     nx, ny, nz, _ = raw.shape
     sigma = np.logaddexp(0.0, raw[..., 0] + DENSITY_SHIFT) * DENSITY_SCALE
-    dense = _cells_touching(sigma > dense_threshold)
-    labels, _ = ndimage.label(dense, structure=np.ones((3, 3, 3)))
-    grounded = np.unique(labels[:, :, 0])
-    keep = np.isin(labels, grounded[grounded > 0])
-    floaters = _vertices_of(dense & ~keep) & ~_vertices_of(keep)
-    seen = ndimage.binary_dilation(_cells_touching((sigma > fog_threshold) & ~floaters), iterations=MARGIN) | keep
-    seen_vertex = _vertices_of(seen)
+    floaters, keep = ground_connected(sigma, dense_threshold)
+    seen = ndimage.binary_dilation(cells_touching((sigma > fog_threshold) & ~floaters), iterations=margin) | keep
+    seen_vertex = vertices_of(seen)
     lo = float(np.percentile(raw[..., 0], 1))
     hi = max(float(raw[..., 0].max()), lo + 1e-3)
     dens = np.clip(raw[..., 0], lo, hi)
@@ -124,29 +121,12 @@ def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict
             return np.full(mask.shape, 255, np.uint8)
         return np.minimum(ndimage.distance_transform_edt(~mask, sampling=cell) / cell.min(), 255).astype(np.uint8)
 
-    opts = {"fog_threshold": fog_threshold, "dense_threshold": dense_threshold, "max_span": max_span,
+    opts = {"fog_threshold": fog_threshold, "dense_threshold": dense_threshold, "max_span": max_span, "margin": margin,
             "floater_vertices_removed": int(floaters.sum()), "dense_cells": int(keep.sum()),
             "seen_cells": int(seen.sum())}
     return BakedField(grid, distance_to(seen), distance_to(keep), np.asarray(box, np.float64), (lo, hi),
                       float(step), tuple(np.asarray(c, np.float64) for c in background),  # type: ignore[arg-type]
                       {**config, "bake": opts})
-
-
-def _cells_touching(vertex_mask: np.ndarray) -> np.ndarray:
-    """(nx-1, ny-1, nz-1): cells with at least one of their 8 vertices in the mask."""
-    v = vertex_mask
-    out = np.zeros(tuple(n - 1 for n in v.shape), bool)
-    for a, b, c in np.ndindex(2, 2, 2):
-        out |= v[a:a + out.shape[0], b:b + out.shape[1], c:c + out.shape[2]]
-    return out
-
-
-def _vertices_of(cell_mask: np.ndarray) -> np.ndarray:
-    """(nx, ny, nz): vertices of at least one cell of the mask."""
-    out = np.zeros(tuple(n + 1 for n in cell_mask.shape), bool)
-    for a, b, c in np.ndindex(2, 2, 2):
-        out[a:a + cell_mask.shape[0], b:b + cell_mask.shape[1], c:c + cell_mask.shape[2]] |= cell_mask
-    return out
 
 
 @njit(inline="always")
@@ -194,8 +174,25 @@ def _slab(o, d, lo, hi, t0, t1):
     return max(t0, ta), min(t1, tb)
 
 
+def column_distance(empty: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """(nx-1, ny-1, nz-1) uint8: each cell's horizontal distance [cells] to the nearest column that is seen
+    at its height or above. Near the ground, where the isotropic distance is a cell or two, a ray running
+    level or upwards may still leap that far; one running down, until it leaves the cell's layer."""
+    from scipy import ndimage
+
+    seen = empty == 0
+    above = np.flip(np.logical_or.accumulate(np.flip(seen, 2), 2), 2)  # seen at this height or above
+    cell = (np.asarray(box[1], float) - np.asarray(box[0], float)) / np.array(empty.shape)
+    out = np.full(empty.shape, 255, np.uint8)
+    for m in range(empty.shape[2]):
+        if above[:, :, m].any():
+            d = ndimage.distance_transform_edt(~above[:, :, m], sampling=cell[:2]) / cell[:2].min()
+            out[:, :, m] = np.minimum(d, 255)
+    return out
+
+
 @njit(parallel=True, cache=True, fastmath=True)
-def _render(c2w, dirs_cam, grid, empty, dense, lo, hi, step, max_span, optical, colour, zenith, horizon, ground,
+def _render(c2w, dirs_cam, grid, empty, column, dense, lo, hi, step, max_span, optical, colour, zenith, horizon, ground,
             out_rgb, out_depth):
     """Render every pixel of every camera. c2w (N, 4, 4); dirs_cam (P, 3) camera-frame, z = -1;
     out_rgb (N, P, 3) uint8; out_depth (N, P) float32 (camera z, inf where the ray's opacity < 0.5).
@@ -208,6 +205,7 @@ def _render(c2w, dirs_cam, grid, empty, dense, lo, hi, step, max_span, optical, 
     sx, sy, sz = (nx - 1) / (hi[0] - lo[0]), (ny - 1) / (hi[1] - lo[1]), (nz - 1) / (hi[2] - lo[2])
     cell = 1.0 / max(sx, sy, sz)  # the shortest cell edge [m]
     diag = math.sqrt(1 / sx**2 + 1 / sy**2 + 1 / sz**2)  # a cell's diagonal [m]
+    cell_xy, diag_xy = 1.0 / max(sx, sy), math.sqrt(1 / sx**2 + 1 / sy**2)
     for r in prange(n_cam * n_pix):
         n, q = r // n_pix, r % n_pix
         a0, a1, a2 = dirs_cam[q, 0], dirs_cam[q, 1], dirs_cam[q, 2]
@@ -217,6 +215,7 @@ def _render(c2w, dirs_cam, grid, empty, dense, lo, hi, step, max_span, optical, 
         norm = math.sqrt(dx * dx + dy * dy + dz * dz)
         dx, dy, dz = dx / norm, dy / norm, dz / norm
         ox, oy, oz = c2w[n, 0, 3], c2w[n, 1, 3], c2w[n, 2, 3]
+        hxy = math.sqrt(dx * dx + dy * dy)
         t0, t1 = _slab(ox, dx, lo[0], hi[0], 0.0, 1e30)
         t0, t1 = _slab(oy, dy, lo[1], hi[1], t0, t1)
         t0, t1 = _slab(oz, dz, lo[2], hi[2], t0, t1)
@@ -233,7 +232,14 @@ def _render(c2w, dirs_cam, grid, empty, dense, lo, hi, step, max_span, optical, 
             m = min(max(int(uz), 0), nz - 2)
             dist = empty[i, j, m]
             if dist > 0:  # nothing seen within dist cells less both cells' half diagonals: leap
-                k += max(1, int((dist * cell - diag) / step))
+                leap = dist * cell - diag
+                col = column[i, j, m]
+                if col > dist and hxy > 1e-6:  # or as far as nothing is seen level with or above the ray
+                    level = (col * cell_xy - diag_xy) / hxy
+                    if dz < 0:
+                        level = min(level, (oz + t * dz - lo[2] - m / sz) / -dz)
+                    leap = max(leap, level)
+                k += max(1, int(leap / step))
                 continue
             near_dense = dense[i, j, m]
             fx, fy, fz = min(max(ux - i, 0.0), 1.0), min(max(uy - j, 0.0), 1.0), min(max(uz - m, 0.0), 1.0)
@@ -279,6 +285,7 @@ class BakedRenderer:
     def __init__(self, baked: BakedField) -> None:
         self.baked = baked
         self._tables = _tables(baked.density_range, baked.step)
+        self._column = column_distance(baked.empty, baked.box)
         self._dirs: dict[Camera, np.ndarray] = {}
 
     def render(self, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
@@ -291,6 +298,6 @@ class BakedRenderer:
         rgb = np.empty((n, p, 3), np.uint8)
         depth = np.empty((n, p), np.float32)
         b = self.baked
-        _render(c2w, dirs, b.grid, b.empty, b.dense, b.box[0], b.box[1], b.step, b.max_span, *self._tables,
-                *b.background, rgb, depth)
+        _render(c2w, dirs, b.grid, b.empty, self._column, b.dense, b.box[0], b.box[1], b.step, b.max_span,
+                *self._tables, *b.background, rgb, depth)
         return rgb.reshape(n, camera.height, camera.width, 3), depth.reshape(n, camera.height, camera.width)
