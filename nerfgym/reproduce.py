@@ -300,7 +300,8 @@ def _driving(out: Path, scene: Path, gv_scene: Path | None, route: str, protocol
         r = deploy(policy, where, real, seed=seed, scene=str(scene))
         paths[method] = r.pop("path").tolist()
         table[method] = {"position_rmse_m": r["position_rmse_m"], "yaw_rmse_deg": r["yaw_rmse_deg"],
-                         "interventions": r["interventions"], "samples": len(images), "steps": r["steps"]}
+                         "body_yaw_rmse_deg": r["body_yaw_rmse_deg"], "interventions": r["interventions"],
+                         "samples": len(images), "steps": r["steps"]}
 
     class Random:
         rng = np.random.default_rng(seed)
@@ -463,7 +464,9 @@ def _report(results: dict) -> str:
             pr = (f" \\| {pii[0]:.2f}", f" \\| {pii[1]:.2f}", f" \\| {pii[2]}") if pii else ("", "", "")
             lines.append(f"| {t} ({route}) | {method} | {_cell(r['position_rmse_m'])}{pr[0]} | "
                          f"{_cell(r['yaw_rmse_deg'])}{pr[1]} | {r['interventions']}{pr[2]} |")
-    lines += ["", "Sanity: " + "; ".join(f"{route}: expert {s['expert']['interventions']} interventions, random "
+    lines += ["", "Yaw RMSE in Table II: the car's direction of travel against the route's tangent (the body's yaw "
+              "differs by the slip angle in curves; `body_yaw_rmse_deg` in results.json).",
+              "Sanity: " + "; ".join(f"{route}: expert {s['expert']['interventions']} interventions, random "
                                          f"{s['random']['interventions']}" for route, s in results["sanity"].items()),
               f"Best drive: trajectory {results['best']['trajectory']} ({results['best']['route']}), "
               f"{results['best']['method']}: `best_method.gif`.", "",
