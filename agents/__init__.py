@@ -1,1 +1,1 @@
-"""Experts, datasets and policies (``nerfgym.agents``). They arrive with issue 5."""
+"""Experts, datasets, policies, deployment and localization (``nerfgym.agents``)."""

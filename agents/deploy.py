@@ -14,11 +14,13 @@ yaw off its tangent in every curve; ``body_yaw_rmse_deg`` reports that angle too
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import cast
 
 import gymnasium as gym
 import numpy as np
 
 from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.envs.city import NerfCityEnv
 from nerfgym.errors import ConfigError
 
 
@@ -46,7 +48,8 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
     Returns interventions, path RMSE (position [m], yaw [deg]), steps, whether the route was finished,
     and the driven path (T, 3) [x, y, yaw].
     """
-    env = gym.make("NerfCity-v0", route=route, renderer=renderer, **options).unwrapped  # no time limit: ours
+    # unwrapped: no time limit, the safety driver's max_steps is ours
+    env = cast(NerfCityEnv, gym.make("NerfCity-v0", route=route, renderer=renderer, **options).unwrapped)
     policy = PurePursuitExpert(env) if policy is None else policy
     obs, info = env.reset(seed=seed, options={"start": 0.0})
     lateral, heading, course, path = [], [], [], [info["pose"]]
