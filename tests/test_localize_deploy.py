@@ -85,6 +85,8 @@ def test_safety_driver_counts_interventions():
 
     expert = deploy(None, "loop", renderer="flat")
     assert expert["finished"] and expert["interventions"] == 0 and expert["position_rmse_m"] < 0.05
+    # on the line, the car travels along the tangent while its body is off by the slip angle in curves
+    assert expert["yaw_rmse_deg"] < 3.0 < expert["body_yaw_rmse_deg"]  # 2.56 and 5.13 deg measured
 
     class Left:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):

@@ -19,7 +19,8 @@ def bake_run(run: str | os.PathLike, out: str | os.PathLike) -> BakedField:
     raw, step = tr.field.raw_grid()
     town = tr.ds.metadata.get("config", {}).get("town") if isinstance(tr.ds.metadata, dict) else None
     config = {"field": tr.config.to_dict(), "run": str(Path(run).resolve()), "steps": tr.step, "town": town}
-    margin = 1 if tr.config.haze_threshold > 0 else 4  # clear air: 34 dB against the unbaked field with 1, 39 with 4
+    # a field whose air was cleared holds little to see past one cell: 34 dB against it with 1, 39 with 4, 1.4x faster
+    margin = 1 if tr.config.haze_threshold > 0 else 4
     baked = bake(raw, tr.box, step, tr.field.background, config, tr.config.occupancy_threshold, margin=margin)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
