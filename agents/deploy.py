@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.envs.car import slip_angle
 from nerfgym.envs.city import NerfCityEnv
 from nerfgym.errors import ConfigError
 
@@ -60,7 +61,7 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
         start = False
         lateral.append(info["lateral_error"])
         heading.append(info["heading_error"])
-        course.append(info["heading_error"] + float(np.arctan(0.5 * np.tan(env.fleet.steer[0]))))
+        course.append(info["heading_error"] + float(slip_angle(env.fleet.steer[0])))
         path.append(info["pose"])
         if info["is_success"]:
             finished = True

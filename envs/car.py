@@ -5,6 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def slip_angle(steering: np.ndarray) -> np.ndarray:
+    """The angle [rad] between the direction of travel at mid-wheelbase and the body's yaw."""
+    return np.arctan(0.5 * np.tan(steering))
+
+
 def bicycle_step(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, speed: np.ndarray, steering: np.ndarray,
                  dt: float, wheelbase: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One step of highway-env's ``Vehicle.step`` (no acceleration), for arrays of cars.
@@ -14,7 +19,7 @@ def bicycle_step(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, speed: np.ndarra
     ``speed sin(beta) / (wheelbase / 2)``. highway-env's own ``Vehicle`` also searches every lane for
     the closest after each step (611 steps/s on an 8x8 grid); the env tracks its route instead.
     """
-    beta = np.arctan(0.5 * np.tan(steering))
+    beta = slip_angle(steering)
     x = x + speed * np.cos(yaw + beta) * dt
     y = y + speed * np.sin(yaw + beta) * dt
     yaw = yaw + speed * np.sin(beta) / (wheelbase / 2) * dt

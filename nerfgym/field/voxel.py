@@ -13,35 +13,6 @@ SOLID = 5.0  # [1/m]: density of a surface (the bake's dense cells)
 CLEAR_EVERY = 64  # steps between clearings of the air, in the finest stage
 
 
-def cells_touching(vertex_mask: np.ndarray) -> np.ndarray:
-    """(nx-1, ny-1, nz-1): cells with at least one of their 8 vertices in the mask."""
-    v = vertex_mask
-    out = np.zeros(tuple(n - 1 for n in v.shape), bool)
-    for a, b, c in np.ndindex(2, 2, 2):
-        out |= v[a:a + out.shape[0], b:b + out.shape[1], c:c + out.shape[2]]
-    return out
-
-
-def vertices_of(cell_mask: np.ndarray) -> np.ndarray:
-    """(nx, ny, nz): vertices of at least one cell of the mask."""
-    out = np.zeros(tuple(n + 1 for n in cell_mask.shape), bool)
-    for a, b, c in np.ndindex(2, 2, 2):
-        out[a:a + cell_mask.shape[0], b:b + cell_mask.shape[1], c:c + cell_mask.shape[2]] |= cell_mask
-    return out
-
-
-def ground_connected(sigma: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
-    """Floaters of a density grid (nx, ny, nz) [1/m]: vertices (bool, same shape) of dense cells (a vertex
-    over ``threshold``) not connected (26-neighbours) to the ground layer, and the connected cells."""
-    from scipy import ndimage
-
-    dense = cells_touching(sigma > threshold)
-    labels, _ = ndimage.label(dense, structure=np.ones((3, 3, 3)))
-    grounded = np.unique(labels[:, :, 0])
-    keep = np.isin(labels, grounded[grounded > 0])
-    return vertices_of(dense & ~keep) & ~vertices_of(keep), keep
-
-
 def grid_shape(box: np.ndarray, resolution: int) -> tuple[int, int, int]:
     """Vertices per axis of a grid over ``box`` (2, 3) with ``resolution`` along its longest side."""
     extent = np.asarray(box[1], np.float64) - np.asarray(box[0], np.float64)
@@ -114,11 +85,8 @@ class VoxelField:
         Done during the fit, so that the unbaked field and its bake agree, and the bake's rays leap.
         """
         cfg = self.config
-        def raw(sigma: float) -> float:
-            return float(np.log(np.expm1(sigma / vk.DENSITY_SCALE)) - vk.DENSITY_SHIFT)
-
-        return sum(int(vk.clear_air(g, raw(SOLID), raw(cfg.haze_threshold), cfg.initial_density))
-                   for g in (self.grid, self.ema))
+        solid, haze = vk.raw_density(SOLID), vk.raw_density(cfg.haze_threshold)
+        return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
 
     def update_occupancy(self) -> None:
         occ = vk.occupancy(self.grid, OCC_DIV, self.config.occupancy_threshold)

@@ -310,13 +310,19 @@ def ema_update(grid, ema, weight):
         ema[i] += weight * (grid[i] - ema[i])
 
 
+@njit(cache=True)
+def raw_density(sigma):
+    """The raw grid value whose density is ``sigma`` [1/m] (the inverse of the activation above)."""
+    return math.log(math.expm1(sigma / DENSITY_SCALE)) - DENSITY_SHIFT
+
+
 @njit(parallel=True, cache=True)
 def occupancy(grid, div, threshold):
     """(ceil((nx-1)/div), ...) bool: cells whose vertices' largest density exceeds ``threshold`` [1/m]."""
     nx, ny, nz = grid.shape[:3]
     ox, oy, oz = (nx - 2) // div + 1, (ny - 2) // div + 1, (nz - 2) // div + 1
     occ = np.zeros((ox, oy, oz), dtype=np.bool_)
-    raw_thr = math.log(math.expm1(threshold / DENSITY_SCALE)) - DENSITY_SHIFT
+    raw_thr = raw_density(threshold)
     for a in prange(ox):
         for b in range(oy):
             for c in range(oz):

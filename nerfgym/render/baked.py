@@ -24,7 +24,7 @@ from numba import njit, prange
 
 from nerfgym.cameras import Camera
 from nerfgym.errors import ArtifactError
-from nerfgym.field.voxel import SOLID, cells_touching, ground_connected, vertices_of
+from nerfgym.field.voxel import SOLID
 from nerfgym.field.voxel_kernels import DENSITY_SCALE, DENSITY_SHIFT
 from nerfgym.io import read_npz_artifact, write_npz_artifact
 
@@ -102,9 +102,9 @@ def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict
     raw = np.asarray(raw, np.float32)
     nx, ny, nz, _ = raw.shape
     sigma = np.logaddexp(0.0, raw[..., 0] + DENSITY_SHIFT) * DENSITY_SCALE
-    floaters, keep = ground_connected(sigma, dense_threshold)
-    seen = ndimage.binary_dilation(cells_touching((sigma > fog_threshold) & ~floaters), iterations=margin) | keep
-    seen_vertex = vertices_of(seen)
+    floaters, keep = _ground_connected(sigma, dense_threshold)
+    seen = ndimage.binary_dilation(_cells_touching((sigma > fog_threshold) & ~floaters), iterations=margin) | keep
+    seen_vertex = _vertices_of(seen)
     lo = float(np.percentile(raw[..., 0], 1))
     hi = max(float(raw[..., 0].max()), lo + 1e-3)
     dens = np.clip(raw[..., 0], lo, hi)
@@ -127,6 +127,35 @@ def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict
     return BakedField(grid, distance_to(seen), distance_to(keep), np.asarray(box, np.float64), (lo, hi),
                       float(step), tuple(np.asarray(c, np.float64) for c in background),  # type: ignore[arg-type]
                       {**config, "bake": opts})
+
+
+def _cells_touching(vertex_mask: np.ndarray) -> np.ndarray:
+    """(nx-1, ny-1, nz-1): cells with at least one of their 8 vertices in the mask."""
+    v = vertex_mask
+    out = np.zeros(tuple(n - 1 for n in v.shape), bool)
+    for a, b, c in np.ndindex(2, 2, 2):
+        out |= v[a:a + out.shape[0], b:b + out.shape[1], c:c + out.shape[2]]
+    return out
+
+
+def _vertices_of(cell_mask: np.ndarray) -> np.ndarray:
+    """(nx, ny, nz): vertices of at least one cell of the mask."""
+    out = np.zeros(tuple(n + 1 for n in cell_mask.shape), bool)
+    for a, b, c in np.ndindex(2, 2, 2):
+        out[a:a + cell_mask.shape[0], b:b + cell_mask.shape[1], c:c + cell_mask.shape[2]] |= cell_mask
+    return out
+
+
+def _ground_connected(sigma: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Floaters of a density grid (nx, ny, nz) [1/m]: vertices (bool, same shape) of dense cells (a vertex
+    over ``threshold``) not connected (26-neighbours) to the ground layer, and the connected cells."""
+    from scipy import ndimage
+
+    dense = _cells_touching(sigma > threshold)
+    labels, _ = ndimage.label(dense, structure=np.ones((3, 3, 3)))
+    grounded = np.unique(labels[:, :, 0])
+    keep = np.isin(labels, grounded[grounded > 0])
+    return _vertices_of(dense & ~keep) & ~_vertices_of(keep), keep
 
 
 @njit(inline="always")
