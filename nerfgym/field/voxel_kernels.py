@@ -310,6 +310,11 @@ def ema_update(grid, ema, weight):
         ema[i] += weight * (grid[i] - ema[i])
 
 
+def density(raw: np.ndarray) -> np.ndarray:
+    """Density sigma [1/m] of raw grid values, in numpy (the activation above, for whole arrays)."""
+    return np.logaddexp(0.0, np.asarray(raw) + DENSITY_SHIFT) * DENSITY_SCALE
+
+
 @njit(cache=True)
 def raw_density(sigma):
     """The raw grid value whose density is ``sigma`` [1/m] (the inverse of the activation above)."""

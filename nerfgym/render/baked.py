@@ -25,7 +25,7 @@ from numba import njit, prange
 from nerfgym.cameras import Camera
 from nerfgym.errors import ArtifactError
 from nerfgym.field.voxel import SOLID
-from nerfgym.field.voxel_kernels import DENSITY_SCALE, DENSITY_SHIFT
+from nerfgym.field.voxel_kernels import density
 from nerfgym.io import read_npz_artifact, write_npz_artifact
 
 BAKED_FORMAT = "nerfgym.baked_field"
@@ -101,7 +101,7 @@ def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict
 
     raw = np.asarray(raw, np.float32)
     nx, ny, nz, _ = raw.shape
-    sigma = np.logaddexp(0.0, raw[..., 0] + DENSITY_SHIFT) * DENSITY_SCALE
+    sigma = density(raw[..., 0])
     floaters, keep = _ground_connected(sigma, dense_threshold)
     seen = ndimage.binary_dilation(_cells_touching((sigma > fog_threshold) & ~floaters), iterations=margin) | keep
     seen_vertex = _vertices_of(seen)
@@ -178,8 +178,7 @@ def _tables(density_range: tuple[float, float], step: float) -> tuple[np.ndarray
     """
     code = np.linspace(0.0, 255.0, TABLE + 1)
     d_lo, d_hi = density_range
-    raw = d_lo + code * (d_hi - d_lo) / 255.0 + DENSITY_SHIFT
-    optical = np.logaddexp(0.0, raw) * DENSITY_SCALE * step
+    optical = density(d_lo + code * (d_hi - d_lo) / 255.0) * step
     colour = 1.0 / (1.0 + np.exp(-(code * 2 * COLOUR_RANGE / 255.0 - COLOUR_RANGE)))
     return optical, colour
 
