@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from nerfgym.agents.pure_pursuit import expert_action, pure_pursuit
+from nerfgym.envs.control import encode_action, pure_pursuit
 from nerfgym.errors import ConfigError
 
 
@@ -37,23 +37,25 @@ class AugmentConfig:
         return asdict(self)
 
 
-def perturbed_poses(fleet, cfg: AugmentConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Car poses (N, 3) [x, y, yaw] near the fleet's route, and their route positions s (N,) [m]."""
+def perturbed_poses(env, cfg: AugmentConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Car poses (N, 3) [x, y, yaw] near the route of ``env`` (a NerfCity env, through any wrappers), and
+    their route positions s (N,) [m]."""
+    city = env.unwrapped
     rng = np.random.default_rng(cfg.seed)
-    route = fleet.route
-    s = rng.uniform(0.0, route.length, cfg.views)
+    s = rng.uniform(0.0, city.route.length, cfg.views)
     lateral = rng.normal(0.0, cfg.lateral_std, cfg.views)
-    lateral += np.where(rng.random(cfg.views) < cfg.wrong_side, fleet.lane_width, 0.0)  # left = oncoming lane
+    lateral += np.where(rng.random(cfg.views) < cfg.wrong_side, city.lane_width, 0.0)  # left = oncoming lane
     dyaw = rng.normal(0.0, cfg.heading_std, cfg.views)
-    xy, h = route.at(s)
-    x, y = xy[:, 0] - np.sin(h) * lateral, xy[:, 1] + np.cos(h) * lateral
-    return np.stack([x, y, h + dyaw], -1), s
+    xy, h = city.route.offset(s, lateral)
+    return np.concatenate([xy, (h + dyaw)[:, None]], -1), s
 
 
-def recovery_steering(fleet, poses: np.ndarray, s: np.ndarray) -> np.ndarray:
+def recovery_steering(env, poses: np.ndarray, s: np.ndarray) -> np.ndarray:
     """The expert's actions (N, A) (steering in [-1, 1] first) at poses (N, 3) whose route positions are s (N,)."""
-    cfg = fleet.config
-    return expert_action(cfg, pure_pursuit(fleet.route, s, poses[:, :2], poses[:, 2], cfg.lookahead, cfg.wheelbase))
+    city = env.unwrapped
+    cfg = city.config
+    steering = pure_pursuit(city.route, s, poses[:, :2], poses[:, 2], cfg.lookahead, cfg.wheelbase)
+    return encode_action(cfg, steering)
 
 
 def augmentation_views(env, cfg: AugmentConfig, batch: int = 64) -> dict[str, np.ndarray]:
@@ -61,6 +63,6 @@ def augmentation_views(env, cfg: AugmentConfig, batch: int = 64) -> dict[str, np
 
     Returns images (N, H, W, 3) uint8, actions (N, A) float32 (recovery steering), poses (N, 3).
     """
-    fleet = env.unwrapped.fleet
-    poses, s = perturbed_poses(fleet, cfg)
-    return {"images": fleet.views(poses, batch=batch), "actions": recovery_steering(fleet, poses, s), "poses": poses}
+    poses, s = perturbed_poses(env, cfg)
+    return {"images": env.unwrapped.views(poses, batch=batch), "actions": recovery_steering(env, poses, s),
+            "poses": poses}

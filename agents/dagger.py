@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from nerfgym.agents.bc import BCConfig, BCPolicy, train_bc
-from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.agents.expert import Act, rollout
 
 
 def dagger(env, images: np.ndarray, actions: np.ndarray, iterations: int = 4, episodes: int = 2,
@@ -22,28 +22,30 @@ def dagger(env, images: np.ndarray, actions: np.ndarray, iterations: int = 4, ep
     of steps driven by the policy, and ``evaluate(policy)`` if given.
     """
     bc = bc or BCConfig()
-    expert = PurePursuitExpert(env)
     rng = np.random.default_rng(seed)
     policy, _ = train_bc(images, actions, bc, progress=False)
     table = [{"iteration": 0, "samples": len(images), **(evaluate(policy) if evaluate else {})}]
     for it in range(1, iterations + 1):
-        new_images, new_actions, by_policy, steps = [], [], 0, 0
+        new_images, new_actions, by_policy = [], [], []
+        mix = _mixture(policy, beta**it, rng, by_policy)
         for k in range(episodes):
-            obs, _ = env.reset(seed=seed + 1000 * it + k)
-            start = True
-            for _ in range(max_steps):
-                label, _ = expert.predict(obs, episode_start=np.array([start]))
-                new_images.append(obs)
-                new_actions.append(label)
-                use_policy = rng.random() >= beta**it
-                action = policy.predict(obs)[0] if use_policy else label
-                by_policy, steps, start = by_policy + use_policy, steps + 1, False
-                obs, _, terminated, truncated, _ = env.step(action)
-                if terminated or truncated:
-                    break
+            r = rollout(env, mix, seed=seed + 1000 * it + k, max_steps=max_steps)
+            new_images += r.observations[:-1]
+            new_actions += r.labels
+        steps = len(by_policy)
         images = np.concatenate([images, np.stack(new_images)])
         actions = np.concatenate([actions, np.stack(new_actions)])
         policy, _ = train_bc(images, actions, bc, progress=False)
-        table.append({"iteration": it, "samples": len(images), "policy_share": round(by_policy / steps, 3),
+        table.append({"iteration": it, "samples": len(images), "policy_share": round(sum(by_policy) / steps, 3),
                       **(evaluate(policy) if evaluate else {})})
     return policy, table
+
+
+def _mixture(policy: BCPolicy, p_expert: float, rng: np.random.Generator, by_policy: list[bool]) -> Act:
+    """Execute the expert's label with probability ``p_expert`` per step, else the policy; note in ``by_policy``
+    which one drove each step."""
+    def act(obs, label: np.ndarray, start: bool) -> np.ndarray:
+        by_policy.append(bool(rng.random() >= p_expert))
+        return policy.predict(obs)[0] if by_policy[-1] else label
+
+    return act

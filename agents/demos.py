@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.agents.expert import rollout
 from nerfgym.errors import ArtifactError
 from nerfgym.io import read_npz_artifact, write_npz_artifact
 
@@ -30,23 +30,18 @@ def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, max_ste
     ``noise``: standard deviation of Gaussian noise added to the executed steering (a human driver
     wobbling); the recorded label is always the expert's clean action. Episode k resets with seed + k.
     """
-    expert = PurePursuitExpert(env)
     rng = np.random.default_rng(seed)
+
+    def wobble(obs, label: np.ndarray, start: bool) -> np.ndarray:
+        return np.clip(label + rng.normal(0.0, noise, label.shape), -1, 1).astype(np.float32)
+
     out: dict[str, list] = {k: [] for k in ARRAYS}
     for k in tqdm(range(episodes), desc="demos", unit="episode", disable=not progress):
-        obs, info = env.reset(seed=seed + k)
-        start = True
-        for _ in range(max_steps):
-            action, _ = expert.predict(obs, episode_start=np.array([start]))
-            out["images"].append(obs)
-            out["actions"].append(action)
-            out["poses"].append(info["pose"])
-            out["episodes"].append(k)
-            executed = np.clip(action + rng.normal(0.0, noise, action.shape), -1, 1).astype(np.float32)
-            obs, _, terminated, truncated, info = env.step(executed)
-            start = False
-            if terminated or truncated:
-                break
+        r = rollout(env, wobble, seed=seed + k, max_steps=max_steps)
+        out["images"] += r.observations[:-1]
+        out["actions"] += r.labels
+        out["poses"] += [i["pose"] for i in r.infos[:-1]]
+        out["episodes"] += [k] * len(r.labels)
     return {"images": np.stack(out["images"]), "actions": np.stack(out["actions"]).astype(np.float32),
             "poses": np.stack(out["poses"]), "episodes": np.array(out["episodes"], np.int64)}
 

@@ -14,14 +14,12 @@ yaw off its tangent in every curve; ``body_yaw_rmse_deg`` reports that angle too
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import cast
 
 import gymnasium as gym
 import numpy as np
 
-from nerfgym.agents.expert import PurePursuitExpert
+from nerfgym.agents.expert import rollout
 from nerfgym.envs.car import slip_angle
-from nerfgym.envs.city import NerfCityEnv
 from nerfgym.errors import ConfigError
 
 
@@ -50,31 +48,35 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
     and the driven path (T, 3) [x, y, yaw].
     """
     # unwrapped: no time limit, the safety driver's max_steps is ours
-    env = cast(NerfCityEnv, gym.make("NerfCity-v0", route=route, renderer=renderer, **options).unwrapped)
-    policy = PurePursuitExpert(env) if policy is None else policy
-    obs, info = env.reset(seed=seed, options={"start": 0.0})
-    lateral, heading, course, path = [], [], [], [info["pose"]]
-    interventions, start, finished = 0, True, False
-    for _ in range(safety.max_steps):
-        action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
-        obs, _, terminated, _, info = env.step(action)
-        start = False
-        lateral.append(info["lateral_error"])
-        heading.append(info["heading_error"])
-        course.append(info["heading_error"] + float(slip_angle(env.fleet.steer[0])))
-        path.append(info["pose"])
-        if info["is_success"]:
-            finished = True
+    env = gym.make("NerfCity-v0", route=route, renderer=renderer, **options).unwrapped
+
+    def drive(obs, label: np.ndarray, start: bool) -> np.ndarray:
+        return policy.predict(obs, episode_start=np.array([start]), deterministic=True)[0]
+
+    def strayed(info: dict) -> bool:
+        return abs(info["lateral_error"]) > safety.max_lateral or abs(info["heading_error"]) > safety.max_heading
+
+    infos: list[dict] = []  # after each step
+    start: list[np.ndarray] = []  # the pose the drive starts from
+    interventions, finished, reset = 0, False, {"seed": seed, "options": {"start": 0.0}}
+    while len(infos) < safety.max_steps:
+        r = rollout(env, None if policy is None else drive, **reset, max_steps=safety.max_steps - len(infos),
+                    until=strayed)
+        start = start or [r.infos[0]["pose"]]
+        infos += r.infos[1:]
+        finished = bool(infos and infos[-1]["is_success"])
+        if finished or not (r.terminated or r.stopped):
             break
-        strayed = abs(info["lateral_error"]) > safety.max_lateral or abs(info["heading_error"]) > safety.max_heading
-        if terminated or strayed:
-            interventions += 1
-            obs, info = env.reset(options={"start": float(info["distance"])})  # back on the centre line here
-            start = True
+        interventions += 1  # back on the centre line where the car is
+        reset = {"seed": None, "options": {"start": float(infos[-1]["distance"])}}
+
     def rms_deg(angles: list[float]) -> float:
         return float(np.degrees(np.sqrt(np.mean(np.square(angles)))))
 
+    lateral = [i["lateral_error"] for i in infos]
     return {"route": route, "renderer": renderer, "interventions": interventions,
             "position_rmse_m": float(np.sqrt(np.mean(np.square(lateral)))),
-            "yaw_rmse_deg": rms_deg(course), "body_yaw_rmse_deg": rms_deg(heading),
-            "steps": len(lateral), "finished": finished, "safety_driver": asdict(safety), "path": np.stack(path)}
+            "yaw_rmse_deg": rms_deg([i["heading_error"] + float(slip_angle(i["steering"])) for i in infos]),
+            "body_yaw_rmse_deg": rms_deg([i["heading_error"] for i in infos]),
+            "steps": len(infos), "finished": finished, "safety_driver": asdict(safety),
+            "path": np.stack(start + [i["pose"] for i in infos])}

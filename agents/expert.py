@@ -1,10 +1,15 @@
-"""The pure-pursuit expert as a policy: SB3's ``predict`` interface, privileged access to the car's pose."""
+"""The pure-pursuit expert as a policy (SB3's ``predict``, privileged access to the car's pose), and the
+one loop that drives an episode with it labelling every step."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
 import numpy as np
 
-from nerfgym.agents.pure_pursuit import expert_action, pure_pursuit
+from nerfgym.envs.control import encode_action, pure_pursuit
 
 
 class PurePursuitExpert:
@@ -18,32 +23,69 @@ class PurePursuitExpert:
     def __init__(self, env, lookahead: float | None = None, smoothing: float = 0.1) -> None:
         from gymnasium.vector import VectorEnv
 
-        self.fleet = env.unwrapped.fleet
-        self.batched = isinstance(env.unwrapped, VectorEnv)
-        cfg = self.fleet.config
+        self.env = env.unwrapped
+        self.batched = isinstance(self.env, VectorEnv)
+        cfg = self.env.config
         self.lookahead = cfg.lookahead if lookahead is None else lookahead
         self.gain = cfg.dt / (smoothing + cfg.dt)
-        self.steer = np.zeros(self.fleet.n)
+        self.steer = np.zeros(self.env.num_envs if self.batched else 1)
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
-        """(actions, None) for the fleet's cars now; ``episode_start`` (N,) bool resets the filter."""
-        f, cfg = self.fleet, self.fleet.config
+        """(actions, None) for the env's cars now; ``episode_start`` (N,) bool resets the filter."""
+        cfg, car = self.env.config, self.env.car_state()
         if episode_start is not None:
             self.steer[np.asarray(episode_start, bool).reshape(-1)] = 0.0
-        raw = pure_pursuit(f.route, f.s, np.stack([f.x, f.y], -1), f.yaw, self.lookahead, cfg.wheelbase)
+        raw = pure_pursuit(self.env.route, car.distance, np.stack([car.x, car.y], -1), car.yaw, self.lookahead,
+                           cfg.wheelbase)
         self.steer += self.gain * (raw - self.steer)
-        out = expert_action(cfg, self.steer)
+        out = encode_action(cfg, self.steer)
         return (out if self.batched else out[0]), None
 
 
-def expert_drive(env, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """One episode of ``env`` driven by the expert: the observations (T, ...) and the true poses (T, 3)."""
+# act(observation, expert label, episode start) -> the action the env executes
+Act = Callable[[Any, np.ndarray, bool], np.ndarray]
+
+
+@dataclass
+class Rollout:
+    """One drive: ``observations`` and ``infos`` (T + 1: after the reset, then after each step), the expert's
+    ``labels`` and the executed ``actions`` (T each), and how it ended."""
+
+    observations: list = field(default_factory=list)
+    infos: list[dict] = field(default_factory=list)
+    labels: list[np.ndarray] = field(default_factory=list)
+    actions: list[np.ndarray] = field(default_factory=list)
+    terminated: bool = False
+    truncated: bool = False
+    stopped: bool = False
+
+    def poses(self) -> np.ndarray:
+        """(T + 1, 3) [x, y, yaw] of the car after the reset and after each step."""
+        return np.stack([i["pose"] for i in self.infos])
+
+
+def rollout(env, act: Act | None = None, *, seed: int | None = None, options: dict | None = None,
+            max_steps: int = 1000, until: Callable[[dict], bool] | None = None) -> Rollout:
+    """Drive one episode of ``env`` (a single NerfCity env), the pure-pursuit expert labelling every step.
+
+    ``act`` chooses the executed action from (observation, expert label, episode start); by default the
+    expert drives. The drive ends when the episode does, after ``max_steps``, or when ``until(info)``
+    holds after a step (``stopped``).
+    """
     expert = PurePursuitExpert(env)
-    obs, info = env.reset(seed=seed)
-    frames, poses, done, start = [obs], [info["pose"]], False, True
-    while not done:
-        obs, _, terminated, truncated, info = env.step(expert.predict(obs, episode_start=np.array([start]))[0])
-        frames.append(obs)
-        poses.append(info["pose"])
-        done, start = terminated or truncated, False
-    return np.stack(frames), np.stack(poses)
+    obs, info = env.reset(seed=seed, options=options)
+    out = Rollout([obs], [info])
+    for k in range(max_steps):
+        label, _ = expert.predict(obs, episode_start=np.array([k == 0]))
+        action = label if act is None else act(obs, label, k == 0)
+        obs, _, out.terminated, out.truncated, info = env.step(action)
+        out.observations.append(obs)
+        out.infos.append(info)
+        out.labels.append(label)
+        out.actions.append(action)
+        if out.terminated or out.truncated:
+            break
+        if until is not None and until(info):
+            out.stopped = True
+            break
+    return out

@@ -18,7 +18,7 @@ import torch
 from nerfgym.agents.bc import BCConfig, fit_network, load_network, save_network
 from nerfgym.agents.models import DriveNet
 from nerfgym.errors import ConfigError
-from nerfgym.town.roads import lane_indices
+from nerfgym.town.roads import sample_lane_points
 from nerfgym.town.routes import wrap_angle
 
 POSE_FORMAT, POSE_VERSION = "nerfgym.pose_net", 1
@@ -31,18 +31,8 @@ def drivable_poses(road, n: int, rng: np.random.Generator, heading_std: float = 
     The lateral offset is uniform over ``lateral_share`` of the lane width, and the heading follows the
     lane's with Gaussian noise of ``heading_std`` [rad].
     """
-    lanes = [road.get_lane(i) for i in lane_indices(road)]
-    lengths = np.array([lane.length for lane in lanes])
-    pick = rng.choice(len(lanes), n, p=lengths / lengths.sum())
-    u, v, noise = rng.random(n), rng.uniform(-0.5, 0.5, n), rng.normal(0.0, heading_std, n)
-    out = np.empty((n, 3))
-    for k in range(n):
-        lane = lanes[pick[k]]
-        s, lat = u[k] * lane.length, v[k] * lateral_share * lane.width_at(0.0)
-        out[k, :2] = lane.position(s, lat)
-        out[k, 2] = lane.heading_at(s) + noise[k]
-    out[:, 2] = wrap_angle(out[:, 2])
-    return out
+    xy, heading = sample_lane_points(road, n, rng, lateral_share)
+    return np.concatenate([xy, wrap_angle(heading + rng.normal(0.0, heading_std, n))[:, None]], 1)
 
 
 def pose_targets(poses: np.ndarray, centre, scale: float) -> np.ndarray:

@@ -73,11 +73,11 @@ def main() -> None:
     t0 = time.perf_counter()
     data = augmentation_views(env, cfg)
     ours_views = args.views / (time.perf_counter() - t0)
-    fleet = env.unwrapped.fleet
-    poses = perturbed_poses(fleet, cfg)[0]
-    fleet.views(poses[:8], "reference")  # build the reference scene
+    city = env.unwrapped
+    poses = perturbed_poses(env, cfg)[0]
+    city.views(poses[:8], "reference")  # build the reference scene
     t0 = time.perf_counter()
-    fleet.views(poses, "reference")
+    city.views(poses, "reference")
     peer_views = args.views / (time.perf_counter() - t0)
 
     reps = -(-args.images // len(data["images"]))

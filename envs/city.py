@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -11,11 +12,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from nerfgym.agents.pure_pursuit import expert_action, pure_pursuit
 from nerfgym.cameras import Camera, poses_from_xyyaw
 from nerfgym.envs.car import bicycle_step, footprint
 from nerfgym.envs.config import CityConfig
-from nerfgym.envs.scene import load_scene
+from nerfgym.envs.control import decode_action, encode_action, pure_pursuit
+from nerfgym.envs.scene import Scene, load_scene
 from nerfgym.errors import ConfigError
 from nerfgym.town.routes import Route, wrap_angle
 
@@ -84,8 +85,8 @@ class Fleet:
         lateral, dyaw = rng.normal(0.0, 1.0, 2) * (c.start_lateral, c.start_heading)
         if "offset" in options:
             lateral, dyaw = (float(v) for v in options["offset"])
-        (p,), (h,) = self.route.at(np.array([s]))
-        self.x[i], self.y[i] = p[0] - np.sin(h) * lateral, p[1] + np.cos(h) * lateral
+        (p,), (h,) = self.route.offset(np.array([s]), np.array([lateral]))
+        self.x[i], self.y[i] = p
         self.yaw[i] = h + dyaw
         self.idx[i] = min(int(np.searchsorted(self.route.s, s)), len(self.route.s) - 1)
         self.s[i], self.lateral[i] = s, lateral
@@ -99,12 +100,11 @@ class Fleet:
                              f" per env (control={c.control!r})")
         if not np.isfinite(a).all():
             raise ValueError(f"NerfCity step: action {np.asarray(action).tolist()} contains NaN or infinity")
-        a = np.clip(a, -1.0, 1.0)  # out-of-range actions are clipped
-        target = a[:, 0] * c.max_steer
+        target, speed = decode_action(c, np.clip(a, -1.0, 1.0))  # out-of-range actions are clipped
         limit = c.steer_rate * c.dt
         steer = np.where(active, self.steer + np.clip(target - self.steer, -limit, limit), self.steer)
-        if c.control == "steer_speed":
-            self.speed = np.where(active, c.min_speed + 0.5 * (a[:, 1] + 1.0) * (c.max_speed - c.min_speed), self.speed)
+        if speed is not None:
+            self.speed = np.where(active, speed, self.speed)
         x, y, yaw = bicycle_step(self.x, self.y, self.yaw, np.where(active, self.speed, 0.0), steer, c.dt, c.wheelbase)
         self.x, self.y, self.yaw, self.steer = x, y, yaw, steer
         old_s = self.s
@@ -132,13 +132,13 @@ class Fleet:
         """(N, A) float32: the pure-pursuit expert's action at the current states."""
         c = self.config
         steer = pure_pursuit(self.route, self.s, np.stack([self.x, self.y], -1), self.yaw, c.lookahead, c.wheelbase)
-        return expert_action(c, steer)
+        return encode_action(c, steer)
 
     def info(self) -> dict[str, np.ndarray]:
         return {"lateral_error": self.lateral.copy(), "heading_error": self.heading_error(),
                 "progress": self.s / self.route.length, "distance": self.s.copy(),
                 "pose": np.stack([self.x, self.y, self.yaw], -1), "speed": self.speed.copy(),
-                "expert_action": self.expert_action()}
+                "steering": self.steer.copy(), "expert_action": self.expert_action()}
 
     # -- observations --------------------------------------------------------------------------------------
     def camera_poses(self, poses: np.ndarray | None = None) -> np.ndarray:
@@ -182,7 +182,72 @@ def sub_env(obs: Any, i: int) -> Any:
     return {k: v[i] for k, v in obs.items()} if isinstance(obs, dict) else obs[i]
 
 
-class NerfCityEnv(gym.Env):
+@dataclass(frozen=True)
+class CarState:
+    """A copy of every car's state: arrays (N,), N = 1 for :class:`NerfCityEnv`."""
+
+    x: np.ndarray  # [m], world frame
+    y: np.ndarray  # [m]
+    yaw: np.ndarray  # [rad], from +x, counter-clockwise
+    speed: np.ndarray  # [m/s]
+    steering: np.ndarray  # [rad], left positive
+    distance: np.ndarray  # [m] along the route, at the nearest centre-line point
+
+
+class CityView:
+    """What code outside ``envs/`` may use of a NerfCity env (single or vector): the scene, the route, the
+    camera, the cars' state (a copy) and renders at any poses. Reach it through wrappers with
+    ``env.unwrapped``."""
+
+    _fleet: Fleet
+    _map: Any = None  # the rgb_array map, drawn on the first render
+
+    @property
+    def scene(self) -> Scene:
+        """The scene folder's road graph, drivable raster, houses and renderers (shared, read-only)."""
+        return self._fleet.scene
+
+    @property
+    def route(self) -> Route:
+        """The route the cars drive: its dense centre line."""
+        return self._fleet.route
+
+    @property
+    def camera(self) -> Camera:
+        """The car camera's intrinsics."""
+        return self._fleet.camera
+
+    @property
+    def lane_width(self) -> float:
+        """Width of the route's lanes [m]."""
+        return self._fleet.lane_width
+
+    def car_state(self) -> CarState:
+        """Every car's pose, speed, steering and route position now (copies)."""
+        f = self._fleet
+        return CarState(f.x.copy(), f.y.copy(), f.yaw.copy(), f.speed.copy(), f.steer.copy(), f.s.copy())
+
+    def camera_poses(self, poses: np.ndarray | None = None) -> np.ndarray:
+        """(N, 4, 4) c2w of the cameras of cars at ``poses`` (N, 3) [x, y, yaw] (default: the cars now)."""
+        return self._fleet.camera_poses(poses)
+
+    def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64) -> np.ndarray:
+        """Camera images (N, H, W, 3) uint8 of cars at ``poses`` (N, 3) [x, y, yaw], rendered ``batch`` at a
+        time by the env's renderer or the scene's ``renderer`` ("field", "reference", "flat")."""
+        return self._fleet.views(poses, renderer, batch)
+
+    def _map_frame(self, i: int, obs: Any) -> np.ndarray:
+        """The ``rgb_array`` frame of car i, whose observation is ``obs`` (an image or a dict)."""
+        from nerfgym.envs.viz import MapView
+
+        if self._map is None:
+            self._map = MapView(self.scene, self.route)
+        f, c = self._fleet, self._fleet.config
+        view = obs["rgb"] if isinstance(obs, dict) else obs
+        return self._map.frame(np.array([f.x[i], f.y[i], f.yaw[i]]), view, c.car_length, c.car_width)
+
+
+class NerfCityEnv(CityView, gym.Env):
     """Drive a car along a route through a town, seeing street-level views rendered from a radiance field.
 
     The field was fitted to aerial images of the town only. ``gym.make("NerfCity-v0")`` drives the
@@ -219,9 +284,14 @@ class NerfCityEnv(gym.Env):
 
     ## Info
     ``lateral_error`` [m, left positive], ``heading_error`` [rad], ``progress`` (fraction of the route),
-    ``distance`` [m along the route], ``pose`` (x, y, yaw), ``speed``, ``expert_action`` (the
-    pure-pursuit expert's action here), and after a step ``off_road``, ``off_route``, ``collision``,
-    ``is_success``.
+    ``distance`` [m along the route], ``pose`` (x, y, yaw), ``speed`` [m/s], ``steering`` [rad],
+    ``expert_action`` (the pure-pursuit expert's action here), and after a step ``off_road``,
+    ``off_route``, ``collision``, ``is_success``.
+
+    ## For agents and experiments
+    ``env.unwrapped`` gives the scene, the route, the camera, a copy of the car's state
+    (``car_state()``) and renders at any poses (``views(poses, renderer)``, ``camera_poses(poses)``),
+    see :class:`CityView`. ``reset(options={"pose": ...})`` places the car.
 
     ## Reset
     ``reset(seed=..., options=...)``: by default a start drawn uniformly over the first 80% of the
@@ -242,36 +312,32 @@ class NerfCityEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"NerfCity: render_mode={render_mode!r}, expected None or 'rgb_array'")
         self.render_mode = render_mode
-        self.fleet = Fleet(self.config, 1)
-        self.action_space = self.fleet.action_space()
-        self.observation_space = self.fleet.observation_space()
+        self._fleet = Fleet(self.config, 1)
+        self.action_space = self._fleet.action_space()
+        self.observation_space = self._fleet.observation_space()
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.dt)}
         self._obs: Any = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.fleet.reset(0, self.np_random, options)
-        self._obs = sub_env(self.fleet.observe(), 0)
-        return self._obs, sub_env(self.fleet.info(), 0)
+        self._fleet.reset(0, self.np_random, options)
+        self._obs = sub_env(self._fleet.observe(), 0)
+        return self._obs, sub_env(self._fleet.info(), 0)
 
     def step(self, action):
-        reward, terminated, info = self.fleet.step(np.asarray(action)[None], np.ones(1, bool))
-        self._obs = sub_env(self.fleet.observe(), 0)
+        reward, terminated, info = self._fleet.step(np.asarray(action)[None], np.ones(1, bool))
+        self._obs = sub_env(self._fleet.observe(), 0)
         return self._obs, float(reward[0]), bool(terminated[0]), False, {k: _scalar(v[0]) for k, v in info.items()}
 
     def render(self):
-        if self.render_mode == "rgb_array":
-            from nerfgym.envs.viz import map_frame
-
-            return map_frame(self.fleet, 0, self._obs["rgb"] if isinstance(self._obs, dict) else self._obs)
-        return None
+        return self._map_frame(0, self._obs) if self.render_mode == "rgb_array" else None
 
 
 def _scalar(v: Any) -> Any:
     return v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v
 
 
-class NerfCityVectorEnv(VectorEnv):
+class NerfCityVectorEnv(CityView, VectorEnv):
     """N NerfCity cars stepped and rendered in one call: ``gym.make_vec("NerfCity-v0", num_envs=N)``.
 
     Sub-env i behaves as ``NerfCityEnv`` reset with seed ``seed + i``. Autoreset follows Gymnasium
@@ -287,9 +353,9 @@ class NerfCityVectorEnv(VectorEnv):
             raise ConfigError(f"NerfCity: num_envs={num_envs!r}, expected a positive int")
         self.config = CityConfig.from_kwargs(**options)
         self.num_envs, self.render_mode, self.max_episode_steps = num_envs, render_mode, max_episode_steps
-        self.fleet = Fleet(self.config, num_envs)
-        self.single_action_space = self.fleet.action_space()
-        self.single_observation_space = self.fleet.observation_space()
+        self._fleet = Fleet(self.config, num_envs)
+        self.single_action_space = self._fleet.action_space()
+        self.single_observation_space = self._fleet.observation_space()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.dt)}
@@ -309,24 +375,24 @@ class NerfCityVectorEnv(VectorEnv):
         opts = dict(options or {})
         mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, bool)), bool)
         for i in np.flatnonzero(mask).tolist():
-            self.fleet.reset(i, self._rngs[i], opts)
+            self._fleet.reset(i, self._rngs[i], opts)
         self._steps[mask] = 0
         self._autoreset[mask] = False
-        self._obs = self.fleet.observe()
-        return self._obs, self._info(self.fleet.info())
+        self._obs = self._fleet.observe()
+        return self._obs, self._info(self._fleet.info())
 
     def step(self, actions):
         active = ~self._autoreset
-        reward, terminated, info = self.fleet.step(actions, active)
+        reward, terminated, info = self._fleet.step(actions, active)
         for i in np.flatnonzero(self._autoreset):
-            self.fleet.reset(int(i), self._rngs[i], None)
+            self._fleet.reset(int(i), self._rngs[i], None)
         self._steps = np.where(active, self._steps + 1, 0)
         truncated = (self._steps >= self.max_episode_steps) & ~terminated if self.max_episode_steps else np.zeros(
             self.num_envs, bool)
         self._autoreset = terminated | truncated
-        self._obs = self.fleet.observe()
+        self._obs = self._fleet.observe()
         if (~active).any():  # sub-envs that were just reset report their fresh state
-            fresh = self.fleet.info()
+            fresh = self._fleet.info()
             for k in info:
                 if k in fresh:
                     info[k][~active] = fresh[k][~active]
@@ -343,7 +409,4 @@ class NerfCityVectorEnv(VectorEnv):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from nerfgym.envs.viz import map_frame
-
-        return tuple(map_frame(self.fleet, i, sub_env(self._obs, i) if not isinstance(self._obs, dict)
-                               else self._obs["rgb"][i]) for i in range(self.num_envs))
+        return tuple(self._map_frame(i, sub_env(self._obs, i)) for i in range(self.num_envs))

@@ -8,48 +8,46 @@ MAP_SIZE = 512  # [px] square; a multiple of 16, as video encoders want
 INSET = 3  # camera view magnification
 
 
-def _base(fleet) -> tuple[np.ndarray, float]:
-    """The map without the car (cached on the fleet) and its scale [px/m]."""
-    cached = getattr(fleet, "_map", None)
-    if cached is not None:
-        return cached
-    import cv2
+class MapView:
+    """The map of one scene and route, drawn once; :meth:`frame` adds a car and its camera view."""
 
-    scene = fleet.scene
-    xmin, ymin, xmax, ymax = scene.bounds
-    scale = MAP_SIZE / max(xmax - xmin, ymax - ymin)
-    road = cv2.resize(scene.drivable.astype(np.uint8), (round((xmax - xmin) * scale), round((ymax - ymin) * scale)),
-                      interpolation=cv2.INTER_AREA)[::-1]  # north up
-    img = np.zeros((MAP_SIZE, MAP_SIZE, 3), np.uint8)
-    img[:] = (77, 128, 54)
-    img[: road.shape[0], : road.shape[1]][road > 0] = (80, 80, 84)
-    for x0, y0, x1, y1 in scene.houses:
-        p0, p1 = _px(np.array([[x0, y1], [x1, y0]]), scene.bounds, scale)
-        cv2.rectangle(img, tuple(p0), tuple(p1), (150, 95, 70), -1)
-    cv2.polylines(img, [_px(fleet.route.xy, scene.bounds, scale)], False, (255, 200, 0), 2, cv2.LINE_AA)
-    fleet._map = (img, scale)
-    return fleet._map
+    def __init__(self, scene, route) -> None:
+        import cv2
 
+        self.bounds = scene.bounds
+        xmin, ymin, xmax, ymax = self.bounds
+        self.scale = MAP_SIZE / max(xmax - xmin, ymax - ymin)  # [px/m]
+        road = cv2.resize(scene.drivable.astype(np.uint8),
+                          (round((xmax - xmin) * self.scale), round((ymax - ymin) * self.scale)),
+                          interpolation=cv2.INTER_AREA)[::-1]  # north up
+        img = np.zeros((MAP_SIZE, MAP_SIZE, 3), np.uint8)
+        img[:] = (77, 128, 54)
+        img[: road.shape[0], : road.shape[1]][road > 0] = (80, 80, 84)
+        for x0, y0, x1, y1 in scene.houses:
+            p0, p1 = self.px(np.array([[x0, y1], [x1, y0]]))
+            cv2.rectangle(img, tuple(p0), tuple(p1), (150, 95, 70), -1)
+        cv2.polylines(img, [self.px(route.xy)], False, (255, 200, 0), 2, cv2.LINE_AA)
+        self.base = img
 
-def _px(xy: np.ndarray, bounds: tuple[float, float, float, float], scale: float) -> np.ndarray:
-    return np.stack([(xy[:, 0] - bounds[0]) * scale, (bounds[3] - xy[:, 1]) * scale], -1).round().astype(np.int32)
+    def px(self, xy: np.ndarray) -> np.ndarray:
+        """World points (M, 2) [m] -> map pixels (M, 2) int32 (x right, y down)."""
+        return np.stack([(xy[:, 0] - self.bounds[0]) * self.scale, (self.bounds[3] - xy[:, 1]) * self.scale],
+                        -1).round().astype(np.int32)
 
+    def frame(self, pose: np.ndarray, view: np.ndarray, length: float, width: float) -> np.ndarray:
+        """(512, 512, 3) uint8: a car of ``length`` x ``width`` [m] at ``pose`` (x, y, yaw) on the map, its camera
+        view ``view`` (H, W, 3) inset at the top right."""
+        import cv2
 
-def map_frame(fleet, i: int, view: np.ndarray) -> np.ndarray:
-    """(512, 512, 3) uint8: car i on the map, its camera view ``view`` (H, W, 3) inset at the top right."""
-    import cv2
+        from nerfgym.envs.car import footprint
 
-    from nerfgym.envs.car import footprint
-
-    base, scale = _base(fleet)
-    img = base.copy()
-    c = fleet.config
-    body = footprint(fleet.x[i:i + 1], fleet.y[i:i + 1], fleet.yaw[i:i + 1], c.car_length, c.car_width)[0]
-    cv2.fillPoly(img, [_px(body, fleet.scene.bounds, scale)], (230, 30, 30), cv2.LINE_AA)
-    tip = [fleet.x[i] + c.car_length * np.cos(fleet.yaw[i]), fleet.y[i] + c.car_length * np.sin(fleet.yaw[i])]
-    nose = _px(np.array([[fleet.x[i], fleet.y[i]], tip]), fleet.scene.bounds, scale)
-    cv2.line(img, tuple(nose[0]), tuple(nose[1]), (255, 255, 255), 2, cv2.LINE_AA)
-    inset = np.repeat(np.repeat(view, INSET, 0), INSET, 1)[: MAP_SIZE // 2, : MAP_SIZE // 2]
-    h, w = inset.shape[:2]
-    img[4:4 + h, MAP_SIZE - 4 - w:MAP_SIZE - 4] = inset
-    return img
+        x, y, yaw = (float(v) for v in pose)
+        img = self.base.copy()
+        body = footprint(np.array([x]), np.array([y]), np.array([yaw]), length, width)[0]
+        cv2.fillPoly(img, [self.px(body)], (230, 30, 30), cv2.LINE_AA)
+        nose = self.px(np.array([[x, y], [x + length * np.cos(yaw), y + length * np.sin(yaw)]]))
+        cv2.line(img, tuple(nose[0]), tuple(nose[1]), (255, 255, 255), 2, cv2.LINE_AA)
+        inset = np.repeat(np.repeat(view, INSET, 0), INSET, 1)[: MAP_SIZE // 2, : MAP_SIZE // 2]
+        h, w = inset.shape[:2]
+        img[4:4 + h, MAP_SIZE - 4 - w:MAP_SIZE - 4] = inset
+        return img

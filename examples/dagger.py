@@ -3,7 +3,8 @@
 Starts from behaviour cloning on a few expert demos of one route, then iterates: drive with the
 policy (mixed with the expert, beta = 0.5 ** iteration), label every frame with the expert,
 aggregate, retrain. Prints one row per iteration: data size, the policy's share of the driving,
-and the policy's drive in the reference town with a safety driver (interventions, path RMSE).
+and the policy's drive in the reference town with a safety driver (interventions, path RMSE), as
+the driving experiment deploys (:func:`nerfgym.experiments.deploy_row`).
 
 Run: python examples/dagger.py --route loop --iterations 3
 """
@@ -19,7 +20,7 @@ import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.bc import BCConfig
 from nerfgym.agents.dagger import dagger
 from nerfgym.agents.demos import collect_demos
-from nerfgym.agents.deploy import deploy
+from nerfgym.experiments import deploy_row
 
 
 def main() -> None:
@@ -35,7 +36,7 @@ def main() -> None:
     demos = collect_demos(env, 3, seed=args.seed, noise=0.1)
 
     def in_reference_town(policy) -> dict:
-        r = deploy(policy, args.route, "reference")
+        r = deploy_row(policy, args.route, "reference", None, args.seed)
         return {k: round(r[k], 4) for k in ("interventions", "position_rmse_m", "yaw_rmse_deg")}
 
     _, table = dagger(env, demos["images"], demos["actions"], iterations=args.iterations, episodes=args.episodes,

@@ -33,7 +33,7 @@ def main() -> None:
     rows = []
     for start in (1.0, 6.0, 12.5):
         obs, _ = env.reset(seed=0, options={"start": start})
-        pose = env.unwrapped.fleet.camera_poses()
+        pose = env.unwrapped.camera_poses()
         views = [np.repeat(np.repeat(obs, 3, 0), 3, 1)[:192], field.render(pose, big)[0][0],
                  reference.render(pose, big)[0][0]]
         map_view = cv2.resize(env.render(), (192, 192), interpolation=cv2.INTER_AREA)

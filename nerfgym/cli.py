@@ -78,15 +78,14 @@ def _render(args: argparse.Namespace) -> None:
     from pathlib import Path
 
     from nerfgym.data.transforms import load_transforms
-    from nerfgym.field.evaluate import load_run
-    from nerfgym.field.trainer import render_image
+    from nerfgym.field.run import load_field, render_image
     from nerfgym.io import depth_to_png16, write_png
 
-    trainer = load_run(args.run)
+    field = load_field(args.run).field
     poses = load_transforms(args.poses)
     out = Path(args.out)
     for i in range(len(poses)):
-        rgb, depth, _ = render_image(trainer.field, poses.c2w[i], poses.camera(i))
+        rgb, depth, _ = render_image(field, poses.c2w[i], poses.camera(i))
         write_png(out / "images" / f"frame_{i:05d}.png", (rgb * 255 + 0.5).astype("uint8"))
         write_png(out / "depth" / f"frame_{i:05d}.png", depth_to_png16(depth))
     print(f"rendered {len(poses)} views into {out}")
@@ -130,16 +129,23 @@ def _collect(args: argparse.Namespace) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> None:
-    from dataclasses import replace
+    import json
 
-    from nerfgym.reproduce import Protocol, reproduce
+    from nerfgym.experiments import Protocol, reproduce
 
-    protocol = {"quick": Protocol.quick, "full": Protocol.full, "tiny": Protocol.tiny}[args.mode](args.seed)
+    protocol = {"quick": Protocol.quick, "full": Protocol.full, "tiny": Protocol.tiny}[args.mode]()
+    protocol = protocol.with_seeds(world=args.world_seed, experiments=args.seed)
     if args.route:
-        protocol = replace(protocol, routes=tuple(args.route), localization_route=args.route[0])
+        protocol = protocol.with_routes(tuple(args.route))
     command = "nerfgym " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else "nerfgym reproduce"
-    results = reproduce(args.out, protocol, quiet=args.quiet, command=command, aerial=args.aerial, roads=args.roads)
-    print(f"wrote {args.out}/report.md and results.json in {results['wall_seconds'] / 60:.1f} min")
+    results = reproduce(args.out, protocol, quiet=args.quiet, command=command, aerial=args.aerial, roads=args.roads,
+                        only=args.only)
+    if args.only:
+        for name, result in results["stages"].items():
+            print(f"{name}: " + json.dumps(result["table"] if result and "table" in result else result))
+        print(f"stage records in {args.out}/stages/ (no report: --only)")
+    else:
+        print(f"wrote {args.out}/report.md and results.json in {results['wall_seconds'] / 60:.1f} min")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -221,7 +227,13 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--tiny", dest="mode", action="store_const", const="tiny",
                       help="a toy configuration of the whole protocol (tests; minutes)")
     rep.set_defaults(mode="full")
-    rep.add_argument("--seed", type=int, default=0)
+    rep.add_argument("--seed", type=int, default=0,
+                     help="seed of the experiments: demos, perturbation views, training, deployment (default: 0)")
+    rep.add_argument("--world-seed", type=int, default=0, dest="world_seed",
+                     help="seed of the world: the towns' layouts and the fields' fits (default: 0)")
+    rep.add_argument("--only", choices=("town", "field", "driving", "localization"), default=None,
+                     help="rerun these stages even if cached, run what they need (cached stages are read), skip the "
+                          "rest and the report; e.g. --only driving --route loop --seed 1")
     rep.add_argument("--aerial", default=None,
                      help="your own capture: the aerial transforms.json (or its folder) instead of the generated towns")
     rep.add_argument("--roads", default=None, help="your road network (default: road_network.json beside --aerial)")

@@ -7,7 +7,7 @@ import pytest
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.augment import AugmentConfig, augmentation_views, perturbed_poses, recovery_steering
 from nerfgym.agents.expert import PurePursuitExpert
-from nerfgym.agents.pure_pursuit import pure_pursuit
+from nerfgym.envs.control import pure_pursuit
 from nerfgym.town.routes import NAMED_ROUTES, Route
 
 
@@ -80,13 +80,13 @@ def test_expert_drives_a_vector_env():
 
 def test_recovery_labels_steer_back_toward_the_lane():
     env = gym.make("NerfCity-v0", renderer="flat", route="outer")
-    fleet = env.unwrapped.fleet
-    poses, s = perturbed_poses(fleet, AugmentConfig(views=400, wrong_side=0.0, seed=1))
-    labels = recovery_steering(fleet, poses, s)
-    _, lateral = fleet.route.project(poses[:, :2], np.searchsorted(fleet.route.s, s))
-    heading = (poses[:, 2] - np.interp(s, fleet.route.s, fleet.route.heading) + np.pi) % (2 * np.pi) - np.pi
-    ahead = np.interp(s + 0.6, fleet.route.s, fleet.route.heading)
-    straight = np.abs(ahead - np.interp(s, fleet.route.s, fleet.route.heading)) < 1e-6  # no turn within reach
+    route = env.unwrapped.route
+    poses, s = perturbed_poses(env, AugmentConfig(views=400, wrong_side=0.0, seed=1))
+    labels = recovery_steering(env, poses, s)
+    _, lateral = route.project(poses[:, :2], np.searchsorted(route.s, s))
+    heading = (poses[:, 2] - np.interp(s, route.s, route.heading) + np.pi) % (2 * np.pi) - np.pi
+    ahead = np.interp(s + 0.6, route.s, route.heading)
+    straight = np.abs(ahead - np.interp(s, route.s, route.heading)) < 1e-6  # no turn within reach
     # left of the line (lateral > 0) and facing along it: steer right (negative), and the reverse
     left = straight & (lateral > 0.05) & (np.abs(heading) < 0.05)
     right = straight & (lateral < -0.05) & (np.abs(heading) < 0.05)
@@ -105,8 +105,7 @@ def test_augmentation_views_are_seeded_and_include_the_wrong_side():
     b = augmentation_views(env, AugmentConfig(views=40, seed=3))
     assert a["images"].shape == (40, 64, 64, 3) and a["actions"].shape == (40, 1)
     assert all(np.array_equal(a[k], b[k]) for k in a)
-    fleet = env.unwrapped.fleet
-    _, lateral = fleet.route.project(a["poses"][:, :2])
+    _, lateral = env.unwrapped.route.project(a["poses"][:, :2])
     assert (lateral > 0.3).any()  # some views sit in the oncoming lane
 
 

@@ -123,7 +123,7 @@ def test_leaving_the_road_terminates_with_a_penalty():
 
 def test_taking_another_street_ends_the_episode():
     env = gym.make("NerfCity-v0", renderer="flat", route="loop")
-    lane = env.unwrapped.fleet.scene.road.get_lane(("2,0>2,1:o", "2,0>2,1:i", 0))  # a street the loop never takes
+    lane = env.unwrapped.scene.road.get_lane(("2,0>2,1:o", "2,0>2,1:i", 0))  # a street the loop never takes
     x, y = lane.position(0.5, 0.0)
     env.reset(seed=0, options={"pose": (x, y, lane.heading_at(0.5))})
     _, reward, term, _, info = env.step(np.zeros(1, np.float32))

@@ -63,10 +63,10 @@ def test_pose_network_loss_falls_and_round_trips(tmp_path):
     from nerfgym.agents.localize import PoseNet, train_pose
     from nerfgym.errors import ArtifactError
 
-    fleet = gym.make("NerfCity-v0", renderer="flat").unwrapped.fleet
-    poses = drivable_poses(fleet.scene.road, 256, np.random.default_rng(0))
-    images = fleet.renderer.render(fleet.camera_poses(poses), fleet.camera)[0]
-    net, history = train_pose(images, poses, fleet.scene.bounds, BCConfig(epochs=4, batch=32, lr_final=1e-4),
+    city = gym.make("NerfCity-v0", renderer="flat").unwrapped
+    poses = drivable_poses(city.scene.road, 256, np.random.default_rng(0))
+    images = city.views(poses)
+    net, history = train_pose(images, poses, city.scene.bounds, BCConfig(epochs=4, batch=32, lr_final=1e-4),
                               progress=False)
     assert history[-1]["train_loss"] < history[0]["train_loss"]
     assert history[-1]["lr"] == pytest.approx(1e-4, rel=1e-6) and history[0]["lr"] < 1e-2  # cosine decay

@@ -40,16 +40,10 @@ def test_tiny_protocol_end_to_end_and_cached(tmp_path):
 def test_own_capture_without_a_reference_town(tmp_path):
     """A user's capture: an aerial transforms.json and a road network, no reference town beside it."""
     from nerfgym.capture import capture_town
-    from nerfgym.reproduce import Protocol
+    from nerfgym.experiments import Protocol
     from nerfgym.town import TownConfig
 
-    tiny = Protocol.tiny()
-    from dataclasses import replace
-
-    from nerfgym.capture import CaptureConfig
-
-    capture_town(tmp_path / "mine", TownConfig(), replace(CaptureConfig(), **tiny.capture), progress=False,
-                 export_mesh=False)
+    capture_town(tmp_path / "mine", TownConfig(), Protocol.tiny().capture, progress=False, export_mesh=False)
     (tmp_path / "mine" / "aerial" / "scene.json").unlink()  # a user's capture has no reference town
     out = tmp_path / "report"
     assert main(["reproduce", "--tiny", "--aerial", str(tmp_path / "mine" / "aerial" / "transforms.json"),

@@ -6,10 +6,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from nerfgym.cameras import look_at, pose_from_xyyaw, rotation_from_axis_angle
+from nerfgym.cameras import look_at, poses_from_xyyaw, rotation_from_axis_angle
 from nerfgym.errors import ConfigError
 from nerfgym.town.layout import Town
-from nerfgym.town.roads import lane_indices
+from nerfgym.town.roads import sample_lane_points
 
 
 @dataclass(frozen=True)
@@ -101,13 +101,5 @@ def perturb_poses(c2w: np.ndarray, sigma_m: float, sigma_deg: float, rng: np.ran
 
 def ground_poses(town: Town, cfg: CaptureConfig, rng: np.random.Generator) -> np.ndarray:
     """(N, 4, 4) c2w of the car camera on lane centres, spread uniformly over the road graph's length."""
-    lanes = [town.road.get_lane(i) for i in lane_indices(town.road)]
-    lengths = np.array([lane.length for lane in lanes])
-    which = rng.choice(len(lanes), size=cfg.ground_images, p=lengths / lengths.sum())
-    poses = []
-    for k in which:
-        lane = lanes[k]
-        s = rng.uniform(0, lane.length)
-        x, y = lane.position(s, 0.0)
-        poses.append(pose_from_xyyaw(x, y, lane.heading_at(s), cfg.camera_height, np.radians(cfg.camera_pitch)))
-    return np.stack(poses) if poses else np.zeros((0, 4, 4))
+    xy, heading = sample_lane_points(town.road, cfg.ground_images, rng)
+    return poses_from_xyyaw(xy[:, 0], xy[:, 1], heading, cfg.camera_height, np.radians(cfg.camera_pitch))

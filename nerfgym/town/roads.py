@@ -94,6 +94,28 @@ def lane_indices(net: RoadNetwork) -> list[LaneIndex]:
     return [(u, v, k) for u in sorted(net.graph) for v in sorted(net.graph[u]) for k in range(len(net.graph[u][v]))]
 
 
+def sample_lane_points(net: RoadNetwork, n: int, rng: np.random.Generator,
+                       lateral_share: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Points (n, 2) [m] spread uniformly over the network's lanes (a lane drawn with probability in
+    proportion to its length, a position uniform along it), and the lane headings (n,) [rad] there.
+
+    With ``lateral_share`` > 0 the points are offset uniformly across that share of the lane width;
+    with 0 they lie on the lane centres (and no lateral offsets are drawn from ``rng``).
+    """
+    lanes = [net.get_lane(i) for i in lane_indices(net)]
+    lengths = np.array([lane.length for lane in lanes])
+    pick = rng.choice(len(lanes), n, p=lengths / lengths.sum())
+    u = rng.random(n)
+    v = rng.uniform(-0.5, 0.5, n) if lateral_share > 0 else np.zeros(n)
+    xy, heading = np.empty((n, 2)), np.empty(n)
+    for k in range(n):
+        lane = lanes[pick[k]]
+        s = u[k] * lane.length
+        xy[k] = lane.position(s, v[k] * lateral_share * lane.width_at(s))
+        heading[k] = lane.heading_at(s)
+    return xy, heading
+
+
 def is_road_segment(index: LaneIndex) -> bool:
     """True for a lane between intersections, False for a connector inside one."""
     return index[0].endswith(":o")

@@ -86,6 +86,12 @@ class Route:
         x, y = np.interp(s, self.s, self.xy[:, 0]), np.interp(s, self.s, self.xy[:, 1])
         return np.stack([x, y], -1), np.interp(s, self.s, self.heading)
 
+    def offset(self, s: np.ndarray, lateral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Points (N, 2) ``lateral`` (N,) [m, left positive] off the centre line at arc lengths s (N,), and the
+        centre line's headings (N,) there: the inverse of :meth:`project`."""
+        xy, h = self.at(s)
+        return np.stack([xy[:, 0] - np.sin(h) * lateral, xy[:, 1] + np.cos(h) * lateral], -1), h
+
     def project(self, xy: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Nearest centre-line point index (N,) and signed lateral offset (N,) [m, left positive] of xy (N, 2).
 

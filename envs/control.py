@@ -1,4 +1,9 @@
-"""Pure pursuit (Coulter 1992): steer the car onto the arc that reaches a point on the route ahead."""
+"""The env's action encoding (steering and speed <-> ``Box(-1, 1)``) and pure pursuit, the steering law
+the expert, the perturbation labels and ``info["expert_action"]`` share.
+
+Encoding and decoding sit side by side so that the expert's actions are, by construction, what the
+env's step reads back.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +16,8 @@ def pure_pursuit(route: Route, s: np.ndarray, xy: np.ndarray, yaw: np.ndarray, l
                  wheelbase: float) -> np.ndarray:
     """Steering angles (N,) [rad, left positive] for cars at xy (N, 2), yaw (N,), at route positions s (N,).
 
-    The goal is the centre-line point ``lookahead`` metres further along the route.
+    Pure pursuit (Coulter 1992): the car steers onto the arc that reaches the centre-line point
+    ``lookahead`` metres further along the route.
     """
     goal, _ = route.at(np.asarray(s) + lookahead)
     delta = goal - xy
@@ -20,7 +26,7 @@ def pure_pursuit(route: Route, s: np.ndarray, xy: np.ndarray, yaw: np.ndarray, l
     return np.arctan2(2.0 * wheelbase * np.sin(alpha), distance)
 
 
-def expert_action(config, steering: np.ndarray) -> np.ndarray:
+def encode_action(config, steering: np.ndarray) -> np.ndarray:
     """(N, A) float32 env actions for steering angles (N,) [rad] under a ``CityConfig``: the steering
     over ``max_steer``, and under ``control="steer_speed"`` the speed action that holds ``config.speed``."""
     out = [np.clip(steering / config.max_steer, -1, 1)]
@@ -28,3 +34,12 @@ def expert_action(config, steering: np.ndarray) -> np.ndarray:
         span = max(config.max_speed - config.min_speed, 1e-9)
         out.append(np.full(len(steering), np.clip(2 * (config.speed - config.min_speed) / span - 1, -1, 1)))
     return np.stack(out, -1).astype(np.float32)
+
+
+def decode_action(config, action: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Clipped actions (N, A) in [-1, 1] -> steering targets (N,) [rad] and, under ``control="steer_speed"``,
+    speeds (N,) [m/s] (None under "steer"): the inverse of :func:`encode_action`."""
+    steering = action[:, 0] * config.max_steer
+    if config.control != "steer_speed":
+        return steering, None
+    return steering, config.min_speed + 0.5 * (action[:, 1] + 1.0) * (config.max_speed - config.min_speed)

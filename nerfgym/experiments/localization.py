@@ -1,0 +1,60 @@
+"""Table I, localization: Baseline (a pose network trained on reference-town views), Ours (the same network
+trained on aerial-field views at the same poses) and Ours+IMU (Ours fused with a simulated gyro and wheel
+odometry in an EKF), judged along the expert's drive of a route in the reference town."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from nerfgym.experiments.driving import route_arg
+from nerfgym.experiments.protocol import LocalizationProtocol
+
+PAPER_METHODS = ("Baseline", "Ours")  # Ours+IMU comes with Ours
+
+
+def localization_experiment(protocol: LocalizationProtocol, scene: Path | None = None, real: str = "reference",
+                            methods: tuple[str, ...] = PAPER_METHODS, networks: Path | None = None) -> dict:
+    """Train the pose network of each of ``methods`` (Baseline needs ``real="reference"``) and localize every
+    frame of the expert's drive of ``protocol.route`` in ``real`` of ``scene`` (None: the default town).
+
+    Ours+IMU starts from the drive's known start pose (tracking, not global localization) and assumes the
+    network's error on held-out field views as its measurement noise. Networks are saved into
+    ``networks`` when given. Returns ``table`` (a row per method: position and yaw RMSE), ``frames``,
+    ``paths`` (the true path and each method's estimates, (T, 3) lists), ``ekf`` (its noise and counts)
+    and ``deployed_in``.
+    """
+    import gymnasium as gym
+
+    import nerfgym  # noqa: F401  (registers NerfCity-v0)
+    from nerfgym.agents.bc import BCConfig
+    from nerfgym.agents.expert import rollout
+    from nerfgym.agents.localize import ImuConfig, drivable_poses, ekf_track, pose_rmse, simulate_imu, train_pose
+
+    p = protocol
+    scene_arg = None if scene is None else str(scene)
+    city = gym.make("NerfCity-v0", scene=scene_arg).unwrapped  # the field, the camera and the road graph
+    poses = drivable_poses(city.scene.road, p.views, np.random.default_rng(p.seed))
+    val = drivable_poses(city.scene.road, max(64, p.views // 8), np.random.default_rng(p.seed + 1))
+    drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0),
+                    seed=p.seed)
+    frames, truth = np.stack(drive.observations), drive.poses()
+    dt = city.config.dt
+    table, paths, ekf = {}, {"truth": truth.tolist()}, {}
+    renders = {"Baseline": "reference", "Ours": "field"}
+    for method in [m for m in methods if real == "reference" or renders[m] == "field"]:
+        cfg = BCConfig(epochs=p.epochs, lr_final=p.lr_final, seed=p.seed)
+        net, _ = train_pose(city.views(poses, renders[method]), poses, city.scene.bounds, cfg, progress=False)
+        if networks is not None:
+            net.save(networks / f"pose_{'default' if scene is None else scene.name}_{method}.pt")
+        estimates = net.predict(frames)
+        table[method], paths[method] = pose_rmse(estimates, truth), estimates.tolist()
+        if method == "Ours":
+            imu = ImuConfig(seed=p.seed)
+            rate, speed = simulate_imu(truth, dt, imu)
+            meas_std = net.error_std(city.views(val, "field"), val)
+            fused, stats = ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
+            table["Ours+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
+            paths["Ours+IMU"], ekf = fused.tolist(), {"meas_std": meas_std.tolist(), **stats}
+    return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real}

@@ -1,0 +1,129 @@
+"""The protocol of ``nerfgym reproduce``: the sizes and seeds of every stage, as typed dataclasses.
+
+``Protocol.full()`` is the paper's protocol at our scale, ``Protocol.quick()`` a smaller one (about 20
+minutes on 2 cores), ``Protocol.tiny()`` a toy one for tests. Seeds: ``Protocol.seed`` lays out the
+towns and seeds their fits (the world); ``DrivingProtocol.seed`` and ``LocalizationProtocol.seed``
+seed the experiments run in that world (demos, perturbation views, network training, deployment).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, replace
+
+from nerfgym.agents.augment import AugmentConfig
+from nerfgym.capture import CaptureConfig
+from nerfgym.errors import ConfigError
+from nerfgym.field.config import FieldConfig
+
+
+@dataclass(frozen=True)
+class DrivingProtocol:
+    """Table II: the driving methods' data, training and deployment, per route."""
+
+    routes: tuple[str, ...] = ("loop", "outer", "zigzag")
+    """Table II's trajectories 1-3, in order: named routes, or intersections separated by spaces."""
+    demos: int = 3
+    """Expert episodes per route (in the reference town for Imit, in the field for Ours)."""
+    noise: float = 0.1
+    """Steering noise executed during the demos (the label stays the expert's)."""
+    augment: AugmentConfig = AugmentConfig(views=2000)
+    """Perturbation views per route and field (its seed comes from ``seed``: seed for the aerial field's
+    views, seed + 1 for the ground-view field's)."""
+    epochs: int = 100
+    """Training epochs of every steering network."""
+    seed: int = 0
+    """Seed of the demos, the perturbation views, the networks' training and the deployment."""
+
+    def __post_init__(self) -> None:
+        if self.augment.seed != 0:
+            raise ConfigError(f"DrivingProtocol: augment.seed={self.augment.seed}; set DrivingProtocol.seed instead "
+                              "(the perturbation views' seeds derive from it)")
+        if not self.routes or self.demos < 1 or self.epochs < 1 or self.noise < 0:
+            raise ConfigError(f"DrivingProtocol: routes, demos >= 1, epochs >= 1 and noise >= 0 expected, got {self}")
+
+
+@dataclass(frozen=True)
+class LocalizationProtocol:
+    """Table I: the pose networks and the EKF, per scenario."""
+
+    route: str = "outer"
+    """The route the expert drives in the reference town; every frame of it is localized."""
+    views: int = 4000
+    """Training views of each pose network, at poses drawn over every lane."""
+    epochs: int = 100
+    """Training epochs of each pose network."""
+    lr_final: float | None = 1e-4
+    """The learning rate decays (cosine) from 1e-2 to this; None: constant."""
+    seed: int = 0
+    """Seed of the training poses, the networks' training, the expert's drive and the simulated IMU."""
+
+    def __post_init__(self) -> None:
+        if self.views < 1 or self.epochs < 1:
+            raise ConfigError(f"LocalizationProtocol: views >= 1 and epochs >= 1 expected, got {self}")
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Every stage of ``nerfgym reproduce``."""
+
+    seed: int = 0
+    """Seed of the world: the towns' layouts and the fields' fits."""
+    scenarios: tuple[int, ...] = (1, 2, 3)
+    """Table I's scenarios (house arrangements on the same roads); Table II drives the first."""
+    capture: CaptureConfig = CaptureConfig()
+    """The aerial and ground captures of every town."""
+    fit: FieldConfig = FieldConfig(max_steps=3600, max_minutes=30.0)
+    """Every fit (aerial, no-prior and ground-view fields alike); its seed is ``seed``. Fits stop at a step
+    count, not at a time budget, so a seed gives the same fields on any machine (max_minutes is only a
+    safety cap): 3600 steps take about 9 minutes on 2 cores."""
+    driving: DrivingProtocol = DrivingProtocol()
+    localization: LocalizationProtocol = LocalizationProtocol()
+
+    def __post_init__(self) -> None:
+        if self.fit.seed != self.seed:
+            raise ConfigError(f"Protocol: fit.seed={self.fit.seed} differs from seed={self.seed}; the fits' seed is "
+                              "the world's (use Protocol.with_seeds)")
+        if not self.scenarios:
+            raise ConfigError("Protocol: no scenarios")
+
+    @classmethod
+    def full(cls) -> Protocol:
+        return cls()
+
+    @classmethod
+    def quick(cls) -> Protocol:
+        return cls(capture=CaptureConfig(lawnmower=6, orbit=24, ground_images=100),
+                   fit=FieldConfig(max_steps=900, max_minutes=10.0, resolution=256, coarse_stages=1,
+                                   upsample_steps=(150,)),
+                   driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15),
+                   localization=LocalizationProtocol(views=2000, epochs=15))
+
+    @classmethod
+    def tiny(cls) -> Protocol:
+        return cls(scenarios=(1,),
+                   capture=CaptureConfig(aerial_width=48, aerial_height=36, lawnmower=3, orbit=6, ground_images=12,
+                                         ground_width=32, ground_height=24),
+                   fit=FieldConfig(max_steps=40, resolution=64, coarse_stages=0, upsample_steps=(), batch_rays=1024,
+                                   eval_every=1000),
+                   driving=DrivingProtocol(routes=("loop",), demos=1, augment=AugmentConfig(views=64), epochs=2),
+                   localization=LocalizationProtocol(views=128, epochs=2))
+
+    def with_seeds(self, world: int | None = None, experiments: int | None = None) -> Protocol:
+        """The same protocol with the world's seed and/or the experiments' seed changed."""
+        p = self
+        if world is not None:
+            p = replace(p, seed=world, fit=replace(p.fit, seed=world))
+        if experiments is not None:
+            p = replace(p, driving=replace(p.driving, seed=experiments),
+                        localization=replace(p.localization, seed=experiments))
+        return p
+
+    def with_routes(self, routes: tuple[str, ...]) -> Protocol:
+        """The same protocol on other trajectories: Table II drives ``routes``, Table I localizes along the first."""
+        return replace(self, driving=replace(self.driving, routes=tuple(routes)),
+                       localization=replace(self.localization, route=routes[0]))
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(asdict(self)))
+

@@ -1,0 +1,151 @@
+"""The report of ``nerfgym reproduce``: ``report.md`` (the paper's tables with its numbers beside ours),
+the figures (driven paths, street views) and a GIF of the best drive."""
+
+from __future__ import annotations
+
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from nerfgym.experiments.driving import PAPER_METHODS as METHODS
+from nerfgym.experiments.driving import route_arg
+from nerfgym.io import atomic_write_bytes
+
+# the paper's Tables I and II (Murali et al.): (position RMSE [m], yaw RMSE [deg][, interventions])
+PAPER_TABLE_I = {1: {"Baseline": (0.13, 5.31), "Ours": (0.17, 7.82), "Ours+IMU": (0.11, 2.26)},
+                 2: {"Baseline": (0.15, 7.89), "Ours": (0.21, 8.61), "Ours+IMU": (0.12, 1.59)},
+                 3: {"Baseline": (0.12, 3.45), "Ours": (0.18, 7.44), "Ours+IMU": (0.09, 1.12)}}
+PAPER_TABLE_II = {1: {"Imit": (0.39, 6.71, 10), "Imit+GV": (0.23, 3.89, 3), "Ours": (0.36, 7.39, 5),
+                      "Ours+GV": (0.11, 2.21, 1)},
+                  2: {"Imit": (0.27, 13.8, 5), "Imit+GV": (0.14, 7.29, 1), "Ours": (0.20, 7.47, 2),
+                      "Ours+GV": (0.09, 3.73, 0)},
+                  3: {"Imit": (0.34, 14.16, 8), "Imit+GV": (0.24, 10.60, 2), "Ours": (0.16, 10.75, 3),
+                      "Ours+GV": (0.12, 3.57, 1)}}
+
+
+
+def versions() -> dict:
+    """The versions of nerfgym, Python and the libraries the numbers depend on, and the machine."""
+    import gymnasium
+    import numba
+    import torch
+
+    import nerfgym
+
+    return {"nerfgym": getattr(nerfgym, "__version__", "0.1.0"), "python": sys.version.split()[0],
+            "numpy": np.__version__, "torch": torch.__version__, "gymnasium": gymnasium.__version__,
+            "numba": numba.__version__, "machine": f"{platform.machine()}, {platform.processor() or platform.system()}"}
+
+
+def trajectories_figure(target: Path, scene: Path, driving: dict, routes: tuple[str, ...]) -> None:
+    """Every method's driven path per route (``driving``: route -> the driving experiment's result) on the map."""
+    from nerfgym.envs.scene import load_scene
+    from nerfgym.plots import draw_roads, pyplot, save_figure
+
+    s = load_scene(str(scene))
+    n = len(routes)
+    fig, axes = pyplot().subplots(1, n, figsize=(4 * n, 4), dpi=110, squeeze=False)
+    for ax, (t, route) in zip(axes[0], enumerate(routes, 1), strict=True):
+        draw_roads(ax, s)
+        for i, (name, path) in enumerate(driving[route]["paths"].items()):
+            xy = np.asarray(path)[:, :2]
+            ax.plot(xy[:, 0], xy[:, 1], lw=2 if name == "expert" else 1, color="k" if name == "expert" else f"C{i}",
+                    label=name)
+        ax.set_title(f"trajectory {t} ({route})")
+    axes[0][0].legend(fontsize=7)
+    save_figure(fig, target)
+
+
+def best_drive(table_ii: dict) -> tuple[str, str, str]:
+    """(trajectory, route, method) of the best drive: fewest interventions, then the lowest position RMSE."""
+    cells = [(r[m]["interventions"], r[m]["position_rmse_m"], t, r["route"], m)
+             for t, r in table_ii.items() for m in METHODS if m in r]
+    return min(cells)[2:]
+
+
+def street_views(target: Path, scene: Path, noprior: Path, route: str, n: int = 4) -> None:
+    """Street views along ``route``: the field with the road prior | without it | the reference town."""
+    import cv2
+    import gymnasium as gym
+
+    from nerfgym.cameras import Camera
+    from nerfgym.envs.scene import load_scene
+    from nerfgym.io import write_png
+
+    city = gym.make("NerfCity-v0", scene=str(scene), route=route_arg(route)).unwrapped
+    s = city.route.length * (np.arange(n) + 0.5) / n
+    xy, h = city.route.at(s)
+    c2w = city.camera_poses(np.concatenate([xy, h[:, None]], 1))
+    cam = Camera.from_fov(192, 144, city.config.hfov)
+    columns = [load_scene(str(scene)).renderer("field").render(c2w, cam)[0],
+               load_scene(str(noprior)).renderer("field").render(c2w, cam)[0],
+               load_scene(str(scene)).renderer("reference").render(c2w, cam)[0]]
+    grid = np.concatenate([np.concatenate(list(row), 1) for row in zip(*columns, strict=True)], 0)
+    for j, label in enumerate(("field, road prior", "field, no prior", "reference")):
+        cv2.putText(grid, label, (j * 192 + 4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+    write_png(target, np.ascontiguousarray(grid))
+
+
+def drive_gif(target: Path, scene: Path, path: list, route: str, renderer: str, every: int = 2) -> None:
+    """An animated GIF of a driven path (T, 3): the map with the car and its camera's view (``renderer``) inset."""
+    import io
+
+    import gymnasium as gym
+    from PIL import Image
+
+    env = gym.make("NerfCity-v0", scene=str(scene), route=route_arg(route), renderer=renderer,
+                   render_mode="rgb_array")
+    frames = []
+    for pose in np.asarray(path)[::every]:
+        env.reset(options={"pose": pose})
+        frames.append(Image.fromarray(env.render()).resize((256, 256)))
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=100 * every, loop=0)
+    atomic_write_bytes(target, buf.getvalue())
+
+
+def _cell(v: float, digits: int = 2) -> str:
+    return f"{v:.{digits}f}" if np.isfinite(v) else "n/a"
+
+
+def report_markdown(results: dict) -> str:
+    """``report.md`` from ``results.json``'s content."""
+    lines = ["# nerfgym reproduce: report", "", f"Command: `{results['command']}`  ",
+             f"Seeds: world {results['world_seed']}, experiments {results['seed']}  ",
+             "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items()), "",
+             f"Wall time: {results['wall_seconds'] / 60:.1f} min this run; the stages took "
+             f"{sum(results['stage_seconds'].values()) / 60:.1f} min when they ran ("
+             + ", ".join(f"{k} {v:.0f} s" for k, v in results["stage_seconds"].items()) + ")", "",
+             "Deployed in: " + ("the reference town." if results["deployed_in"] == "reference"
+                                else "the field (no reference town beside the capture)."), "",
+             "## Table I: localization (ours | paper)", "",
+             "| scenario | method | position RMSE [m] | yaw RMSE [deg] |", "|---|---|---|---|"]
+    for k, rows in results["table_i"].items():
+        for method, r in rows.items():
+            pi = PAPER_TABLE_I.get(int(k), {}).get(method)
+            ref, ref_yaw = (f" \\| {pi[0]:.2f}", f" \\| {pi[1]:.2f}") if pi else ("", "")
+            lines.append(f"| {k} | {method} | {_cell(r['position_rmse_m'])}{ref} | "
+                         f"{_cell(r['yaw_rmse_deg'])}{ref_yaw} |")
+    lines += ["", "## Table II: end-to-end driving (ours | paper)", "",
+              "| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |", "|---|---|---|---|---|"]
+    for t, rows in results["table_ii"].items():
+        route = rows["route"]
+        for method in [m for m in METHODS if m in rows]:
+            r = rows[method]
+            pii = PAPER_TABLE_II.get(int(t), {}).get(method)
+            pr = (f" \\| {pii[0]:.2f}", f" \\| {pii[1]:.2f}", f" \\| {pii[2]}") if pii else ("", "", "")
+            lines.append(f"| {t} ({route}) | {method} | {_cell(r['position_rmse_m'])}{pr[0]} | "
+                         f"{_cell(r['yaw_rmse_deg'])}{pr[1]} | {r['interventions']}{pr[2]} |")
+    lines += ["", "Yaw RMSE in Table II: the car's direction of travel against the route's tangent (the body's yaw "
+              "differs by the slip angle in curves; `body_yaw_rmse_deg` in results.json).",
+              "Sanity: " + "; ".join(f"{route}: expert {s['expert']['interventions']} interventions, random "
+                                         f"{s['random']['interventions']}" for route, s in results["sanity"].items()),
+              f"Best drive: trajectory {results['best']['trajectory']} ({results['best']['route']}), "
+              f"{results['best']['method']}: `best_method.gif`.", "",
+              "![trajectories](trajectories.png)", ""]
+    if results["street_views"]:
+        lines += ["Street views along trajectory 1: the aerial field with the road prior | without it | the reference.",
+                  "", "![street views](street_views.png)", ""]
+    return "\n".join(lines)

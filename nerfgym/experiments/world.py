@@ -1,0 +1,33 @@
+"""The world the experiments run in: reference towns with their captures, and fields fitted and baked."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from nerfgym.capture import CaptureConfig
+from nerfgym.field.config import FieldConfig
+
+
+def make_town(folder: Path, scenario: int, seed: int, capture: CaptureConfig, quiet: bool = True) -> dict:
+    """Build scenario ``scenario`` of the reference town and capture it (aerial and ground) into ``folder``."""
+    from nerfgym.capture import capture_town
+    from nerfgym.town import TownConfig
+
+    times = capture_town(folder, TownConfig(seed=seed, scenario=scenario), capture, progress=not quiet,
+                         export_mesh=False)
+    return {"folder": str(folder), "seconds": times}
+
+
+def fit_and_bake(dataset: Path, run: Path, scene: Path, fit: FieldConfig, quiet: bool = True,
+                 roads: str | Path | None = None) -> dict:
+    """Fit a field to ``dataset`` into ``run`` (resuming its checkpoint), evaluate it, bake it into ``scene``."""
+    from nerfgym.field.bake import bake_run
+    from nerfgym.field.evaluate import evaluate
+    from nerfgym.field.trainer import Trainer
+
+    trainer = Trainer(dataset, run, fit, roads=roads)
+    trainer.resume()
+    trainer.run(progress=not quiet)
+    metrics = evaluate(run, trainer=trainer, n_street=10)
+    bake_run(run, scene)
+    return {"run": str(run), "scene": str(scene), "steps": trainer.step, "metrics": metrics}
