@@ -12,15 +12,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from nerfgym.cameras import Camera, poses_from_xyyaw
+from nerfgym.cameras import Camera
 from nerfgym.envs.car import bicycle_step, footprint
 from nerfgym.envs.config import CityConfig
 from nerfgym.envs.control import decode_action, encode_action, pure_pursuit
 from nerfgym.envs.scene import Scene, load_scene
 from nerfgym.errors import ConfigError
 from nerfgym.town.routes import Route, wrap_angle
-
-CAMERA_FORWARD = 0.1  # [m] from the car's reference point to the camera, along the car
 
 
 class Fleet:
@@ -35,7 +33,8 @@ class Fleet:
         self.scene = load_scene(config.scene)
         self.renderer = self.scene.renderer(config.renderer)
         self.route = Route.build(self.scene.road, config.route if isinstance(config.route, str) else list(config.route))
-        self.camera = Camera.from_fov(config.width, config.height, config.hfov)
+        self.car_camera = config.car_camera
+        self.camera = self.car_camera.intrinsics(config.width, config.height)
         self.lane_width = float(self.scene.road.get_lane(self.route.lanes[0]).width)
         z = np.zeros(n)
         self.x, self.y, self.yaw, self.speed, self.steer, self.s, self.lateral = (z.copy() for _ in range(7))
@@ -143,10 +142,8 @@ class Fleet:
     # -- observations --------------------------------------------------------------------------------------
     def camera_poses(self, poses: np.ndarray | None = None) -> np.ndarray:
         """(N, 4, 4) c2w of the cameras of cars at ``poses`` (N, 3) [x, y, yaw] (default: the fleet's)."""
-        c = self.config
-        x, y, yaw = (self.x, self.y, self.yaw) if poses is None else poses.T
-        cx, cy = x + CAMERA_FORWARD * np.cos(yaw), y + CAMERA_FORWARD * np.sin(yaw)
-        return poses_from_xyyaw(cx, cy, yaw, c.camera_height, c.camera_pitch)
+        x, y, yaw = (self.x, self.y, self.yaw) if poses is None else np.asarray(poses).T
+        return self.car_camera.c2w(x, y, yaw)
 
     def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64) -> np.ndarray:
         """Camera images (N, H, W, 3) uint8 of cars at ``poses`` (N, 3), rendered ``batch`` at a time by the

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
+from nerfgym.cameras import CarCamera
 from nerfgym.errors import ConfigError
 
 CONTROLS = ("steer", "steer_speed")
@@ -11,7 +12,7 @@ CONTROLS = ("steer", "steer_speed")
 
 @dataclass(frozen=True)
 class CityConfig:
-    """Every option of the env. Lengths in metres, angles in radians, times in seconds."""
+    """Every option of the env. Lengths in metres, angles in radians (the camera's in degrees), times in seconds."""
 
     scene: str | None = None
     """Scene folder (baked.npz, road_network.json, scene.json); None: the default town shipped with nerfgym."""
@@ -23,12 +24,12 @@ class CityConfig:
     """Camera image width [px]."""
     height: int = 64
     """Camera image height [px]."""
-    hfov: float = 90.0
+    hfov: float = CarCamera.hfov
     """Camera horizontal field of view [deg]."""
-    camera_height: float = 0.2
+    camera_height: float = CarCamera.height
     """Camera height above the ground [m]."""
-    camera_pitch: float = -0.0873
-    """Camera pitch [rad], negative looks down (-5 deg)."""
+    camera_pitch: float = CarCamera.pitch
+    """Camera pitch [deg], negative looks down."""
     depth: bool = False
     """Add a depth image (H, W, 1) uint8 (value / 255 * max_depth [m]) to the observation, which becomes a Dict."""
     state: bool = False
@@ -74,6 +75,7 @@ class CityConfig:
     """The pure-pursuit expert's lookahead [m] (info["expert_action"])."""
 
     def __post_init__(self) -> None:
+        self.car_camera  # noqa: B018  (validates the camera)
         if self.renderer not in ("field", "reference", "flat"):
             raise ConfigError(f"NerfCity: renderer={self.renderer!r}, expected 'field', 'reference' or 'flat'")
         if self.control not in CONTROLS:
@@ -82,13 +84,18 @@ class CityConfig:
             if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected a positive int")
         for name in ("speed", "min_speed", "max_speed", "dt", "wheelbase", "car_length", "car_width", "max_steer",
-                     "steer_rate", "max_depth", "lookahead", "hfov", "camera_height", "max_lateral"):
+                     "steer_rate", "max_depth", "lookahead", "max_lateral"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected > 0")
         if not self.min_speed <= self.max_speed:
             raise ConfigError(f"NerfCity: min_speed={self.min_speed} > max_speed={self.max_speed}")
         if not (self.start == "random" or isinstance(self.start, (int, float))):
             raise ConfigError(f"NerfCity: start={self.start!r}, expected 'random' or a distance along the route [m]")
+
+    @property
+    def car_camera(self) -> CarCamera:
+        """The camera these options describe."""
+        return CarCamera(height=self.camera_height, pitch=self.camera_pitch, hfov=self.hfov)
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> CityConfig:

@@ -15,7 +15,6 @@ import gymnasium as gym
 import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
-from nerfgym.cameras import Camera
 from nerfgym.envs.scene import load_scene
 from nerfgym.io import write_png
 
@@ -29,7 +28,7 @@ def main() -> None:
     env = gym.make("NerfCity-v0", route=args.route, render_mode="rgb_array")
     scene = load_scene()
     field, reference = scene.renderer("field"), scene.renderer("reference")
-    big = Camera.from_fov(256, 192, 90)
+    big = env.unwrapped.config.car_camera.intrinsics(256, 192)
     rows = []
     for start in (1.0, 6.0, 12.5):
         obs, _ = env.reset(seed=0, options={"start": start})

@@ -121,6 +121,36 @@ def poses_from_xyyaw(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, height: floa
     return c2w
 
 
+@dataclass(frozen=True)
+class CarCamera:
+    """The car's camera: where it sits on the car and how it looks. The one definition that the env's
+    observations and the ground capture share."""
+
+    height: float = 0.2
+    """Height above the ground [m]."""
+    pitch: float = -5.0
+    """Pitch [deg]; negative looks down."""
+    forward: float = 0.1
+    """Distance ahead of the car's reference point (mid-wheelbase), along the car [m]."""
+    hfov: float = 90.0
+    """Horizontal field of view [deg]."""
+
+    def __post_init__(self) -> None:
+        if not (self.height > 0 and -90 < self.pitch < 90 and 0 < self.hfov < 180):
+            raise ConfigError(f"CarCamera: height > 0 m, pitch in (-90, 90) deg and hfov in (0, 180) deg expected, "
+                              f"got {self}")
+
+    def c2w(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """(N, 4, 4) c2w of the cameras of cars at (x, y) [m] (N,) with body yaw (N,) [rad]."""
+        x, y, yaw = (np.asarray(v, dtype=np.float64) for v in (x, y, yaw))
+        return poses_from_xyyaw(x + self.forward * np.cos(yaw), y + self.forward * np.sin(yaw), yaw, self.height,
+                                math.radians(self.pitch))
+
+    def intrinsics(self, width: int, height: int) -> Camera:
+        """The pinhole camera of a ``width`` x ``height`` image."""
+        return Camera.from_fov(width, height, self.hfov)
+
+
 def yaw_of(c2w: np.ndarray) -> float:
     """Yaw [rad] of a camera's viewing direction projected on the ground plane."""
     forward = -np.asarray(c2w)[:3, 2]

@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from nerfgym.cameras import look_at, poses_from_xyyaw, rotation_from_axis_angle
+from nerfgym.cameras import CarCamera, look_at, rotation_from_axis_angle
 from nerfgym.errors import ConfigError
 from nerfgym.town.layout import Town
 from nerfgym.town.roads import sample_lane_points
@@ -42,11 +42,11 @@ class CaptureConfig:
     """Ground image width [px]."""
     ground_height: int = 96
     """Ground image height [px]."""
-    ground_hfov: float = 90.0
+    ground_hfov: float = CarCamera.hfov
     """Car camera horizontal field of view [deg]."""
-    camera_height: float = 0.2
+    camera_height: float = CarCamera.height
     """Car camera height above the ground [m]."""
-    camera_pitch: float = -5.0
+    camera_pitch: float = CarCamera.pitch
     """Car camera pitch [deg]; negative looks down."""
 
     def __post_init__(self) -> None:
@@ -57,6 +57,12 @@ class CaptureConfig:
             raise ConfigError("CaptureConfig: lawnmower and orbit are both 0, so there are no aerial views")
         if min(self.pose_noise_m, self.pose_noise_deg, self.ground_images, self.orbit, self.lawnmower) < 0:
             raise ConfigError("CaptureConfig: counts and noise levels must be >= 0")
+        self.car_camera  # noqa: B018  (validates the camera)
+
+    @property
+    def car_camera(self) -> CarCamera:
+        """The car camera of the ground capture."""
+        return CarCamera(height=self.camera_height, pitch=self.camera_pitch, hfov=self.ground_hfov)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -100,6 +106,6 @@ def perturb_poses(c2w: np.ndarray, sigma_m: float, sigma_deg: float, rng: np.ran
 
 
 def ground_poses(town: Town, cfg: CaptureConfig, rng: np.random.Generator) -> np.ndarray:
-    """(N, 4, 4) c2w of the car camera on lane centres, spread uniformly over the road graph's length."""
+    """(N, 4, 4) c2w of the car camera of cars on lane centres, spread uniformly over the road graph's length."""
     xy, heading = sample_lane_points(town.road, cfg.ground_images, rng)
-    return poses_from_xyyaw(xy[:, 0], xy[:, 1], heading, cfg.camera_height, np.radians(cfg.camera_pitch))
+    return cfg.car_camera.c2w(xy[:, 0], xy[:, 1], heading)

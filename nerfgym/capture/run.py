@@ -48,7 +48,7 @@ def capture_town(out_dir: str | os.PathLike, town_cfg: TownConfig, capture_cfg: 
     times["aerial"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    ground_cam = Camera.from_fov(capture_cfg.ground_width, capture_cfg.ground_height, capture_cfg.ground_hfov)
+    ground_cam = capture_cfg.car_camera.intrinsics(capture_cfg.ground_width, capture_cfg.ground_height)
     poses = ground_poses(town, capture_cfg, np.random.default_rng([capture_cfg.seed, 8]))
     write_capture(out / "ground", renderer, poses, ground_cam, kind="ground", config=config, scene_box=scene_box,
                   progress=progress)

@@ -70,7 +70,6 @@ def street_views(target: Path, scene: Path, noprior: Path, route: str, n: int = 
     import cv2
     import gymnasium as gym
 
-    from nerfgym.cameras import Camera
     from nerfgym.envs.scene import load_scene
     from nerfgym.io import write_png
 
@@ -78,7 +77,7 @@ def street_views(target: Path, scene: Path, noprior: Path, route: str, n: int = 
     s = city.route.length * (np.arange(n) + 0.5) / n
     xy, h = city.route.at(s)
     c2w = city.camera_poses(np.concatenate([xy, h[:, None]], 1))
-    cam = Camera.from_fov(192, 144, city.config.hfov)
+    cam = city.config.car_camera.intrinsics(192, 144)
     columns = [load_scene(str(scene)).renderer("field").render(c2w, cam)[0],
                load_scene(str(noprior)).renderer("field").render(c2w, cam)[0],
                load_scene(str(scene)).renderer("reference").render(c2w, cam)[0]]
