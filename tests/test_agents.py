@@ -132,16 +132,25 @@ def test_bc_two_epochs_lower_the_loss_and_round_trip(views, tmp_path):
         BCPolicy.load(tmp_path / "bad.pt")
 
 
-def test_bc_policy_runs_in_sb3_evaluate_policy(views):
+def test_bc_policy_runs_in_sb3_evaluate_policy_and_drives(views):
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
 
     from nerfgym.agents.bc import BCConfig, train_bc
 
-    policy, _ = train_bc(views["images"], views["actions"], BCConfig(epochs=1), progress=False)
-    from stable_baselines3.common.monitor import Monitor
+    class HardLeft:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.ones(1, np.float32), None
 
-    mean, _ = evaluate_policy(policy, Monitor(gym.make("NerfCity-v0", renderer="flat")), n_eval_episodes=2)
-    assert np.isfinite(mean)
+    def mean_return(policy) -> float:
+        env = Monitor(gym.make("NerfCity-v0", renderer="flat"))
+        env.reset(seed=0)
+        return float(evaluate_policy(policy, env, n_eval_episodes=2)[0])
+
+    # 300 perturbation views, 5 epochs: enough to follow the road for a while; steering hard left leaves it at once
+    policy, _ = train_bc(views["images"], views["actions"], BCConfig(epochs=5), progress=False)
+    ours, left = mean_return(policy), mean_return(HardLeft())
+    assert left < 0 and ours > 20 and ours > left + 40
 
 
 def test_demo_collection_is_seeded_and_round_trips(tmp_path):

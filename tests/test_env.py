@@ -41,10 +41,10 @@ def _rollout(env, steps, seed, action_seed=123):
 
 
 def test_same_seed_same_actions_same_observations():
-    a = _rollout(gym.make("NerfCity-v0"), 1000, seed=7)
-    b = _rollout(gym.make("NerfCity-v0"), 1000, seed=7)
+    a = _rollout(gym.make("NerfCity-v0"), 300, seed=7)
+    b = _rollout(gym.make("NerfCity-v0"), 300, seed=7)
     assert np.array_equal(a, b)
-    assert len({f.tobytes() for f in a[::50]}) > 15  # the car moved: frames differ
+    assert len({f.tobytes() for f in a[::15]}) > 15  # the car moved: frames differ
     c = _rollout(gym.make("NerfCity-v0"), 20, seed=8)
     assert not np.array_equal(a[:21], c)
 
@@ -201,7 +201,33 @@ def test_render_map_and_record_video(tmp_path):
     assert videos and videos[0].stat().st_size > 1000
 
 
-def test_sb3_ppo_runs_end_to_end():
+def _ppo_after(steps: int, seed: int, probe: np.ndarray) -> np.ndarray:
+    """The mean action of PPO with the paper's network on ``probe`` observations after ``steps`` of learning."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from nerfgym.agents.sb3 import PaperCNN
+
+    vec = make_vec_env("NerfCity-v0", n_envs=2, seed=seed, env_kwargs={"renderer": "flat"})
+    model = PPO("CnnPolicy", vec, n_steps=64, batch_size=64, n_epochs=2, seed=seed, device="cpu",
+                policy_kwargs={"features_extractor_class": PaperCNN})
+    assert isinstance(model.policy.features_extractor, PaperCNN)
+    model.learn(total_timesteps=steps)
+    return model.predict(probe, deterministic=True)[0]
+
+
+def test_sb3_ppo_learns_reproducibly():
+    """PPO's policy moves on a fixed batch after a tiny budget, and a second run with the seed moves it alike
+    (the env's seeding reaches SB3's vector env)."""
+    env = gym.make("NerfCity-v0", renderer="flat")
+    probe = np.stack([env.reset(seed=s)[0] for s in range(8)])
+    before, after, again = _ppo_after(0, 0, probe), _ppo_after(256, 0, probe), _ppo_after(256, 0, probe)
+    assert before.shape == (8, 1) and np.all(np.abs(after) <= 1)
+    assert np.abs(after - before).max() > 1e-3 and np.array_equal(after, again)
+
+
+@pytest.mark.slow
+def test_sb3_ppo_runs_end_to_end_on_the_field():
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 

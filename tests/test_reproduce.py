@@ -3,24 +3,38 @@
 import json
 
 import numpy as np
+import pytest
 
 from nerfgym.cli import main
 
 
-def test_tiny_protocol_end_to_end_and_cached(tmp_path):
-    out = tmp_path / "report"
+@pytest.fixture(scope="module")
+def tiny_report(tmp_path_factory):
+    """One ``nerfgym reproduce --tiny`` run: (its folder, results.json)."""
+    out = tmp_path_factory.mktemp("tiny") / "report"
     assert main(["reproduce", "--tiny", "--out", str(out), "--quiet"]) == 0
-    results = json.loads((out / "results.json").read_text())
+    return out, json.loads((out / "results.json").read_text())
+
+
+def test_tiny_protocol_end_to_end_and_cached(tiny_report):
+    out, results = tiny_report
     for route, sanity in results["sanity"].items():
         assert sanity["expert"]["interventions"] == 0, route
         assert sanity["random"]["interventions"] >= 5, route  # a random policy needs the safety driver a lot
-    table_ii = results["table_ii"]["1"]
-    for method in ("Imit", "Imit+GV", "Ours", "Ours+GV"):
-        cell = table_ii[method]
-        assert np.isfinite([cell["position_rmse_m"], cell["yaw_rmse_deg"]]).all() and cell["interventions"] >= 0
+    row = results["table_ii"]["1"]
+    views = results["protocol"]["driving"]["augment"]["views"]
+    # each method saw the data it should: Imit the reference demos, the GV methods the ground field's views, ...
+    assert row["Imit+GV"]["samples"] == row["Imit"]["samples"] + views
+    assert row["Ours"]["samples"] > views
+    assert row["Ours+GV"]["samples"] == row["Imit+GV"]["samples"] + row["Ours"]["samples"]
+    for method in ("Imit", "Imit+GV", "Ours", "Ours+GV"):  # ... and drove the whole route with the safety driver
+        cell = row[method]
+        assert 0.0 < cell["position_rmse_m"] < 0.2 and 0.0 < cell["yaw_rmse_deg"] < 45, method
+        assert cell["steps"] > 250, method
     for method in ("Baseline", "Ours", "Ours+IMU"):
         cell = results["table_i"]["1"][method]
         assert np.isfinite([cell["position_rmse_m"], cell["yaw_rmse_deg"]]).all()
+    assert results["table_i"]["1"]["Ours+IMU"]["estimates_used"] > 0
     report = (out / "report.md").read_text()
     assert "Table I" in report and "Table II" in report and "Ours+GV" in report and "nan" not in report
     for name in ("trajectories.png", "street_views.png", "best_method.gif"):
@@ -30,10 +44,33 @@ def test_tiny_protocol_end_to_end_and_cached(tmp_path):
     again = json.loads((out / "results.json").read_text())
     assert again["table_i"] == results["table_i"] and again["table_ii"] == results["table_ii"]
     assert "cached" in (out / "reproduce.log").read_text()
-    # the same seed from scratch, elsewhere: the same numbers (fits stop at a step count, not a time)
-    fresh = tmp_path / "again"
-    assert main(["reproduce", "--tiny", "--out", str(fresh), "--quiet"]) == 0
-    other = json.loads((fresh / "results.json").read_text())
+
+
+@pytest.mark.slow
+def test_one_stage_with_another_seed(tiny_report, capsys):
+    """``--only driving --route loop --seed 1`` reruns that stage alone on the cached fields."""
+    out, results = tiny_report
+    log = out / "reproduce.log"
+    before = log.read_text()
+    assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--only", "driving", "--route", "loop",
+                 "--seed", "1"]) == 0
+    ran = log.read_text()[len(before):]
+    assert "field1: cached" in ran and "driving_loop_seed1: running" in ran
+    assert "localization" not in ran and "report" not in ran
+    seed1 = json.loads((out / "stages" / "driving_loop_seed1.json").read_text())["result"]["table"]
+    assert set(seed1) == {"Imit", "Imit+GV", "Ours", "Ours+GV"} and seed1 != results["table_ii"]["1"]
+    assert "Ours+GV" in capsys.readouterr().out
+    # rerun: forced, so it runs again and, with the same seed, gives the same rows
+    assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--only", "driving", "--seed", "1"]) == 0
+    assert json.loads((out / "stages" / "driving_loop_seed1.json").read_text())["result"]["table"] == seed1
+
+
+@pytest.mark.slow
+def test_the_same_seed_from_scratch_gives_the_same_tables(tiny_report, tmp_path):
+    """Elsewhere, from nothing: the same numbers (fits stop at a step count, not a time)."""
+    _, results = tiny_report
+    assert main(["reproduce", "--tiny", "--out", str(tmp_path / "again"), "--quiet"]) == 0
+    other = json.loads((tmp_path / "again" / "results.json").read_text())
     assert other["table_i"] == results["table_i"] and other["table_ii"] == results["table_ii"]
 
 

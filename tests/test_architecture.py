@@ -1,0 +1,122 @@
+"""The package's walls: imports run downhill (no cycle between modules or between rooms), nothing imports
+another module's underscore names, and only ``envs/`` touches the env's internals (its ``Fleet``)."""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# where each installed package lives in the repo (pyproject.toml's package-dir)
+PACKAGES = {"nerfgym": ROOT / "nerfgym", "nerfgym.envs": ROOT / "envs", "nerfgym.agents": ROOT / "agents"}
+
+
+def package_modules() -> dict[str, Path]:
+    """Module name -> file, for every module of the installed package."""
+    out = {}
+    for name, folder in PACKAGES.items():
+        for path in folder.rglob("*.py"):
+            parts = list(path.relative_to(folder).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join([name, *parts])] = path
+    return out
+
+
+MODULES = package_modules()
+
+
+def imports(path: Path) -> list[tuple[str, str | None, int]]:
+    """(module, imported name or None, line) of every nerfgym import in a file, function-level ones included."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found += [(a.name, None, node.lineno) for a in node.names if a.name.split(".")[0] == "nerfgym"]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "nerfgym":
+            for a in node.names:  # "from nerfgym.field import voxel_kernels" imports a module
+                sub = f"{node.module}.{a.name}"
+                found.append((sub, None, node.lineno) if sub in MODULES else (node.module, a.name, node.lineno))
+    return found
+
+
+def room(module: str) -> str:
+    """The stage a module belongs to: its subpackage (nerfgym.field, nerfgym.envs, ...) or, for a top-level
+    module (nerfgym.cameras, nerfgym.io, ...), itself."""
+    parts = module.split(".")
+    return ".".join(parts[:2]) if len(parts) > 1 else module
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components with more than one node (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_walker_sees_the_package():
+    assert {"nerfgym.envs.city", "nerfgym.agents.expert", "nerfgym.field.bake", "nerfgym.grid"} <= set(MODULES)
+    assert ("nerfgym.envs.control", "pure_pursuit") in {(m, n) for m, n, _ in imports(MODULES["nerfgym.agents.expert"])}
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_import_cycle_between_modules_or_rooms():
+    graph: dict[str, set[str]] = {m: set() for m in MODULES}
+    rooms: dict[str, set[str]] = {}
+    for module, path in MODULES.items():
+        for target, _, _ in imports(path):
+            if target in MODULES and target != module:
+                graph[module].add(target)
+                if room(target) != room(module):
+                    rooms.setdefault(room(module), set()).add(room(target))
+    assert cycles(graph) == [], "import cycle between modules"
+    assert cycles(rooms) == [], "import cycle between rooms (subpackages and top-level modules)"
+
+
+def test_no_import_of_another_modules_underscore_names():
+    bad = []
+    for module, path in MODULES.items():
+        tree = ast.parse(path.read_text())
+        aliases = {a.asname or a.name: f"{n.module}.{a.name}" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+                   and n.module and n.module.startswith("nerfgym") for a in n.names}
+        for target, name, line in imports(path):
+            if name is not None and name.startswith("_") and target != module:
+                bad.append(f"{path.relative_to(ROOT)}:{line}: from {target} import {name}")
+        for node in ast.walk(tree):  # vk._march, where vk is an imported nerfgym module
+            if (isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")
+                    and isinstance(node.value, ast.Name) and aliases.get(node.value.id) in MODULES):
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.value.id}.{node.attr}")
+    assert bad == []
+
+
+def test_only_envs_touch_the_fleet():
+    pattern = re.compile(r"\b_?fleet\b|\bFleet\b")
+    bad = [f"{path.relative_to(ROOT)}:{i}" for folder in ("nerfgym", "agents", "examples", "benchmarks", "tests")
+           for path in (ROOT / folder).rglob("*.py") if path.name != Path(__file__).name
+           for i, line in enumerate(path.read_text().splitlines(), 1) if pattern.search(line)]
+    assert bad == []
