@@ -19,9 +19,9 @@ import numpy as np
 from nerfgym.cameras import Camera
 from nerfgym.data.transforms import load_transforms
 from nerfgym.envs.scene import default_scene
-from nerfgym.field.evaluate import load_run
+from nerfgym.field.backend import render_image
 from nerfgym.field.metrics import psnr
-from nerfgym.field.trainer import render_image
+from nerfgym.field.run import load_field
 from nerfgym.render.baked import BakedField, BakedRenderer
 from nerfgym.render.reference import ReferenceRenderer
 from nerfgym.town.layout import Town
@@ -36,8 +36,8 @@ def main() -> None:
     parser.add_argument("--views", type=int, default=50)
     args = parser.parse_args()
 
-    trainer = load_run(args.run)
-    ground = load_transforms(Path(trainer.dataset_path).parent / "ground")
+    fitted = load_field(args.run)
+    ground = load_transforms(Path(fitted.dataset).parent / "ground")  # the car views beside the aerial dataset
     poses = ground.c2w[np.linspace(0, len(ground) - 1, args.views).astype(int)]
     cam = Camera.from_fov(64, 64, 90)
     baked = BakedRenderer(BakedField.load(Path(args.scene) / "baked.npz"))
@@ -48,7 +48,7 @@ def main() -> None:
     fast = [baked.render(p[None], cam)[0][0] for p in poses]
     t_baked = (time.perf_counter() - t0) / len(poses)
     t0 = time.perf_counter()
-    slow = [(render_image(trainer.field, p, cam)[0] * 255 + 0.5).astype(np.uint8) for p in poses]
+    slow = [(render_image(fitted.field, p, cam)[0] * 255 + 0.5).astype(np.uint8) for p in poses]
     t_field = (time.perf_counter() - t0) / len(poses)
     truth = reference.render(poses, cam)[0]
 

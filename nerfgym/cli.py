@@ -78,7 +78,8 @@ def _render(args: argparse.Namespace) -> None:
     from pathlib import Path
 
     from nerfgym.data.transforms import load_transforms
-    from nerfgym.field.run import load_field, render_image
+    from nerfgym.field.backend import render_image
+    from nerfgym.field.run import load_field
     from nerfgym.io import depth_to_png16, write_png
 
     field = load_field(args.run).field

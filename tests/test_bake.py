@@ -9,9 +9,9 @@ from nerfgym.cameras import Camera, look_at
 from nerfgym.cli import main
 from nerfgym.data.transforms import load_transforms
 from nerfgym.errors import ArtifactError
+from nerfgym.field.backend import render_image
 from nerfgym.field.bake import BAKED_FILE, bake_run
 from nerfgym.field.metrics import psnr
-from nerfgym.field.trainer import render_image
 from nerfgym.render.baked import BakedField, BakedRenderer, bake
 
 

@@ -15,10 +15,11 @@ from conftest import TINY_FIT
 
 from nerfgym.capture import CaptureConfig, capture_town
 from nerfgym.errors import ArtifactError
+from nerfgym.field.backend import CHECKPOINT, read_checkpoint
 from nerfgym.field.config import FieldConfig
-from nerfgym.field.evaluate import evaluate, load_run
+from nerfgym.field.evaluate import evaluate
 from nerfgym.field.rays import road_prior_rays, sample_road_points
-from nerfgym.field.trainer import CHECKPOINT, Trainer, read_checkpoint
+from nerfgym.field.trainer import Trainer
 from nerfgym.field.voxel import VoxelField
 from nerfgym.io import write_npz_artifact
 from nerfgym.town import Label, TownConfig
@@ -34,8 +35,8 @@ def test_tiny_fit_passes_a_psnr_threshold(tiny_run):
 
 
 def _train_psnr(trainer):
+    from nerfgym.field.backend import render_image
     from nerfgym.field.metrics import psnr
-    from nerfgym.field.trainer import render_image
 
     for i in trainer.train_idx[:4]:
         rgb, _, _ = render_image(trainer.field, trainer.ds.c2w[i], trainer.camera)
@@ -77,7 +78,7 @@ def test_checkpoint_from_before_a_config_field_still_loads(tiny_run, tmp_path):
     del header["config"]["haze_threshold"]  # added later; older checkpoints lack it
     shutil.copytree(run, tmp_path / "old")
     write_npz_artifact(tmp_path / "old" / CHECKPOINT, header, arrays)
-    old = load_run(tmp_path / "old")
+    old = Trainer.from_run(tmp_path / "old")
     assert old.step == trainer.step and old.config.haze_threshold == 0.0
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from nerfgym.field.evaluate import load_run
+from nerfgym.errors import ArtifactError
+from nerfgym.field.run import CHECKPOINT, load_field
 from nerfgym.io import atomic_write_bytes
 from nerfgym.render.baked import BakedField, bake
 
@@ -13,20 +14,23 @@ BAKED_FILE = "baked.npz"
 
 
 def bake_run(run: str | os.PathLike, out: str | os.PathLike) -> BakedField:
-    """Freeze ``run``'s field (its EMA weights) into ``out/baked.npz``; copy ``road_network.json`` and, when
-    the dataset came from a reference town, ``scene.json`` beside it."""
-    tr = load_run(run)
-    raw, step = tr.field.raw_grid()
-    town = tr.ds.metadata.get("config", {}).get("town") if isinstance(tr.ds.metadata, dict) else None
-    config = {"field": tr.config.to_dict(), "run": str(Path(run).resolve()), "steps": tr.step, "town": town}
+    """Freeze ``run``'s field (its EMA weights) into ``out/baked.npz``; write the road network and, when the
+    dataset came from a reference town, its ``scene.json`` beside it. Needs the run folder alone."""
+    fitted = load_field(run)
+    if fitted.road_network_json is None:
+        raise ArtifactError(f"{Path(run) / CHECKPOINT}: the run has no road network (there was none beside its "
+                            "dataset, nor given by --roads, when it was fitted); a scene needs one")
+    raw, step = fitted.field.raw_grid()
+    config = {"field": fitted.config.to_dict(), "run": str(Path(run).resolve()), "steps": fitted.step,
+              "town": fitted.town}
     # a field whose air was cleared holds little to see past one cell: 34 dB against it with 1, 39 with 4, 1.4x faster
-    margin = 1 if tr.config.haze_threshold > 0 else 4
-    baked = bake(raw, tr.box, step, tr.field.background, config, tr.config.occupancy_threshold, margin=margin)
+    margin = 1 if fitted.config.haze_threshold > 0 else 4
+    baked = bake(raw, fitted.box, step, fitted.field.background, config, fitted.config.occupancy_threshold,
+                 margin=margin)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     baked.save(out / BAKED_FILE)
-    atomic_write_bytes(out / "road_network.json", tr.roads_path.read_bytes())
-    scene = tr.roads_path.parent / "scene.json"
-    if scene.exists():
-        atomic_write_bytes(out / "scene.json", scene.read_bytes())
+    atomic_write_bytes(out / "road_network.json", fitted.road_network_json.encode())
+    if fitted.scene_json is not None:
+        atomic_write_bytes(out / "scene.json", fitted.scene_json.encode())
     return baked

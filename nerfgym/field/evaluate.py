@@ -13,22 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from nerfgym.data.transforms import load_transforms
-from nerfgym.field.config import FieldConfig
+from nerfgym.field.backend import render_image
 from nerfgym.field.metrics import psnr, ssim
-from nerfgym.field.trainer import CHECKPOINT, Trainer, read_checkpoint, render_image
+from nerfgym.field.trainer import Trainer
 from nerfgym.io import write_artifact, write_png
 from nerfgym.town.config import Label
 
 METRICS_FORMAT = "nerfgym.field_metrics"
 METRICS_VERSION = 1
-
-
-def load_run(run: str | os.PathLike) -> Trainer:
-    """The trainer of a run folder, restored from its checkpoint."""
-    header, _ = read_checkpoint(Path(run) / CHECKPOINT, arrays=False)
-    trainer = Trainer(header["dataset"], run, FieldConfig.from_dict(header["config"]), roads=header.get("roads"))
-    trainer.resume()
-    return trainer
 
 
 def pose_errors(c2w: np.ndarray, true_c2w: np.ndarray) -> dict[str, float]:
@@ -60,9 +52,13 @@ def _side_by_side(rows: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
 
 def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_street: int = 50,
              trainer: Trainer | None = None) -> dict:
-    """Compute every figure, write ``metrics.json`` and the side-by-side PNGs into the run folder."""
+    """Compute every figure, write ``metrics.json`` and the side-by-side PNGs into the run folder.
+
+    The held-out aerial views need the aerial images: without ``trainer``, the run's dataset is read
+    again from where it was fitted (:meth:`Trainer.from_run`).
+    """
     run = Path(run)
-    tr = trainer or load_run(run)
+    tr = trainer or Trainer.from_run(run)
     if tr.config.pose_refine:
         tr.align_holdout()
     poses = tr.current_poses()

@@ -9,12 +9,6 @@ from nerfgym.cameras import Camera, project, rotation_from_axis_angle
 from nerfgym.town.roads import lane_indices
 
 
-def pixel_directions(camera: Camera) -> np.ndarray:
-    """(H * W, 3) unit ray directions of every pixel centre, camera frame (OpenGL)."""
-    d = camera.directions().reshape(-1, 3)
-    return d / np.linalg.norm(d, axis=1, keepdims=True)
-
-
 def corrected_poses(c2w: np.ndarray, corrections: np.ndarray) -> np.ndarray:
     """Apply per-image corrections (N, 6) = (rotation vector [rad], translation [m]) to c2w (N, 4, 4).
 

@@ -1,7 +1,8 @@
 """Fit a field to an aerial dataset: one trainer for every backend, resumable, with a PSNR progress bar.
 
-A run folder holds ``checkpoint.npz`` (the whole training state, its config and format version),
-``history.json`` (held-out PSNR against wall time) and, once finished, ``metrics.json``.
+A run folder holds ``checkpoint.npz`` (the whole training state, its config and format version, and
+what baking needs: see :mod:`nerfgym.field.run`), ``history.json`` (held-out PSNR against wall time)
+and, once finished, ``metrics.json``.
 """
 
 from __future__ import annotations
@@ -14,36 +15,21 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from nerfgym.cameras import Camera
 from nerfgym.data.transforms import Dataset, load_transforms
 from nerfgym.errors import ArtifactError, DatasetError
+from nerfgym.field.backend import (
+    CHECKPOINT,
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    make_backend,
+    pixel_directions,
+    read_checkpoint,
+    render_image,
+)
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.metrics import psnr
-from nerfgym.field.rays import (
-    corrected_poses,
-    estimate_road_colour,
-    pixel_directions,
-    road_prior_rays,
-    sample_road_points,
-    world_rays,
-)
-from nerfgym.io import atomic_write_json, read_npz_artifact, write_npz_artifact
-
-CHECKPOINT = "checkpoint.npz"
-CHECKPOINT_FORMAT = "nerfgym.field_checkpoint"
-CHECKPOINT_VERSION = 1
-
-
-def choose_backend(name: str) -> str:
-    """Resolve "auto": the torch hash grid on a CUDA GPU, the numba voxel grid on a CPU."""
-    if name != "auto":
-        return name
-    try:
-        import torch
-
-        return "hashgrid" if torch.cuda.is_available() else "voxel"
-    except ImportError:
-        return "voxel"
+from nerfgym.field.rays import corrected_poses, estimate_road_colour, road_prior_rays, sample_road_points, world_rays
+from nerfgym.io import atomic_write_json, write_npz_artifact
 
 
 def scene_box(ds: Dataset) -> np.ndarray:
@@ -62,28 +48,6 @@ def split(n: int, every: int) -> tuple[np.ndarray, np.ndarray]:
     """Train and held-out image indices: every ``every``-th image (from the 5th) is held out."""
     held = np.arange(n) % every == every // 2
     return np.flatnonzero(~held), np.flatnonzero(held)
-
-
-def make_backend(cfg: FieldConfig, box: np.ndarray, ground_colour: np.ndarray):
-    kind = choose_backend(cfg.backend)
-    if kind == "voxel":
-        from nerfgym.field.voxel import VoxelField
-
-        return VoxelField(cfg, box, ground_colour)
-    from nerfgym.field.hashgrid import HashGridField
-
-    return HashGridField(cfg, box, ground_colour)
-
-
-def render_image(field, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Render one view: rgb (H, W, 3) float in [0, 1], depth (H, W) [m] along the camera axis, opacity."""
-    dirs_cam = pixel_directions(camera)
-    origins = np.broadcast_to(c2w[:3, 3], dirs_cam.shape)
-    dirs = dirs_cam @ c2w[:3, :3].T
-    rgb, dist, acc = field.render(origins, dirs)
-    depth = dist * -dirs_cam[:, 2]
-    shape = (camera.height, camera.width)
-    return rgb.reshape(*shape, 3), depth.reshape(shape), acc.reshape(shape)
 
 
 @dataclass
@@ -120,6 +84,12 @@ class Trainer:
         self.dirs_cam = pixel_directions(self.camera)
         self.roads_path = Path(roads).resolve() if roads else self.ds.path.parent / "road_network.json"
         self.road = load_road_network(self.roads_path) if config.road_prior else None
+        # what a bake copies into the scene folder, kept in the checkpoint so that the run stands alone
+        meta = self.ds.metadata
+        self.town = meta.get("config", {}).get("town") if isinstance(meta, dict) else None
+        self.road_network_json, self.scene_json = (
+            p.read_bytes().decode() if p.exists() else None
+            for p in (self.roads_path, self.roads_path.parent / "scene.json"))
         train_img = self.ds.images[self.train_idx]
         self.road_colour = (estimate_road_colour(self.road, train_img, self.ds.c2w[self.train_idx], self.camera,
                                                  np.random.default_rng([config.seed, 1]))
@@ -131,13 +101,25 @@ class Trainer:
         self.history: list[dict] = []
 
     # -- checkpoints -----------------------------------------------------------------------------------
+    @classmethod
+    def from_run(cls, run: str | os.PathLike) -> Trainer:
+        """The trainer of a run folder, restored from its checkpoint and the dataset that names (which must
+        be where it was)."""
+        header, _ = read_checkpoint(Path(run) / CHECKPOINT, arrays=False)
+        trainer = cls(header["dataset"], run, FieldConfig.from_dict(header["config"]), roads=header.get("roads"))
+        trainer.resume()
+        return trainer
+
     def header(self) -> dict:
+        """The checkpoint's JSON header: the training state, and what baking needs (:mod:`nerfgym.field.run`)."""
         return {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "config": self.config.to_dict(),
                 "dataset": str(self.dataset_path), "roads": str(self.roads_path), "step": self.step,
                 "elapsed": self.elapsed,
                 "eval_seconds": self.eval_seconds,
                 "backend": type(self.field).__name__, "box": self.box.tolist(),
+                "background": [c.tolist() for c in self.field.background],
                 "road_colour": None if self.road_colour is None else self.road_colour.tolist(),
+                "town": self.town, "road_network_json": self.road_network_json, "scene_json": self.scene_json,
                 "rng": self.rng.bit_generator.state, "history": self.history, "pose_t": self.poses.t}
 
     def save(self) -> None:
@@ -258,11 +240,3 @@ class Trainer:
         if save:
             self.save()
         return self.history
-
-
-def read_checkpoint(path: str | os.PathLike, arrays: bool = True) -> tuple[dict, dict[str, np.ndarray]]:
-    """Read and validate a checkpoint: (header, arrays). Raises ArtifactError if truncated or corrupt.
-
-    With ``arrays=False`` only the header is read (the arrays of a 512-vertex grid are ~1 GB).
-    """
-    return read_npz_artifact(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", arrays)

@@ -1,0 +1,72 @@
+"""The field's two backends behind one interface, and the checkpoint a run folder keeps one in.
+
+A backend (:class:`~nerfgym.field.voxel.VoxelField`, :class:`~nerfgym.field.hashgrid.HashGridField`)
+has ``render(origins, dirs)``, ``train_step(...)``, ``raw_grid()``, ``state()`` / ``load_state()`` and
+``background``. ``checkpoint.npz`` holds a backend's state under ``field/``, the trainer's under
+``poses/``, and a JSON header (see :mod:`nerfgym.field.run` for what it carries).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from nerfgym.cameras import Camera
+from nerfgym.field.config import FieldConfig
+from nerfgym.io import read_npz_artifact
+
+CHECKPOINT = "checkpoint.npz"
+CHECKPOINT_FORMAT = "nerfgym.field_checkpoint"
+CHECKPOINT_VERSION = 1  # the standalone header keys came later, as optional keys: old checkpoints still read
+
+
+def choose_backend(name: str) -> str:
+    """Resolve "auto": the torch hash grid on a CUDA GPU, the numba voxel grid on a CPU."""
+    if name != "auto":
+        return name
+    try:
+        import torch
+
+        return "hashgrid" if torch.cuda.is_available() else "voxel"
+    except ImportError:
+        return "voxel"
+
+
+def make_backend(cfg: FieldConfig, box: np.ndarray, ground_colour: np.ndarray) -> Any:
+    """A fresh field of ``cfg``'s backend over ``box`` (2, 3) [m], with background ground colour (3,) in [0, 1]:
+    a :class:`~nerfgym.field.voxel.VoxelField` or a :class:`~nerfgym.field.hashgrid.HashGridField`."""
+    if choose_backend(cfg.backend) == "voxel":
+        from nerfgym.field.voxel import VoxelField
+
+        return VoxelField(cfg, box, ground_colour)
+    from nerfgym.field.hashgrid import HashGridField
+
+    return HashGridField(cfg, box, ground_colour)
+
+
+def pixel_directions(camera: Camera) -> np.ndarray:
+    """(H * W, 3) unit ray directions of every pixel centre, camera frame (OpenGL)."""
+    d = camera.directions().reshape(-1, 3)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def render_image(field, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render one view of a field at pose c2w (4, 4): rgb (H, W, 3) float in [0, 1], depth (H, W) [m] along the
+    camera axis, opacity (H, W)."""
+    dirs_cam = pixel_directions(camera)
+    origins = np.broadcast_to(c2w[:3, 3], dirs_cam.shape)
+    dirs = dirs_cam @ c2w[:3, :3].T
+    rgb, dist, acc = field.render(origins, dirs)
+    depth = dist * -dirs_cam[:, 2]
+    shape = (camera.height, camera.width)
+    return rgb.reshape(*shape, 3), depth.reshape(shape), acc.reshape(shape)
+
+
+def read_checkpoint(path: str | os.PathLike, arrays: bool = True) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read and validate a checkpoint: (header, arrays). Raises ArtifactError if truncated or corrupt.
+
+    With ``arrays=False`` only the header is read (the arrays of a 512-vertex grid are ~1 GB).
+    """
+    return read_npz_artifact(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", arrays)

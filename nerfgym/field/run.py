@@ -1,0 +1,78 @@
+"""A fitted run, from its checkpoint alone: what baking and rendering need.
+
+Besides what resuming needs, a checkpoint's header carries the config, the scene box [m], the
+background colours, the road colour, the town config and the text of the road network and the town
+layout (``scene.json``) found beside the dataset. :func:`load_field` restores the field from that
+alone, so a run bakes and renders after its dataset has moved or gone; only fitting, and the held-out
+aerial views of :func:`nerfgym.field.evaluate.evaluate`, read the aerial images.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nerfgym.errors import ArtifactError
+from nerfgym.field.backend import CHECKPOINT, make_backend, read_checkpoint
+from nerfgym.field.config import FieldConfig
+
+
+@dataclass(frozen=True)
+class FittedField:
+    """A fitted run as baking and rendering see it: its field (EMA weights) and the header's facts."""
+
+    field: Any
+    """The backend, restored from its state: ``render(origins, dirs)``, ``raw_grid()``, ``background``."""
+    config: FieldConfig
+    """The config it was fitted with."""
+    box: np.ndarray
+    """(2, 3) float64 [m]: the scene box's min and max corners."""
+    step: int
+    """Training steps done."""
+    road_colour: np.ndarray | None
+    """(3,) in [0, 1]: the road prior's colour, or None without the prior."""
+    town: dict | None
+    """The reference town's TownConfig (as a dict) if the dataset was captured from one."""
+    road_network_json: str | None
+    """The text of the road network beside the dataset (or given to the fit), None if there was none."""
+    scene_json: str | None
+    """The text of the reference town's ``scene.json`` beside the road network, None if there was none."""
+    dataset: str
+    """Where the aerial dataset was when the run was fitted (it may have moved since)."""
+
+    @classmethod
+    def from_header(cls, header: dict, field: Any) -> FittedField:
+        """From a checkpoint header with the standalone keys (see the module docstring) and its field."""
+        road = header["road_colour"]
+        return cls(field, FieldConfig.from_dict(header["config"]), np.asarray(header["box"], np.float64),
+                   int(header["step"]), None if road is None else np.asarray(road, np.float64), header["town"],
+                   header["road_network_json"], header["scene_json"], header["dataset"])
+
+
+def load_field(run: str | os.PathLike) -> FittedField:
+    """Restore a run folder's field from its checkpoint alone.
+
+    A checkpoint written before runs stood alone lacks the background and the town: it is rebuilt through
+    the dataset it was fitted on, as fitting does, and ArtifactError says so if that dataset is gone.
+    """
+    path = Path(run) / CHECKPOINT
+    header, _ = read_checkpoint(path, arrays=False)
+    if "background" not in header:
+        dataset = Path(header["dataset"])
+        if not dataset.exists():
+            raise ArtifactError(f"{path}: written before checkpoints carried their background and town, so it needs "
+                                f"the dataset it was fitted on, {dataset}, which is gone; put the dataset back there, "
+                                "or refit")
+        from nerfgym.field.trainer import Trainer
+
+        trainer = Trainer.from_run(run)
+        return FittedField.from_header(trainer.header(), trainer.field)
+    header, arrays = read_checkpoint(path)
+    config = FieldConfig.from_dict(header["config"])
+    field = make_backend(config, np.asarray(header["box"], np.float64), np.asarray(header["background"][2]))
+    field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})
+    return FittedField.from_header(header, field)
