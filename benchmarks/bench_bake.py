@@ -22,7 +22,8 @@ from nerfgym.envs.scene import default_scene
 from nerfgym.field.backend import render_image
 from nerfgym.field.metrics import psnr
 from nerfgym.field.run import load_field
-from nerfgym.render.baked import BakedField, BakedRenderer
+from nerfgym.grid import BakedField
+from nerfgym.render.baked import BakedRenderer
 from nerfgym.render.reference import ReferenceRenderer
 from nerfgym.town.layout import Town
 

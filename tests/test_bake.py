@@ -10,9 +10,10 @@ from nerfgym.cli import main
 from nerfgym.data.transforms import load_transforms
 from nerfgym.errors import ArtifactError
 from nerfgym.field.backend import render_image
-from nerfgym.field.bake import BAKED_FILE, bake_run
+from nerfgym.field.bake import BAKED_FILE, bake, bake_run
 from nerfgym.field.metrics import psnr
-from nerfgym.render.baked import BakedField, BakedRenderer, bake
+from nerfgym.grid import BakedField
+from nerfgym.render.baked import BakedRenderer
 
 
 @pytest.fixture(scope="module")

@@ -12,8 +12,8 @@ from nerfgym.field.bake import BAKED_FILE, bake_run
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.run import load_field
 from nerfgym.field.trainer import Trainer
+from nerfgym.grid import BakedField
 from nerfgym.io import write_npz_artifact
-from nerfgym.render.baked import BakedField
 
 FIT = FieldConfig(backend="voxel", max_steps=30, batch_rays=512, resolution=48, coarse_stages=1, upsample_steps=(15,),
                   eval_every=30, holdout_every=8)

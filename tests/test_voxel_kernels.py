@@ -1,9 +1,10 @@
-"""The fused numba kernels against torch autograd on the same samples."""
+"""The fused numba kernels against torch autograd on the same samples; the grid's ray helpers."""
 
 import numpy as np
 import torch
 
 from nerfgym.field import voxel_kernels as vk
+from nerfgym.grid import DENSITY_SCALE, DENSITY_SHIFT, box_and_background, box_interval, density, raw_density
 
 LO, HI = np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.8, 0.6])
 STEP = 0.03
@@ -24,7 +25,7 @@ def _torch_render(grid, o, d, jitter, sparsity=0.0):
     scale = (res - 1) / torch.tensor(HI - LO)
     out_rgb, out_depth, priors = [], [], []
     for r in range(len(o)):
-        t0, t1 = vk._box_interval(o[r].detach().numpy(), d[r].detach().numpy(), LO, HI)
+        t0, t1 = box_interval(*o[r].detach().numpy(), *d[r].detach().numpy(), LO, HI)
         n = int((t1 - t0) / STEP) + 1 if t1 > t0 else 0
         ts = [t0 + (k + jitter[r]) * STEP for k in range(n) if t0 + (k + jitter[r]) * STEP <= t1]
         T = torch.tensor(1.0, dtype=torch.float64)
@@ -42,7 +43,7 @@ def _torch_render(grid, o, d, jitter, sparsity=0.0):
                 w = torch.prod(torch.where(bits == 1, f, 1 - f))
                 idx = i0 + bits
                 raw = raw + w * grid[idx[0], idx[1], idx[2]]
-            sigma = torch.nn.functional.softplus(raw[0] + vk.DENSITY_SHIFT) * vk.DENSITY_SCALE
+            sigma = torch.nn.functional.softplus(raw[0] + DENSITY_SHIFT) * DENSITY_SCALE
             alpha = 1 - torch.exp(-sigma * STEP)
             prior = prior + sparsity * torch.log1p(2 * sigma**2)
             C = C + T * alpha * torch.sigmoid(raw[1:])
@@ -146,3 +147,22 @@ def test_clear_air_empties_haze_above_surfaces_only():
     assert (grid[0, 0, 9, 0] == -3.0)  # above it, cleared
     assert (grid[2:, 2:, 3:, 0] == -3.0).all() and (grid[2:, 2:, 2, 0] == 0.0).all()
     assert cleared == 35 * 7 - 1 + 1  # 35 plain columns x 7 vertices, less the dense one; 1 over the canopy
+
+
+def test_box_interval_and_background_of_a_batch():
+    origins = np.array([[0.5, 0.4, 0.3], [-1.0, 0.4, 0.3], [0.5, 0.4, 2.0], [-1.0, 0.4, 2.0], [2.0, 0.4, 0.3]])
+    dirs = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.6, 0.0, 0.8]])
+    near, far, bg = box_and_background(origins, dirs, LO, HI, *SKY)
+    assert np.allclose(near[:3], [0.0, 1.0, 1.4]) and np.allclose(far[:3], [0.3, 2.0, 2.0])  # inside, side, top
+    assert (far[3:] == near[3:]).all()  # parallel to a slab it is outside of, and pointing away: both miss
+    for r in range(len(origins)):
+        t0, t1 = box_interval(*origins[r], *dirs[r], LO, HI)
+        assert (near[r], far[r]) == (t0, max(t0, t1))
+    assert np.allclose(bg[0], SKY[0]) and np.allclose(bg[1:4], SKY[2])  # straight up; level or down: the ground
+    assert np.allclose(bg[4], SKY[1] + (SKY[0] - SKY[1]) * np.sqrt(0.8))
+
+
+def test_raw_density_inverts_the_activation():
+    sigma = np.geomspace(1e-6, 1e4, 200)
+    assert np.allclose(density(raw_density(sigma)), sigma, rtol=1e-9, atol=0)
+    assert np.isfinite(raw_density(sigma)).all()

@@ -3,7 +3,9 @@ view-dependent colour MLP. It runs on CUDA when a GPU is present; it is the GPU 
 
 Sampling: ``N_SAMPLES`` stratified samples between a ray's entry and exit of the scene box;
 samples in empty cells of an occupancy grid (updated as instant-ngp does: decayed maximum of the
-density at random points in each cell) are dropped before the field is queried.
+density at random points in each cell) are dropped before the field is queried. The entry, exit
+and background of each ray come from :mod:`nerfgym.grid` on the CPU, with no gradient (as
+nerfstudio's samplers give none through the sample positions).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import torch
 from torch import nn
 
 from nerfgym.field.config import FieldConfig
+from nerfgym.grid import box_and_background, grid_shape, raw_density
 
 N_SAMPLES = 48
 LEVELS, FEATURES, LOG2_TABLE, BASE_RES, MAX_RES = 16, 2, 19, 16, 2048
@@ -93,6 +96,7 @@ class HashGridField:
         self.ema = HashField(gen).to(self.device)
         self.ema.load_state_dict(self.model.state_dict())
         self.opt = torch.optim.Adam(self.model.parameters(), lr=1e-2, betas=config.betas, eps=1e-15)
+        self.box_np = np.asarray(box, np.float64)  # (2, 3) [m]
         self.box = torch.tensor(box, dtype=torch.float32, device=self.device)
         extent = box[1] - box[0]
         self.occ_shape = tuple(int(max(1, round(OCC_RES * e / extent.max()))) for e in extent)
@@ -100,25 +104,27 @@ class HashGridField:
         self.gen = torch.Generator(device=self.device).manual_seed(config.seed + 1)
         self.background = tuple(np.asarray(c, np.float64) for c in (config.sky_zenith, config.sky_horizon,
                                                                      background_ground))
-        self.bg = [torch.tensor(c, dtype=torch.float32, device=self.device) for c in self.background]
         self.step = 0
 
     def _t(self, a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32, device=self.device)
 
-    def _background(self, d: torch.Tensor) -> torch.Tensor:
-        zenith, horizon, ground = self.bg
-        e = torch.sqrt(torch.clamp(d[:, 2:3], min=0))
-        return torch.where(d[:, 2:3] > 0, horizon + (zenith - horizon) * e, ground)
+    def _rays(self, origins: np.ndarray, dirs: np.ndarray, grad: bool = False):
+        """Tensors of a batch of rays, origins and unit dirs (R, 3): o, d (R, 3), tracking gradients with
+        ``grad``, and, without gradients, each ray's entry and exit of the box near, far (R,) [m] and its
+        background colour (R, 3)."""
+        origins = np.ascontiguousarray(origins, np.float64)
+        dirs = np.ascontiguousarray(dirs, np.float64)
+        near, far, bg = box_and_background(origins, dirs, self.box_np[0], self.box_np[1], *self.background)
+        o, d = self._t(origins).requires_grad_(grad), self._t(dirs).requires_grad_(grad)
+        return o, d, self._t(near), self._t(far), self._t(bg)
 
-    def _render(self, model: HashField, o: torch.Tensor, d: torch.Tensor, jitter: torch.Tensor):
+    def _render(self, model: HashField, o: torch.Tensor, d: torch.Tensor, near: torch.Tensor, far: torch.Tensor,
+                bg: torch.Tensor, jitter: torch.Tensor):
+        """Volume rendering of rays (R,) from :meth:`_rays`. Returns colour (R, 3), ray distance (R,) [m] and
+        opacity (R,)."""
         lo, hi = self.box[0], self.box[1]
-        safe = torch.where(d.abs() < 1e-9, torch.full_like(d, 1e-9), d)
-        ta, tb = (lo - o) / safe, (hi - o) / safe
-        near = torch.clamp(torch.minimum(ta, tb).amax(-1), min=0)
-        far = torch.maximum(ta, tb).amin(-1)
         hit = far > near
-        far = torch.where(hit, far, near)
         k = torch.arange(N_SAMPLES, device=self.device)
         delta = (far - near) / N_SAMPLES
         t = near[:, None] + (k[None] + jitter[:, None]) * delta[:, None]  # (R, N)
@@ -136,7 +142,7 @@ class HashGridField:
         alpha = 1 - torch.exp(-sigma * delta[:, None])
         trans = torch.cumprod(torch.cat([torch.ones_like(alpha[:, :1]), 1 - alpha + 1e-10], -1), -1)
         w = trans[:, :-1] * alpha
-        colour = (w[..., None] * rgb).sum(1) + trans[:, -1:] * self._background(d)
+        colour = (w[..., None] * rgb).sum(1) + trans[:, -1:] * bg
         return colour, (w * t).sum(1), w.sum(1)
 
     def update_occupancy(self) -> None:
@@ -152,10 +158,10 @@ class HashGridField:
 
     def train_step(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, lr_scale, ray_grads):
         self.step += 1
-        o, d = self._t(origins).requires_grad_(ray_grads), self._t(dirs).requires_grad_(ray_grads)
+        o, d, near, far, bg = self._rays(origins, dirs, ray_grads)
         for g in self.opt.param_groups:
             g["lr"] = 1e-2 * lr_scale
-        colour, depth, _ = self._render(self.model, o, d, self._t(jitter))
+        colour, depth, _ = self._render(self.model, o, d, near, far, bg, self._t(jitter))
         loss = (self._t(w_rgb) * ((colour - self._t(target_rgb)) ** 2).mean(-1)
                 + self._t(w_depth) * (depth - self._t(target_depth)) ** 2)
         self.opt.zero_grad(set_to_none=True)
@@ -173,8 +179,8 @@ class HashGridField:
 
     def ray_gradients(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth):
         """dL/d(origin), dL/d(direction) (R, 3) of a batch through the EMA model, which stays unchanged."""
-        o, d = self._t(origins).requires_grad_(True), self._t(dirs).requires_grad_(True)
-        colour, depth, _ = self._render(self.ema, o, d, self._t(jitter))
+        o, d, near, far, bg = self._rays(origins, dirs, True)
+        colour, depth, _ = self._render(self.ema, o, d, near, far, bg, self._t(jitter))
         loss = (self._t(w_rgb) * ((colour - self._t(target_rgb)) ** 2).mean(-1)
                 + self._t(w_depth) * (depth - self._t(target_depth)) ** 2)
         g_o, g_d = torch.autograd.grad(loss.sum(), [o, d])
@@ -185,9 +191,9 @@ class HashGridField:
         model = self.ema if use_ema else self.model
         out: list[list[np.ndarray]] = [[], [], []]
         for a in range(0, len(origins), 32768):
-            o, d = self._t(origins[a:a + 32768]), self._t(dirs[a:a + 32768])
-            for lst, v in zip(out, self._render(model, o, d, torch.full((len(o),), 0.5, device=self.device)),
-                              strict=True):
+            o, d, near, far, bg = self._rays(origins[a:a + 32768], dirs[a:a + 32768])
+            jitter = torch.full((len(o),), 0.5, device=self.device)
+            for lst, v in zip(out, self._render(model, o, d, near, far, bg, jitter), strict=True):
                 lst.append(v.cpu().numpy().astype(np.float64))
         return tuple(np.concatenate(v) for v in out)
 
@@ -196,12 +202,8 @@ class HashGridField:
         """The EMA model sampled at the vertices of a voxel grid of ``config.resolution`` along the box's
         longest side, in the voxel field's raw convention (colour seen from the horizontal directions'
         average), and that grid's sample step [m]: what a bake freezes."""
-        from nerfgym.field.voxel import grid_shape
-        from nerfgym.field.voxel_kernels import DENSITY_SCALE, DENSITY_SHIFT
-
-        lo, hi = self.box.cpu().numpy().astype(np.float64)
-        extent = hi - lo
-        shape = np.array(grid_shape(np.stack([lo, hi]), self.config.resolution))
+        extent = self.box_np[1] - self.box_np[0]
+        shape = np.array(grid_shape(self.box_np, self.config.resolution))
         axes = [torch.linspace(0, 1, int(n), device=self.device) for n in shape]
         u = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
         out = torch.empty((len(u), 4), device=self.device)
@@ -209,13 +211,14 @@ class HashGridField:
                  for a in np.arange(4) * np.pi / 2]
         for a in range(0, len(u), 65536):
             x = u[a:a + 65536]
-            sigma, _ = self.ema(x, views[0].expand_as(x))
+            out[a:a + 65536, 0] = self.ema(x, views[0].expand_as(x))[0]
             rgb = sum(self.ema(x, v.expand_as(x))[1] for v in views) / len(views)
-            s = torch.clamp(sigma / DENSITY_SCALE, min=1e-8)
-            out[a:a + 65536, 0] = s + torch.log(-torch.expm1(-s)) - DENSITY_SHIFT  # inverse softplus
             out[a:a + 65536, 1:] = torch.logit(torch.clamp(rgb, 1e-3, 1 - 1e-3))
+        grid = out.reshape(*shape, 4).cpu().numpy()
+        # a density that float32 rounds to 0 would have raw density -inf: 2.5e-7 /m is as empty as it gets
+        grid[..., 0] = raw_density(np.maximum(grid[..., 0], 2.5e-7))
         step = 0.5 * float((extent / (shape - 1)).min())
-        return out.reshape(*shape, 4).cpu().numpy(), step
+        return grid, step
 
     def state(self) -> dict[str, np.ndarray]:
         arrays = {f"model/{k}": v.cpu().numpy() for k, v in self.model.state_dict().items()}

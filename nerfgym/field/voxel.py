@@ -6,18 +6,11 @@ import numpy as np
 
 from nerfgym.field import voxel_kernels as vk
 from nerfgym.field.config import FieldConfig
+from nerfgym.grid import SOLID, grid_shape, raw_density
 
 OCC_DIV = 4  # voxels per occupancy cell along each axis
 EMA_EVERY = 8  # steps between updates of the weights' moving average
-SOLID = 5.0  # [1/m]: density of a surface (the bake's dense cells)
 CLEAR_EVERY = 64  # steps between clearings of the air, in the finest stage
-
-
-def grid_shape(box: np.ndarray, resolution: int) -> tuple[int, int, int]:
-    """Vertices per axis of a grid over ``box`` (2, 3) with ``resolution`` along its longest side."""
-    extent = np.asarray(box[1], np.float64) - np.asarray(box[0], np.float64)
-    n = np.maximum(2, np.round(extent / extent.max() * (resolution - 1)).astype(int) + 1)
-    return int(n[0]), int(n[1]), int(n[2])
 
 
 class VoxelField:
@@ -85,11 +78,11 @@ class VoxelField:
         Done during the fit, so that the unbaked field and its bake agree, and the bake's rays leap.
         """
         cfg = self.config
-        solid, haze = vk.raw_density(SOLID), vk.raw_density(cfg.haze_threshold)
+        solid, haze = raw_density(SOLID), raw_density(cfg.haze_threshold)
         return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
 
     def update_occupancy(self) -> None:
-        occ = vk.occupancy(self.grid, OCC_DIV, self.config.occupancy_threshold)
+        occ = vk.occupancy(self.grid, OCC_DIV, raw_density(self.config.occupancy_threshold))
         # dilate by one cell so that surfaces can still grow into their neighbourhood
         from scipy.ndimage import binary_dilation
 

@@ -1,17 +1,10 @@
 """Fused numba kernels of the voxel radiance field: ray marching, its backward pass, and Adam.
 
-The grid stores raw values at its vertices, (nx, ny, nz, 4) float32: density, then RGB. A sample
-at point p reads the 8 surrounding vertices by trilinear interpolation of the raw values, then
-activates them ("post-activation", as DVGO does, gives sharp surfaces):
-
-    sigma = softplus(raw_density + DENSITY_SHIFT) * DENSITY_SCALE   [1/m]
-    rgb = sigmoid(raw_rgb)
-
-Samples are spaced ``step`` metres along unit-direction rays between the ray's entry and exit of
-the scene box, offset by a per-ray ``jitter`` in [0, 1). Samples in empty cells of the occupancy
-grid are skipped, and a ray stops once its transmittance drops under T_MIN. What is left of the
-transmittance sees the background: a sky gradient above the horizon, a constant ground colour
-below it.
+The grid stores raw values at its vertices, (nx, ny, nz, 4) float32, in the convention of
+:mod:`nerfgym.grid` (density then RGB, interpolated raw, then activated). Samples are spaced ``step``
+metres along unit-direction rays between the ray's entry and exit of the scene box, offset by a
+per-ray ``jitter`` in [0, 1). Samples in empty cells of the occupancy grid are skipped, and a ray
+stops once its transmittance drops under T_MIN; what is left of it sees the grid's background.
 
 Why hand-written kernels: no library fuses trilinear gathers, volume rendering, its gradient and a
 sparse Adam step on the CPU. Gradients scatter into one dense buffer per chunk of rays, so the
@@ -25,8 +18,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-DENSITY_SHIFT = -3.0
-DENSITY_SCALE = 25.0
+from nerfgym.grid import DENSITY_SCALE, DENSITY_SHIFT, background, box_interval
+
 T_MIN = 1e-4
 
 
@@ -38,32 +31,6 @@ def _softplus(x):
 @njit(inline="always")
 def _sigmoid(x):
     return 1.0 / (1.0 + math.exp(-x))
-
-
-@njit(inline="always")
-def _box_interval(o, d, lo, hi):
-    t0, t1 = 0.0, 1e30
-    for a in range(3):
-        if abs(d[a]) < 1e-12:
-            if o[a] < lo[a] or o[a] > hi[a]:
-                return 1.0, 0.0
-            continue
-        ta, tb = (lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]
-        if ta > tb:
-            ta, tb = tb, ta
-        t0, t1 = max(t0, ta), min(t1, tb)
-    return t0, t1
-
-
-@njit(inline="always")
-def _background(d, zenith, horizon, ground, out):
-    if d[2] > 0:
-        e = math.sqrt(d[2])
-        for c in range(3):
-            out[c] = horizon[c] + (zenith[c] - horizon[c]) * e
-    else:
-        for c in range(3):
-            out[c] = ground[c]
 
 
 @njit(inline="always")
@@ -84,10 +51,10 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
     which empties faint fog that aerial views hardly notice but long street-level rays do.
     ``rgb`` (3,) receives the colour. Returns (depth [m along the ray], opacity, loss).
     """
-    t0, t1 = _box_interval(o, d, lo, hi)
+    t0, t1 = box_interval(o[0], o[1], o[2], d[0], d[1], d[2], lo, hi)
     n_steps = int((t1 - t0) / step) + 1 if t1 > t0 else 0
     bg = np.empty(3)
-    _background(d, zenith, horizon, ground, bg)
+    bg[0], bg[1], bg[2] = background(d[2], zenith, horizon, ground)
     p, raw = np.empty(3), np.empty(4)
     # the samples that contributed, kept for the backward pass: i, j, m, fx, fy, fz, t, raw density, rgb
     kept = np.empty((n_steps if train else 0, 11))
@@ -310,24 +277,13 @@ def ema_update(grid, ema, weight):
         ema[i] += weight * (grid[i] - ema[i])
 
 
-def density(raw: np.ndarray) -> np.ndarray:
-    """Density sigma [1/m] of raw grid values, in numpy (the activation above, for whole arrays)."""
-    return np.logaddexp(0.0, np.asarray(raw) + DENSITY_SHIFT) * DENSITY_SCALE
-
-
-@njit(cache=True)
-def raw_density(sigma):
-    """The raw grid value whose density is ``sigma`` [1/m] (the inverse of the activation above)."""
-    return math.log(math.expm1(sigma / DENSITY_SCALE)) - DENSITY_SHIFT
-
-
 @njit(parallel=True, cache=True)
-def occupancy(grid, div, threshold):
-    """(ceil((nx-1)/div), ...) bool: cells whose vertices' largest density exceeds ``threshold`` [1/m]."""
+def occupancy(grid, div, raw_threshold):
+    """(ceil((nx-1)/div), ...) bool: cells whose vertices' largest raw density exceeds ``raw_threshold``
+    (:func:`nerfgym.grid.raw_density` of a density [1/m])."""
     nx, ny, nz = grid.shape[:3]
     ox, oy, oz = (nx - 2) // div + 1, (ny - 2) // div + 1, (nz - 2) // div + 1
     occ = np.zeros((ox, oy, oz), dtype=np.bool_)
-    raw_thr = raw_density(threshold)
     for a in prange(ox):
         for b in range(oy):
             for c in range(oz):
@@ -336,7 +292,7 @@ def occupancy(grid, div, threshold):
                     for j in range(b * div, min((b + 1) * div + 1, ny)):
                         for k in range(c * div, min((c + 1) * div + 1, nz)):
                             best = max(best, grid[i, j, k, 0])
-                occ[a, b, c] = best > raw_thr
+                occ[a, b, c] = best > raw_threshold
     return occ
 
 

@@ -1,161 +1,23 @@
-"""Baked fields: a fitted field frozen into a compact uint8 grid, and the fast renderer the env uses.
+"""The fast renderer the env uses: a baked field (:class:`nerfgym.grid.BakedField`), sphere-traced.
 
-A baked scene stores, at the vertices of a grid spanning the scene box, the field's raw density and
-colour in the voxel field's convention (see :mod:`nerfgym.field.voxel_kernels`: ``sigma =
-softplus(raw + DENSITY_SHIFT) * DENSITY_SCALE``, ``rgb = sigmoid(raw_rgb)``), each quantised to one
-byte, plus each cell's distance to the nearest seen and the nearest dense cell, so that rays leap
-through empty space and take long samples through thin fog (sphere tracing). Baking also removes
-floaters: whatever dense is not connected to the ground goes.
-
-File: ``baked.npz`` holding a JSON header (format, version, the producing config, box, quantisation)
-and the arrays ``grid`` (4, nz, nx, ny) uint8 (planes compress better; (nx, ny, nz, 4) in memory),
-``empty`` and ``dense`` (nx-1, ny-1, nz-1) uint8.
+The baked grid holds, at the vertices of a grid spanning the scene box, the field's raw density and
+colour (the convention and file of :mod:`nerfgym.grid`), each quantised to one byte, plus each cell's
+distance to the nearest seen and the nearest dense cell, so that rays leap through empty space and take
+long samples through thin fog. :func:`nerfgym.field.bake.bake` makes one from a fitted field.
 """
 
 from __future__ import annotations
 
 import math
-import os
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from numba import njit, prange
 
 from nerfgym.cameras import Camera
-from nerfgym.errors import ArtifactError
-from nerfgym.field.voxel import SOLID
-from nerfgym.field.voxel_kernels import density
-from nerfgym.io import read_npz_artifact, write_npz_artifact
+from nerfgym.grid import COLOUR_RANGE, BakedField, background, box_interval, density
 
-BAKED_FORMAT = "nerfgym.baked_field"
-BAKED_VERSION = 1
-COLOUR_RANGE = 7.0  # raw colours are clipped to [-7, 7] (sigmoid 0.001 .. 0.999) before quantising
 SPAN_ALPHA = 0.05  # a long sample through fog absorbs at most about this much
 T_MIN = 1e-3  # transmittance under which a ray stops: invisible in a uint8 image
-
-
-@dataclass
-class BakedField:
-    """A baked grid and what is needed to render it. Arrays as in the module docstring."""
-
-    grid: np.ndarray  # (nx, ny, nz, 4) uint8: density code, then RGB codes
-    empty: np.ndarray  # (nx-1, ny-1, nz-1) uint8: each cell's distance to the nearest seen cell [cells]
-    dense: np.ndarray  # (nx-1, ny-1, nz-1) uint8: each cell's distance to the nearest dense cell [cells]
-    box: np.ndarray  # (2, 3) float64 [m]
-    density_range: tuple[float, float]  # raw density at code 0 and code 255
-    step: float  # [m] between samples along a ray
-    background: tuple[np.ndarray, np.ndarray, np.ndarray]  # sky zenith, sky horizon, ground colours (3,) in [0, 1]
-    config: dict  # what produced it: the field's config, the bake options, the town
-
-    @property
-    def max_span(self) -> int:
-        return int(self.config["bake"]["max_span"])
-
-    @property
-    def nbytes(self) -> int:
-        return int(self.grid.nbytes + self.empty.nbytes + self.dense.nbytes)
-
-    def save(self, path: str | os.PathLike) -> None:
-        header = {"format": BAKED_FORMAT, "format_version": BAKED_VERSION, "config": self.config,
-                  "box": self.box.tolist(), "density_range": list(self.density_range), "step": self.step,
-                  "background": [c.tolist() for c in self.background]}
-        planes = np.ascontiguousarray(self.grid.transpose(3, 2, 0, 1))  # one plane per channel and height: compresses
-        write_npz_artifact(path, header, {"grid": planes, "empty": self.empty, "dense": self.dense}, compress=True)
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> BakedField:
-        path = Path(path)
-        header, data = read_npz_artifact(path, BAKED_FORMAT, BAKED_VERSION, "baked field",
-                                         hint="make one with `nerfgym bake RUN --out DIR`")
-        missing = {"grid", "empty", "dense"} - set(data)
-        if missing:
-            raise ArtifactError(f"{path}: array(s) {sorted(missing)} missing from the baked field")
-        planes, empty, dense = data["grid"], data["empty"], data["dense"]
-        if planes.ndim != 4 or planes.shape[0] != 4:
-            raise ArtifactError(f"{path}: array 'grid' has shape {planes.shape}, expected (4, nz, nx, ny)")
-        grid = planes.transpose(2, 3, 1, 0)
-        cells = tuple(n - 1 for n in grid.shape[:3])
-        if (grid.dtype != np.uint8 or grid.ndim != 4 or grid.shape[3] != 4 or empty.shape != cells
-                or dense.shape != cells):
-            raise ArtifactError(f"{path}: arrays 'grid' {grid.shape} {grid.dtype}, 'empty' {empty.shape} and 'dense' "
-                                f"{dense.shape} do not fit together (expected (nx, ny, nz, 4) uint8 and cells {cells})")
-        bg = tuple(np.asarray(c, np.float64) for c in header["background"])
-        return cls(np.ascontiguousarray(grid), np.ascontiguousarray(empty, np.uint8),
-                   np.ascontiguousarray(dense, np.uint8), np.asarray(header["box"], np.float64),
-                   tuple(header["density_range"]), float(header["step"]), bg, header["config"])  # type: ignore[arg-type]
-
-
-def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict, fog_threshold: float = 0.5,
-         dense_threshold: float = SOLID, max_span: int = 16, margin: int = 4) -> BakedField:
-    """Quantise a raw grid (nx, ny, nz, 4) float32 and build its skipping data; floaters go.
-
-    Cells within ``margin`` cells of a vertex denser than ``fog_threshold`` [1/m] are *seen* (as the
-    field's own occupancy blocks see them; a field whose air was cleared during the fit holds too little
-    beyond one cell to see); the rest is empty space, which rays leap. A cell
-    is *dense* when one of its 8 vertices exceeds ``dense_threshold``; between dense cells, rays cross
-    thin fog in samples of up to ``max_span`` steps. Dense cells not connected (26-neighbours) to the
-    ground layer are floaters and go.
-    """
-    from scipy import ndimage
-
-    raw = np.asarray(raw, np.float32)
-    nx, ny, nz, _ = raw.shape
-    sigma = density(raw[..., 0])
-    floaters, keep = _ground_connected(sigma, dense_threshold)
-    seen = ndimage.binary_dilation(_cells_touching((sigma > fog_threshold) & ~floaters), iterations=margin) | keep
-    seen_vertex = _vertices_of(seen)
-    lo = float(np.percentile(raw[..., 0], 1))
-    hi = max(float(raw[..., 0].max()), lo + 1e-3)
-    dens = np.clip(raw[..., 0], lo, hi)
-    dens[~seen_vertex] = lo
-    grid = np.empty((nx, ny, nz, 4), np.uint8)
-    grid[..., 0] = np.rint((dens - lo) / (hi - lo) * 255)
-    col = np.clip(raw[..., 1:], -COLOUR_RANGE, COLOUR_RANGE)
-    grid[..., 1:] = np.rint((col + COLOUR_RANGE) / (2 * COLOUR_RANGE) * 255)
-    grid[~seen_vertex, 1:] = 128  # colour where nothing is seen does not matter: constant, so it compresses
-    cell = (np.asarray(box[1], float) - np.asarray(box[0], float)) / (np.array([nx, ny, nz]) - 1)
-
-    def distance_to(mask: np.ndarray) -> np.ndarray:
-        if not mask.any():
-            return np.full(mask.shape, 255, np.uint8)
-        return np.minimum(ndimage.distance_transform_edt(~mask, sampling=cell) / cell.min(), 255).astype(np.uint8)
-
-    opts = {"fog_threshold": fog_threshold, "dense_threshold": dense_threshold, "max_span": max_span, "margin": margin,
-            "floater_vertices_removed": int(floaters.sum()), "dense_cells": int(keep.sum()),
-            "seen_cells": int(seen.sum())}
-    return BakedField(grid, distance_to(seen), distance_to(keep), np.asarray(box, np.float64), (lo, hi),
-                      float(step), tuple(np.asarray(c, np.float64) for c in background),  # type: ignore[arg-type]
-                      {**config, "bake": opts})
-
-
-def _cells_touching(vertex_mask: np.ndarray) -> np.ndarray:
-    """(nx-1, ny-1, nz-1): cells with at least one of their 8 vertices in the mask."""
-    v = vertex_mask
-    out = np.zeros(tuple(n - 1 for n in v.shape), bool)
-    for a, b, c in np.ndindex(2, 2, 2):
-        out |= v[a:a + out.shape[0], b:b + out.shape[1], c:c + out.shape[2]]
-    return out
-
-
-def _vertices_of(cell_mask: np.ndarray) -> np.ndarray:
-    """(nx, ny, nz): vertices of at least one cell of the mask."""
-    out = np.zeros(tuple(n + 1 for n in cell_mask.shape), bool)
-    for a, b, c in np.ndindex(2, 2, 2):
-        out[a:a + cell_mask.shape[0], b:b + cell_mask.shape[1], c:c + cell_mask.shape[2]] |= cell_mask
-    return out
-
-
-def _ground_connected(sigma: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
-    """Floaters of a density grid (nx, ny, nz) [1/m]: vertices (bool, same shape) of dense cells (a vertex
-    over ``threshold``) not connected (26-neighbours) to the ground layer, and the connected cells."""
-    from scipy import ndimage
-
-    dense = _cells_touching(sigma > threshold)
-    labels, _ = ndimage.label(dense, structure=np.ones((3, 3, 3)))
-    grounded = np.unique(labels[:, :, 0])
-    keep = np.isin(labels, grounded[grounded > 0])
-    return _vertices_of(dense & ~keep) & ~_vertices_of(keep), keep
 
 
 @njit(inline="always")
@@ -189,17 +51,6 @@ def _lookup(table, code):
     i = min(int(u), TABLE - 1)
     f = u - i
     return table[i] * (1.0 - f) + table[i + 1] * f
-
-
-@njit(inline="always")
-def _slab(o, d, lo, hi, t0, t1):
-    """Clip [t0, t1] to the slab lo <= o + t d <= hi along one axis."""
-    if abs(d) < 1e-12:
-        return (t0, t1) if lo <= o <= hi else (1.0, 0.0)
-    ta, tb = (lo - o) / d, (hi - o) / d
-    if ta > tb:
-        ta, tb = tb, ta
-    return max(t0, ta), min(t1, tb)
 
 
 def column_distance(empty: np.ndarray, box: np.ndarray) -> np.ndarray:
@@ -244,9 +95,7 @@ def _render(c2w, dirs_cam, grid, empty, column, dense, lo, hi, step, max_span, o
         dx, dy, dz = dx / norm, dy / norm, dz / norm
         ox, oy, oz = c2w[n, 0, 3], c2w[n, 1, 3], c2w[n, 2, 3]
         hxy = math.sqrt(dx * dx + dy * dy)
-        t0, t1 = _slab(ox, dx, lo[0], hi[0], 0.0, 1e30)
-        t0, t1 = _slab(oy, dy, lo[1], hi[1], t0, t1)
-        t0, t1 = _slab(oz, dz, lo[2], hi[2], t0, t1)
+        t0, t1 = box_interval(ox, oy, oz, dx, dy, dz, lo, hi)
         T, acc_r, acc_g, acc_b, acc_d = 1.0, 0.0, 0.0, 0.0, 0.0
         k = 0  # samples at t0 + (k + 0.5) step, as the field's own renderer takes them
         n_steps = int((t1 - t0) / step) + 1 if t1 > t0 else 0
@@ -295,12 +144,7 @@ def _render(c2w, dirs_cam, grid, empty, column, dense, lo, hi, step, max_span, o
             T -= w
             if T < T_MIN:
                 break
-        if dz > 0:  # the background, as the field's: a sky gradient above the horizon, ground colour below
-            e = math.sqrt(dz)
-            br, bg_, bb = (horizon[0] + (zenith[0] - horizon[0]) * e, horizon[1] + (zenith[1] - horizon[1]) * e,
-                           horizon[2] + (zenith[2] - horizon[2]) * e)
-        else:
-            br, bg_, bb = ground[0], ground[1], ground[2]
+        br, bg_, bb = background(dz, zenith, horizon, ground)
         out_rgb[n, q, 0] = min(255, int((acc_r + T * br) * 255 + 0.5))
         out_rgb[n, q, 1] = min(255, int((acc_g + T * bg_) * 255 + 0.5))
         out_rgb[n, q, 2] = min(255, int((acc_b + T * bb) * 255 + 0.5))

@@ -1,0 +1,160 @@
+"""The grid a fit bakes and the env renders: the contract between :mod:`nerfgym.field` and :mod:`nerfgym.render`.
+
+**Values.** Raw values at the vertices of a grid spanning the scene box, (nx, ny, nz, 4): density, then
+RGB. A sample interpolates the raw values trilinearly, then activates them ("post-activation", as DVGO
+does, gives sharp surfaces)::
+
+    sigma = softplus(raw_density + DENSITY_SHIFT) * DENSITY_SCALE   [1/m]
+    rgb = sigmoid(raw_rgb)                                           in [0, 1]
+
+**Rays.** A ray ``o + t d`` (unit ``d``, ``t`` [m]) sees the grid between its entry and exit of the box
+(:func:`box_interval`); what is left of its transmittance sees the :func:`background`: a sky gradient
+above the horizon, a constant ground colour below it.
+
+**File.** ``baked.npz`` (:class:`BakedField`): a JSON header (format, version, the producing config,
+box, density code range, sample step, background) and the arrays ``grid`` (4, nz, nx, ny) uint8 (planes
+compress better; (nx, ny, nz, 4) in memory), ``empty`` and ``dense`` (nx-1, ny-1, nz-1) uint8. Density
+codes 0..255 span ``density_range`` of raw density linearly; colour codes span [-COLOUR_RANGE,
+COLOUR_RANGE] of raw colour.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numba import njit, prange
+
+from nerfgym.errors import ArtifactError
+from nerfgym.io import read_npz_artifact, write_npz_artifact
+
+DENSITY_SHIFT = -3.0
+DENSITY_SCALE = 25.0
+SOLID = 5.0  # [1/m]: density of a surface (what the bake calls dense and the fit's air clearing stops at)
+COLOUR_RANGE = 7.0  # raw colours are clipped to [-7, 7] (sigmoid 0.001 .. 0.999) before quantising
+BAKED_FORMAT = "nerfgym.baked_field"
+BAKED_VERSION = 1
+
+
+def density(raw: np.ndarray) -> np.ndarray:
+    """Density sigma [1/m] of raw density values (any shape), float64."""
+    return np.logaddexp(0.0, np.asarray(raw) + DENSITY_SHIFT) * DENSITY_SCALE
+
+
+def raw_density(sigma: float | np.ndarray) -> np.ndarray:
+    """The raw density value(s) whose density is ``sigma`` [1/m] > 0 (any shape), float64: the inverse of
+    :func:`density`, as ``s + log(-expm1(-s))`` with s = sigma / DENSITY_SCALE, which neither overflows
+    for dense sigma nor loses digits for thin ones."""
+    s = np.asarray(sigma, np.float64) / DENSITY_SCALE
+    return s + np.log(-np.expm1(-s)) - DENSITY_SHIFT
+
+
+def grid_shape(box: np.ndarray, resolution: int) -> tuple[int, int, int]:
+    """Vertices per axis of a grid over ``box`` (2, 3) [m] with ``resolution`` vertices along its longest side."""
+    extent = np.asarray(box[1], np.float64) - np.asarray(box[0], np.float64)
+    n = np.maximum(2, np.round(extent / extent.max() * (resolution - 1)).astype(int) + 1)
+    return int(n[0]), int(n[1]), int(n[2])
+
+
+# The kernels of nerfgym.field.voxel_kernels and nerfgym.render.baked inline these and freeze the constants
+# above into numba's on-disk cache, which only watches their own files: after editing this module, delete
+# the *.nbi / *.nbc files in nerfgym/field/__pycache__ and nerfgym/render/__pycache__.
+@njit(inline="always")
+def _slab(o, d, lo, hi, t0, t1):
+    """Clip [t0, t1] to the slab lo <= o + t d <= hi of one axis (scalars)."""
+    if abs(d) < 1e-12:
+        return (t0, t1) if lo <= o <= hi else (1.0, 0.0)
+    ta, tb = (lo - o) / d, (hi - o) / d
+    if ta > tb:
+        ta, tb = tb, ta
+    return max(t0, ta), min(t1, tb)
+
+
+@njit(inline="always")
+def box_interval(ox, oy, oz, dx, dy, dz, lo, hi):
+    """(t0, t1) [m]: the part t >= 0 of the ray o + t d (scalars) inside the box ``lo``, ``hi`` (3,) [m];
+    empty (no samples) unless t1 > t0."""
+    t0, t1 = _slab(ox, dx, lo[0], hi[0], 0.0, 1e30)
+    t0, t1 = _slab(oy, dy, lo[1], hi[1], t0, t1)
+    return _slab(oz, dz, lo[2], hi[2], t0, t1)
+
+
+@njit(inline="always")
+def background(dz, zenith, horizon, ground):
+    """(r, g, b) in [0, 1] seen past the grid along a unit direction whose z component is ``dz``: from
+    ``horizon`` to ``zenith`` (3,) by sqrt(dz) above the horizon, ``ground`` (3,) below it."""
+    if dz > 0:
+        e = math.sqrt(dz)
+        return (horizon[0] + (zenith[0] - horizon[0]) * e, horizon[1] + (zenith[1] - horizon[1]) * e,
+                horizon[2] + (zenith[2] - horizon[2]) * e)
+    return ground[0], ground[1], ground[2]
+
+
+@njit(parallel=True, cache=True)
+def box_and_background(origins, dirs, lo, hi, zenith, horizon, ground):
+    """:func:`box_interval` and :func:`background` of a batch: origins, dirs (R, 3) float64, unit dirs.
+
+    Returns near, far (R,) [m] (far = near where the ray misses the box) and the background (R, 3).
+    """
+    n = origins.shape[0]
+    near, far, colour = np.empty(n), np.empty(n), np.empty((n, 3))
+    for r in prange(n):
+        o, d = origins[r], dirs[r]
+        t0, t1 = box_interval(o[0], o[1], o[2], d[0], d[1], d[2], lo, hi)
+        near[r], far[r] = t0, max(t0, t1)
+        colour[r, 0], colour[r, 1], colour[r, 2] = background(d[2], zenith, horizon, ground)
+    return near, far, colour
+
+
+@dataclass
+class BakedField:
+    """A baked grid and what is needed to render it (the module docstring has the format)."""
+
+    grid: np.ndarray  # (nx, ny, nz, 4) uint8: density code, then RGB codes
+    empty: np.ndarray  # (nx-1, ny-1, nz-1) uint8: each cell's distance to the nearest seen cell [cells]
+    dense: np.ndarray  # (nx-1, ny-1, nz-1) uint8: each cell's distance to the nearest dense cell [cells]
+    box: np.ndarray  # (2, 3) float64 [m]
+    density_range: tuple[float, float]  # raw density at code 0 and code 255
+    step: float  # [m] between samples along a ray
+    background: tuple[np.ndarray, np.ndarray, np.ndarray]  # sky zenith, sky horizon, ground colours (3,) in [0, 1]
+    config: dict  # what produced it: the field's config, the bake options, the town
+
+    @property
+    def max_span(self) -> int:
+        return int(self.config["bake"]["max_span"])
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.grid.nbytes + self.empty.nbytes + self.dense.nbytes)
+
+    def save(self, path: str | os.PathLike) -> None:
+        header = {"format": BAKED_FORMAT, "format_version": BAKED_VERSION, "config": self.config,
+                  "box": self.box.tolist(), "density_range": list(self.density_range), "step": self.step,
+                  "background": [c.tolist() for c in self.background]}
+        planes = np.ascontiguousarray(self.grid.transpose(3, 2, 0, 1))  # one plane per channel and height: compresses
+        write_npz_artifact(path, header, {"grid": planes, "empty": self.empty, "dense": self.dense}, compress=True)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> BakedField:
+        path = Path(path)
+        header, data = read_npz_artifact(path, BAKED_FORMAT, BAKED_VERSION, "baked field",
+                                         hint="make one with `nerfgym bake RUN --out DIR`")
+        missing = {"grid", "empty", "dense"} - set(data)
+        if missing:
+            raise ArtifactError(f"{path}: array(s) {sorted(missing)} missing from the baked field")
+        planes, empty, dense = data["grid"], data["empty"], data["dense"]
+        if planes.ndim != 4 or planes.shape[0] != 4:
+            raise ArtifactError(f"{path}: array 'grid' has shape {planes.shape}, expected (4, nz, nx, ny)")
+        grid = planes.transpose(2, 3, 1, 0)
+        cells = tuple(n - 1 for n in grid.shape[:3])
+        if (grid.dtype != np.uint8 or grid.ndim != 4 or grid.shape[3] != 4 or empty.shape != cells
+                or dense.shape != cells):
+            raise ArtifactError(f"{path}: arrays 'grid' {grid.shape} {grid.dtype}, 'empty' {empty.shape} and 'dense' "
+                                f"{dense.shape} do not fit together (expected (nx, ny, nz, 4) uint8 and cells {cells})")
+        bg = tuple(np.asarray(c, np.float64) for c in header["background"])
+        return cls(np.ascontiguousarray(grid), np.ascontiguousarray(empty, np.uint8),
+                   np.ascontiguousarray(dense, np.uint8), np.asarray(header["box"], np.float64),
+                   tuple(header["density_range"]), float(header["step"]), bg, header["config"])  # type: ignore[arg-type]
