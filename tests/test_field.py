@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -14,7 +15,7 @@ import pytest
 from conftest import TINY_FIT
 
 from nerfgym.capture import CaptureConfig, capture_town
-from nerfgym.errors import ArtifactError
+from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.field.backend import CHECKPOINT, read_checkpoint
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.evaluate import evaluate
@@ -76,10 +77,16 @@ def test_checkpoint_from_before_a_config_field_still_loads(tiny_run, tmp_path):
     run, trainer = tiny_run
     header, arrays = read_checkpoint(run / CHECKPOINT)
     del header["config"]["haze_threshold"]  # added later; older checkpoints lack it
+    header["config"]["lr"] = 0.1  # the voxel grid's own, written out before lr=0 meant "the backend's own"
     shutil.copytree(run, tmp_path / "old")
     write_npz_artifact(tmp_path / "old" / CHECKPOINT, header, arrays)
     old = Trainer.from_run(tmp_path / "old")
     assert old.step == trainer.step and old.config.haze_threshold == 0.0
+    again = Trainer(trainer.dataset_path, tmp_path / "old", TINY_FIT)  # the same options, lr left at 0
+    assert again.resume() and again.step == trainer.step
+    other = Trainer(trainer.dataset_path, tmp_path / "old", replace(TINY_FIT, lr=0.05))
+    with pytest.raises(ArtifactError, match="another config"):
+        other.resume()
 
 
 def test_clearing_the_air_empties_haze_in_the_grid_and_its_average():
@@ -190,3 +197,55 @@ def test_pose_refinement_moves_noisy_poses_toward_the_truth(tmp_path):
     after = pose_errors(tr.current_poses()[tr.train_idx], tr.ds.true_c2w[tr.train_idx])
     assert after["rotation_deg"] < before["rotation_deg"] / 2
     assert after["aligned_position_m"] < before["aligned_position_m"] / 1.3
+
+
+BOX = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.2]])
+
+
+def _batch(n=64, seed=0):
+    """Rays straight down onto the box from 0.5 m: origins, dirs, jitter, target rgb, depth, weights."""
+    rng = np.random.default_rng(seed)
+    origins = np.column_stack([rng.uniform(0, 1, (n, 2)), np.full(n, 0.5)])
+    dirs = np.tile([0.0, 0.0, -1.0], (n, 1))
+    return origins, dirs, rng.uniform(0, 1, n), rng.uniform(0, 1, (n, 3)), np.zeros(n), np.ones(n), np.zeros(n)
+
+
+@pytest.mark.parametrize("option", [{"tv_density": 1e-4}, {"tv_colour": 0.0}, {"haze_threshold": 2.0},
+                                    {"coarse_stages": 1, "upsample_steps": (100,)}, {"initial_density": -5.0},
+                                    {"threads": 4}])
+def test_hashgrid_refuses_the_voxel_grids_own_options(option):
+    from nerfgym.field.backend import make_backend
+
+    name, value = next(iter(option.items()))
+    with pytest.raises(ConfigError, match=rf"FieldConfig\.{name} = {re.escape(repr(value))} applies to the voxel "
+                                          rf"backend only; the hashgrid backend expects the default"):
+        make_backend(FieldConfig(backend="hashgrid", **option), BOX, np.zeros(3))
+
+
+def test_voxel_lr_is_the_first_adam_step_and_defaults_to_its_own():
+    old = FieldConfig.from_dict({**FieldConfig().to_dict(), "lr": 0.1})  # as checkpoints before lr=0 meant "own"
+    cfg = replace(old, backend="voxel", resolution=32, coarse_stages=0, upsample_steps=())
+    for lr, expected in ((0.1, 0.1), (0.0, 0.1), (0.03, 0.03)):
+        field = VoxelField(replace(cfg, lr=lr), BOX, np.zeros(3))
+        before = field.grid.copy()
+        field.train_step(*_batch(), 0.5, False)
+        assert np.isclose(np.abs(field.grid - before).max(), 0.5 * expected, rtol=1e-3)  # Adam's first step: lr
+
+
+def test_hashgrid_honours_lr_sparsity_and_occupancy_warmup():
+    from nerfgym.field.hashgrid import HashGridField
+
+    assert HashGridField(FieldConfig(backend="hashgrid"), BOX, np.zeros(3)).opt.param_groups[0]["lr"] == 1e-2
+    field = HashGridField(FieldConfig(backend="hashgrid", lr=3e-3, sparsity=0.1, occupancy_every=1,
+                                      occupancy_warmup=2), BOX, np.zeros(3))
+    tables = field.model.encoding.tables.detach().clone()
+    batch = _batch()
+    rgb, loss, _, _ = field.train_step(*batch, 0.5, False)
+    assert field.opt.param_groups[0]["lr"] == 1.5e-3
+    step = (field.model.encoding.tables.detach() - tables).abs().max().item()
+    assert np.isclose(step, 1.5e-3, rtol=1e-3)  # Adam's first step: lr
+    prior = loss - ((rgb - batch[3]) ** 2).mean(1)  # w_rgb 1, w_depth 0: the rest is the sparsity prior
+    assert (prior > 0.1 * 48 * np.log1p(2 * 0.3**2)).all()  # 48 samples of a fresh field's ~0.37 /m at least
+    assert (field.occ_density == 1e3).all()  # no occupancy update before occupancy_warmup
+    field.train_step(*_batch(seed=1), 1.0, False)
+    assert (field.occ_density < 1e3).any()

@@ -7,11 +7,18 @@ from dataclasses import asdict, dataclass, fields
 from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
+VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
+              "threads")
+"""Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
 @dataclass(frozen=True)
 class FieldConfig:
-    """How to fit a radiance field to an aerial `transforms.json` dataset."""
+    """How to fit a radiance field to an aerial `transforms.json` dataset.
+
+    Every option applies to both backends unless its docstring says "voxel only": those the hash
+    grid refuses (ConfigError) when set to anything but their default.
+    """
 
     backend: str = "auto"
     """"voxel" (fused numba kernels, the CPU default), "hashgrid" (torch, the paper's model and the
@@ -25,13 +32,16 @@ class FieldConfig:
     batch_rays: int = 4096
     """Image rays per step (road-prior rays come on top)."""
     resolution: int = 512
-    """Final voxel grid vertices along the scene box's longest side (voxel backend)."""
+    """Vertices along the scene box's longest side of the final voxel grid (voxel) or of the grid a bake
+    samples the hash grid at (hashgrid)."""
     coarse_stages: int = 2
-    """Coarse-to-fine: the grid starts at resolution / 2**coarse_stages and doubles at upsample_steps."""
+    """Coarse-to-fine: the grid starts at resolution / 2**coarse_stages and doubles at upsample_steps (voxel
+    only)."""
     upsample_steps: tuple[int, ...] = (300, 900)
-    """Steps at which the grid doubles its resolution (one per coarse stage)."""
-    lr: float = 0.1
-    """Adam learning rate of the grid at step 0; decays exponentially to lr * lr_final."""
+    """Steps at which the grid doubles its resolution (one per coarse stage; voxel only)."""
+    lr: float = 0.0
+    """Adam learning rate of the field at step 0; decays exponentially to lr * lr_final. 0: the backend's own
+    (voxel 0.1, hashgrid 0.01)."""
     lr_final: float = 0.1
     """Learning-rate ratio reached at max_steps."""
     betas: tuple[float, float] = (0.9, 0.99)
@@ -39,20 +49,22 @@ class FieldConfig:
     ema_decay: float = 0.99
     """Per-step decay of the weights' exponential moving average used to evaluate and bake."""
     tv_density: float = 1e-5
-    """Total-variation weight on the raw density grid (against floaters)."""
+    """Total-variation weight on the raw density grid (against floaters; voxel only)."""
     tv_colour: float = 1e-6
-    """Total-variation weight on the raw colour grid."""
+    """Total-variation weight on the raw colour grid (voxel only)."""
     sparsity: float = 1e-5
-    """Weight of the Cauchy sparsity prior log(1 + 2 sigma^2) per sample (against fog in street views)."""
+    """Weight of the Cauchy sparsity prior log(1 + 2 sigma^2) per sample in an occupied cell (against fog in
+    street views)."""
     occupancy_threshold: float = 0.5
-    """Density [1/m] under which an occupancy cell counts as empty and is skipped."""
+    """Density [1/m] under which an occupancy cell counts as empty and is skipped (and, in a bake, under which
+    a vertex counts as unseen)."""
     occupancy_every: int = 16
     """Steps between occupancy-grid updates."""
     occupancy_warmup: int = 64
     """Steps before the first occupancy update (until then every cell is sampled)."""
     initial_density: float = -3.0
     """Raw density the voxel grid starts from (-3: 0.06 / m, below occupancy_threshold, so space that no
-    training ray reaches ends up empty instead of hazy)."""
+    training ray reaches ends up empty instead of hazy; voxel only)."""
     road_prior: bool = True
     """Mix rays normal to the known road surface, with the road's colour and depth, into every batch."""
     road_prior_fraction: float = 0.1
@@ -65,7 +77,7 @@ class FieldConfig:
     """Density [1/m] under which the air above each column's topmost surface (5 /m) is emptied, every 64
     steps of the finest stage (0: never). Aerial views barely see a thin haze, street views look through
     metres of it: on the default town, 2 sharpens the road (road depth error 0.12 -> 0.05 m) and renders
-    1.4x faster baked, but costs 2.3 dB of aerial PSNR (benchmarks/RESULTS.md)."""
+    1.4x faster baked, but costs 2.3 dB of aerial PSNR (benchmarks/RESULTS.md). Voxel only."""
     road_height: float = 2.5
     """Distance above the road from which the prior rays start [m] (the drone's height)."""
     holdout_every: int = 10
@@ -87,7 +99,8 @@ class FieldConfig:
     checkpoint_minutes: float = 2.0
     """Wall time between checkpoints [min]; one is always written at the end."""
     threads: int = 2
-    """Gradient buffers for the voxel kernels: one per thread, fixed so results do not depend on the machine."""
+    """Gradient buffers for the voxel kernels: one per thread, fixed so results do not depend on the machine
+    (voxel only)."""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -101,6 +114,19 @@ class FieldConfig:
         for name in ("max_steps", "batch_rays", "eval_every", "occupancy_every", "holdout_every", "threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"FieldConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.lr < 0:
+            raise ConfigError(f"FieldConfig.lr must be > 0, or 0 for the backend's own, got {self.lr}")
+
+    def refuse_voxel_only(self, backend: str) -> None:
+        """Raise ConfigError if an option of :data:`VOXEL_ONLY` is set away from its default for ``backend``,
+        a resolved backend name ("voxel" or "hashgrid")."""
+        if backend == "voxel":
+            return
+        defaults = {f.name: f.default for f in fields(self)}
+        for name in VOXEL_ONLY:
+            if getattr(self, name) != defaults[name]:
+                raise ConfigError(f"FieldConfig.{name} = {getattr(self, name)!r} applies to the voxel backend only; "
+                                  f"the {backend} backend expects the default {defaults[name]!r} (or backend='voxel')")
 
     def to_dict(self) -> dict:
         return asdict(self)

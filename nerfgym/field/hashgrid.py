@@ -6,6 +6,9 @@ samples in empty cells of an occupancy grid (updated as instant-ngp does: decaye
 density at random points in each cell) are dropped before the field is queried. The entry, exit
 and background of each ray come from :mod:`nerfgym.grid` on the CPU, with no gradient (as
 nerfstudio's samplers give none through the sample positions).
+
+Of FieldConfig it honours all but the voxel grid's own options (``config.VOXEL_ONLY``), which it
+refuses unless they keep their defaults.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from torch import nn
 from nerfgym.field.config import FieldConfig
 from nerfgym.grid import box_and_background, grid_shape, raw_density
 
+LR = 1e-2  # Adam's learning rate at step 0 unless FieldConfig.lr says otherwise
 N_SAMPLES = 48
 LEVELS, FEATURES, LOG2_TABLE, BASE_RES, MAX_RES = 16, 2, 19, 16, 2048
 OCC_RES = 64  # occupancy cells along the box's longest side
@@ -89,13 +93,15 @@ class HashGridField:
     """Same interface as :class:`~nerfgym.field.voxel.VoxelField`; arrays in and out are NumPy."""
 
     def __init__(self, config: FieldConfig, box: np.ndarray, background_ground: np.ndarray) -> None:
+        config.refuse_voxel_only("hashgrid")
         self.config = config
+        self.lr = config.lr or LR
         self.device = _device()
         gen = torch.Generator().manual_seed(config.seed)
         self.model = HashField(gen).to(self.device)
         self.ema = HashField(gen).to(self.device)
         self.ema.load_state_dict(self.model.state_dict())
-        self.opt = torch.optim.Adam(self.model.parameters(), lr=1e-2, betas=config.betas, eps=1e-15)
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=self.lr, betas=config.betas, eps=1e-15)
         self.box_np = np.asarray(box, np.float64)  # (2, 3) [m]
         self.box = torch.tensor(box, dtype=torch.float32, device=self.device)
         extent = box[1] - box[0]
@@ -121,8 +127,8 @@ class HashGridField:
 
     def _render(self, model: HashField, o: torch.Tensor, d: torch.Tensor, near: torch.Tensor, far: torch.Tensor,
                 bg: torch.Tensor, jitter: torch.Tensor):
-        """Volume rendering of rays (R,) from :meth:`_rays`. Returns colour (R, 3), ray distance (R,) [m] and
-        opacity (R,)."""
+        """Volume rendering of rays (R,) from :meth:`_rays`. Returns colour (R, 3), ray distance (R,) [m],
+        opacity (R,) and the sparsity prior sum of log(1 + 2 sigma^2) over each ray's samples (R,)."""
         lo, hi = self.box[0], self.box[1]
         hit = far > near
         k = torch.arange(N_SAMPLES, device=self.device)
@@ -143,7 +149,7 @@ class HashGridField:
         trans = torch.cumprod(torch.cat([torch.ones_like(alpha[:, :1]), 1 - alpha + 1e-10], -1), -1)
         w = trans[:, :-1] * alpha
         colour = (w[..., None] * rgb).sum(1) + trans[:, -1:] * bg
-        return colour, (w * t).sum(1), w.sum(1)
+        return colour, (w * t).sum(1), w.sum(1), torch.log1p(2 * sigma * sigma).sum(1)
 
     def update_occupancy(self) -> None:
         """instant-ngp's rule: decay each cell's density by 0.95, then max with the density at a random point."""
@@ -157,20 +163,22 @@ class HashGridField:
         self.occ_density = torch.maximum(self.occ_density * 0.95, sigma.reshape(self.occ_shape))
 
     def train_step(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, lr_scale, ray_grads):
+        """One Adam step on a batch of rays; the same loss as :func:`voxel_kernels.train_rays` (its sparsity
+        prior on the samples in occupied cells, which here span the whole ray)."""
         self.step += 1
         o, d, near, far, bg = self._rays(origins, dirs, ray_grads)
         for g in self.opt.param_groups:
-            g["lr"] = 1e-2 * lr_scale
-        colour, depth, _ = self._render(self.model, o, d, near, far, bg, self._t(jitter))
+            g["lr"] = self.lr * lr_scale
+        colour, depth, _, prior = self._render(self.model, o, d, near, far, bg, self._t(jitter))
         loss = (self._t(w_rgb) * ((colour - self._t(target_rgb)) ** 2).mean(-1)
-                + self._t(w_depth) * (depth - self._t(target_depth)) ** 2)
+                + self._t(w_depth) * (depth - self._t(target_depth)) ** 2 + self.config.sparsity * prior)
         self.opt.zero_grad(set_to_none=True)
         loss.sum().backward()
         self.opt.step()
         with torch.no_grad():
             for pe, pm in zip(self.ema.parameters(), self.model.parameters(), strict=True):
                 pe.lerp_(pm, 1 - self.config.ema_decay)
-        if self.step % self.config.occupancy_every == 0 and self.step > 64:
+        if self.step % self.config.occupancy_every == 0 and self.step >= self.config.occupancy_warmup:
             self.update_occupancy()
         zeros = np.zeros((len(origins), 3))
         g_o = o.grad.cpu().numpy() if ray_grads else zeros
@@ -180,7 +188,7 @@ class HashGridField:
     def ray_gradients(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth):
         """dL/d(origin), dL/d(direction) (R, 3) of a batch through the EMA model, which stays unchanged."""
         o, d, near, far, bg = self._rays(origins, dirs, True)
-        colour, depth, _ = self._render(self.ema, o, d, near, far, bg, self._t(jitter))
+        colour, depth, _, _ = self._render(self.ema, o, d, near, far, bg, self._t(jitter))
         loss = (self._t(w_rgb) * ((colour - self._t(target_rgb)) ** 2).mean(-1)
                 + self._t(w_depth) * (depth - self._t(target_depth)) ** 2)
         g_o, g_d = torch.autograd.grad(loss.sum(), [o, d])
@@ -192,8 +200,8 @@ class HashGridField:
         out: list[list[np.ndarray]] = [[], [], []]
         for a in range(0, len(origins), 32768):
             o, d, near, far, bg = self._rays(origins[a:a + 32768], dirs[a:a + 32768])
-            jitter = torch.full((len(o),), 0.5, device=self.device)
-            for lst, v in zip(out, self._render(model, o, d, near, far, bg, jitter), strict=True):
+            rgb, dist, acc, _ = self._render(model, o, d, near, far, bg, torch.full((len(o),), 0.5, device=self.device))
+            for lst, v in zip(out, (rgb, dist, acc), strict=True):
                 lst.append(v.cpu().numpy().astype(np.float64))
         return tuple(np.concatenate(v) for v in out)
 

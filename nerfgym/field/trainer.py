@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -134,7 +134,8 @@ class Trainer:
         if not path.exists():
             return False
         header, arrays = read_checkpoint(path)
-        if FieldConfig.from_dict(header["config"]) != self.config:
+        saved = FieldConfig.from_dict(header["config"])  # lr: 0.1 before lr=0 meant "the backend's own", still so
+        if replace(saved, lr=saved.lr or self.field.lr) != replace(self.config, lr=self.field.lr):
             raise ArtifactError(f"{path}: was written with another config; fit into a new --out folder, "
                                 "or pass the same options")
         self.field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})

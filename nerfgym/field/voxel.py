@@ -8,6 +8,7 @@ from nerfgym.field import voxel_kernels as vk
 from nerfgym.field.config import FieldConfig
 from nerfgym.grid import SOLID, grid_shape, raw_density
 
+LR = 0.1  # Adam's learning rate at step 0 unless FieldConfig.lr says otherwise
 OCC_DIV = 4  # voxels per occupancy cell along each axis
 EMA_EVERY = 8  # steps between updates of the weights' moving average
 CLEAR_EVERY = 64  # steps between clearings of the air, in the finest stage
@@ -21,6 +22,7 @@ class VoxelField:
 
     def __init__(self, config: FieldConfig, box: np.ndarray, background_ground: np.ndarray) -> None:
         self.config = config
+        self.lr = config.lr or LR
         self.box = np.asarray(box, dtype=np.float64)
         self.background = (np.asarray(config.sky_zenith, np.float64), np.asarray(config.sky_horizon, np.float64),
                            np.asarray(background_ground, np.float64))
@@ -105,7 +107,7 @@ class VoxelField:
                       self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, ray_grads,
                       rgb, depth, loss, g_o, g_d)
         touched = vk.take_marked(self.mark)
-        lr = np.full(4, cfg.lr * lr_scale)
+        lr = np.full(4, self.lr * lr_scale)
         tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
         vk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
                      self.step, tv)
