@@ -26,7 +26,8 @@ def dagger(env, images: np.ndarray, actions: np.ndarray, iterations: int = 4, ep
     policy, _ = train_bc(images, actions, bc, progress=False)
     table = [{"iteration": 0, "samples": len(images), **(evaluate(policy) if evaluate else {})}]
     for it in range(1, iterations + 1):
-        new_images, new_actions, by_policy = [], [], []
+        new_images, new_actions = [], []
+        by_policy: list[bool] = []
         mix = _mixture(policy, beta**it, rng, by_policy)
         for k in range(episodes):
             r = rollout(env, mix, seed=seed + 1000 * it + k, max_steps=max_steps)

@@ -1,6 +1,6 @@
 """Closed-loop deployment with a safety driver: interventions and path RMSE along a route.
 
-The protocol of ``DESIGN.md`` ("Experiments"): the policy drives the route from its start; when the
+The paper's protocol: the policy drives the route from its start; when the
 car is farther than ``max_lateral`` from the route's centre line, or its heading error exceeds
 ``max_heading``, or the env ends the episode early (off the road, into a house), the safety driver
 puts it back on the nearest centre-line point, heading along the route, and counts one

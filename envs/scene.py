@@ -70,7 +70,8 @@ class Scene:
             raise ConfigError(f"renderer={kind!r}: expected one of {RENDERERS}")
         if kind not in self._renderers:
             if kind == "field":
-                from nerfgym.render.baked import BakedField, BakedRenderer
+                from nerfgym.grid import BakedField
+                from nerfgym.render.baked import BakedRenderer
 
                 self._renderers[kind] = BakedRenderer(BakedField.load(self.path / "baked.npz"))
             elif kind == "reference":

@@ -165,7 +165,7 @@ def test_road_prior_improves_street_views(default_capture, tmp_path):
     """Street-level quality with and without the road prior (about 5 minutes).
 
     At this budget and above the prior helps; on much smaller fits (a 192-vertex grid, 128x96
-    images, 700 steps) it was measured to hurt, see the note of issue 3.
+    images, 700 steps) it was measured to hurt (benchmarks/RESULTS.md, the field stage).
     """
     street = {}
     for prior in (True, False):

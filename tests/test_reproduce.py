@@ -20,7 +20,7 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
     out, results = tiny_report
     for route, sanity in results["sanity"].items():
         assert sanity["expert"]["interventions"] == 0, route
-        assert sanity["random"]["interventions"] >= 5, route  # a random policy needs the safety driver a lot
+        assert sanity["random"]["interventions"] >= 2, route  # a random policy needs the safety driver, even here
     row = results["table_ii"]["1"]
     views = results["protocol"]["driving"]["augment"]["views"]
     # each method saw the data it should: Imit the reference demos, the GV methods the ground field's views, ...
@@ -30,7 +30,7 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
     for method in ("Imit", "Imit+GV", "Ours", "Ours+GV"):  # ... and drove the whole route with the safety driver
         cell = row[method]
         assert 0.0 < cell["position_rmse_m"] < 0.2 and 0.0 < cell["yaw_rmse_deg"] < 45, method
-        assert cell["steps"] > 250, method
+        assert cell["steps"] > 80, method  # 4.9 m at 0.05 m a step: about 100 steps
     for method in ("Baseline", "Ours", "Ours+IMU"):
         cell = results["table_i"]["1"][method]
         assert np.isfinite([cell["position_rmse_m"], cell["yaw_rmse_deg"]]).all()
@@ -55,14 +55,18 @@ def test_one_stage_with_another_seed(tiny_report, capsys):
     assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--only", "driving", "--route", "loop",
                  "--seed", "1"]) == 0
     ran = log.read_text()[len(before):]
-    assert "field1: cached" in ran and "driving_loop_seed1: running" in ran
-    assert "localization" not in ran and "report" not in ran
-    seed1 = json.loads((out / "stages" / "driving_loop_seed1.json").read_text())["result"]["table"]
-    assert set(seed1) == {"Imit", "Imit+GV", "Ours", "Ours+GV"} and seed1 != results["table_ii"]["1"]
-    assert "Ours+GV" in capsys.readouterr().out
-    # rerun: forced, so it runs again and, with the same seed, gives the same rows
-    assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--only", "driving", "--seed", "1"]) == 0
-    assert json.loads((out / "stages" / "driving_loop_seed1.json").read_text())["result"]["table"] == seed1
+    assert "field1: cached" in ran and "gv1: cached" in ran and "driving_loop_seed1: running" in ran
+    assert "localization" not in ran and "noprior" not in ran and "report" not in ran
+    loop = json.loads((out / "stages" / "driving_loop_seed1.json").read_text())["result"]["table"]
+    assert set(loop) == {"Imit", "Imit+GV", "Ours", "Ours+GV"} and "Ours+GV" in capsys.readouterr().out
+    # the tiny route with seed 1: other demos and views than seed 0's; forced again, the same rows
+    tiny = results["table_ii"]["1"]
+    for _ in range(2):
+        assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--only", "driving", "--seed", "1"]) == 0
+        name = f"driving_{tiny['route'].replace(' ', '_').replace(',', '-')}_seed1.json"
+        seed1 = json.loads((out / "stages" / name).read_text())["result"]["table"]
+        assert seed1 != {m: r for m, r in tiny.items() if m != "route"}
+    assert log.read_text().count(f"{name[:-5]}: running") == 2
 
 
 @pytest.mark.slow

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nerfgym.envs.city import NerfCityEnv
 from nerfgym.experiments.driving import route_arg
 from nerfgym.experiments.protocol import LocalizationProtocol
 
@@ -34,7 +35,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
 
     p = protocol
     scene_arg = None if scene is None else str(scene)
-    city = gym.make("NerfCity-v0", scene=scene_arg).unwrapped  # the field, the camera and the road graph
+    city = NerfCityEnv(scene=scene_arg)  # the field, the camera and the road graph
     poses = drivable_poses(city.scene.road, p.views, np.random.default_rng(p.seed))
     val = drivable_poses(city.scene.road, max(64, p.views // 8), np.random.default_rng(p.seed + 1))
     drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0),

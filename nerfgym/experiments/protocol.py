@@ -17,6 +17,9 @@ from nerfgym.errors import ConfigError
 from nerfgym.field.config import FieldConfig
 
 
+TINY_ROUTE = "0,0 1,0 1,1"  # two streets and a left turn: 4.9 m, a third of the loop
+
+
 @dataclass(frozen=True)
 class DrivingProtocol:
     """Table II: the driving methods' data, training and deployment, per route."""
@@ -73,10 +76,11 @@ class Protocol:
     """Table I's scenarios (house arrangements on the same roads); Table II drives the first."""
     capture: CaptureConfig = CaptureConfig()
     """The aerial and ground captures of every town."""
-    fit: FieldConfig = FieldConfig(max_steps=3600, max_minutes=30.0)
-    """Every fit (aerial, no-prior and ground-view fields alike); its seed is ``seed``. Fits stop at a step
-    count, not at a time budget, so a seed gives the same fields on any machine (max_minutes is only a
-    safety cap): 3600 steps take about 9 minutes on 2 cores."""
+    fit: FieldConfig = FieldConfig(backend="voxel", max_steps=3600, max_minutes=30.0)
+    """Every fit (aerial, no-prior and ground-view fields alike); its seed is ``seed``. Fits run on the voxel
+    backend (a GPU's hash grid would fit other fields) and stop at a step count, not at a time budget, so a
+    seed gives the same fields on any machine (max_minutes is only a safety cap): 3600 steps take about
+    9 minutes on 2 cores."""
     driving: DrivingProtocol = DrivingProtocol()
     localization: LocalizationProtocol = LocalizationProtocol()
 
@@ -94,7 +98,7 @@ class Protocol:
     @classmethod
     def quick(cls) -> Protocol:
         return cls(capture=CaptureConfig(lawnmower=6, orbit=24, ground_images=100),
-                   fit=FieldConfig(max_steps=900, max_minutes=10.0, resolution=256, coarse_stages=1,
+                   fit=FieldConfig(backend="voxel", max_steps=900, max_minutes=10.0, resolution=256, coarse_stages=1,
                                    upsample_steps=(150,)),
                    driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15),
                    localization=LocalizationProtocol(views=2000, epochs=15))
@@ -104,10 +108,10 @@ class Protocol:
         return cls(scenarios=(1,),
                    capture=CaptureConfig(aerial_width=48, aerial_height=36, lawnmower=3, orbit=6, ground_images=12,
                                          ground_width=32, ground_height=24),
-                   fit=FieldConfig(max_steps=40, resolution=64, coarse_stages=0, upsample_steps=(), batch_rays=1024,
-                                   eval_every=1000),
-                   driving=DrivingProtocol(routes=("loop",), demos=1, augment=AugmentConfig(views=64), epochs=2),
-                   localization=LocalizationProtocol(views=128, epochs=2))
+                   fit=FieldConfig(backend="voxel", max_steps=40, resolution=64, coarse_stages=0, upsample_steps=(),
+                                   batch_rays=1024, eval_every=1000),
+                   driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=1, augment=AugmentConfig(views=64), epochs=2),
+                   localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2))
 
     def with_seeds(self, world: int | None = None, experiments: int | None = None) -> Protocol:
         """The same protocol with the world's seed and/or the experiments' seed changed."""

@@ -68,12 +68,12 @@ def best_drive(table_ii: dict) -> tuple[str, str, str]:
 def street_views(target: Path, scene: Path, noprior: Path, route: str, n: int = 4) -> None:
     """Street views along ``route``: the field with the road prior | without it | the reference town."""
     import cv2
-    import gymnasium as gym
 
+    from nerfgym.envs.city import NerfCityEnv
     from nerfgym.envs.scene import load_scene
     from nerfgym.io import write_png
 
-    city = gym.make("NerfCity-v0", scene=str(scene), route=route_arg(route)).unwrapped
+    city = NerfCityEnv(scene=str(scene), route=route_arg(route))
     s = city.route.length * (np.arange(n) + 0.5) / n
     xy, h = city.route.at(s)
     c2w = city.camera_poses(np.concatenate([xy, h[:, None]], 1))
@@ -91,11 +91,11 @@ def drive_gif(target: Path, scene: Path, path: list, route: str, renderer: str, 
     """An animated GIF of a driven path (T, 3): the map with the car and its camera's view (``renderer``) inset."""
     import io
 
-    import gymnasium as gym
     from PIL import Image
 
-    env = gym.make("NerfCity-v0", scene=str(scene), route=route_arg(route), renderer=renderer,
-                   render_mode="rgb_array")
+    from nerfgym.envs.city import NerfCityEnv
+
+    env = NerfCityEnv(render_mode="rgb_array", scene=str(scene), route=route_arg(route), renderer=renderer)
     frames = []
     for pose in np.asarray(path)[::every]:
         env.reset(options={"pose": pose})

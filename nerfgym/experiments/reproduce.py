@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -65,23 +66,23 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         scenes = {k: out / "scenes" / f"aerial{k}" for k in scenarios}
         for k in scenarios:
             stages.run(f"town{k}", {"scenario": k, "seed": protocol.seed, "capture": p["capture"]},
-                       lambda k=k: make_town(towns[k], k, protocol.seed, capture, quiet), rerun=only == "town")
+                       partial(make_town, towns[k], k, protocol.seed, capture, quiet), rerun=only == "town")
         if only == "town":
             return {"stages": dict.fromkeys(stages.seconds)}
         for k in scenarios:
-            stages.run(f"field{k}", world, lambda k=k: fit_and_bake(towns[k] / "aerial", out / "fields" / f"aerial{k}",
-                                                                   scenes[k], fit, quiet), rerun=refit)
+            stages.run(f"field{k}", world, partial(fit_and_bake, towns[k] / "aerial", out / "fields" / f"aerial{k}",
+                                                   scenes[k], fit, quiet), rerun=refit)
         first = scenarios[0]
         gv_scene = out / "scenes" / f"ground{first}"
         noprior_scene = out / "scenes" / f"aerial{first}_noprior"
         if only != "localization":  # the GV methods' field
-            stages.run(f"gv{first}", world, lambda: fit_and_bake(towns[first] / "ground",
-                                                                 out / "fields" / f"ground{first}", gv_scene, fit,
-                                                                 quiet), rerun=refit)
+            stages.run(f"gv{first}", world, partial(fit_and_bake, towns[first] / "ground",
+                                                    out / "fields" / f"ground{first}", gv_scene, fit, quiet),
+                       rerun=refit)
         if only in (None, "field"):  # the report's street views
             stages.run(f"field{first}_noprior", {**world, "fit": noprior.to_dict()},
-                       lambda: fit_and_bake(towns[first] / "aerial", out / "fields" / f"aerial{first}_noprior",
-                                            noprior_scene, noprior, quiet), rerun=refit)
+                       partial(fit_and_bake, towns[first] / "aerial", out / "fields" / f"aerial{first}_noprior",
+                               noprior_scene, noprior, quiet), rerun=refit)
         source: dict[str, Any] = {"scenarios": scenarios}
     else:
         dataset = Path(aerial)
@@ -90,7 +91,7 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         scenes = {1: out / "scenes" / "own"}
         source = {"aerial": str(dataset.resolve()), "roads": str(Path(roads).resolve()) if roads else None}
         stages.run("field_own", {"fit": p["fit"], **source},
-                   lambda: fit_and_bake(dataset, out / "fields" / "own", scenes[1], fit, quiet, roads), rerun=refit)
+                   partial(fit_and_bake, dataset, out / "fields" / "own", scenes[1], fit, quiet, roads), rerun=refit)
     real = "reference" if (scenes[first] / "scene.json").exists() else "field"
     if only in ("town", "field"):
         return {"stages": dict.fromkeys(stages.seconds)}
@@ -103,13 +104,13 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         for route in drive.routes:
             driving[route] = stages.run(
                 f"driving_{route_tag(route)}_seed{drive.seed}", {**base, "driving": drive_key, "route": route},
-                lambda route=route: driving_experiment(drive, route, scenes[first], gv_scene, real,
-                                                       policies=out / "policies"), rerun=only == "driving")
+                partial(driving_experiment, drive, route, scenes[first], gv_scene, real, policies=out / "policies"),
+                rerun=only == "driving")
     if only in (None, "localization"):
         for k in scenarios:
             localization[k] = stages.run(
                 f"localization{k}_seed{loc.seed}", {**base, "localization": p["localization"], "scenario": k},
-                lambda k=k: localization_experiment(loc, scenes[k], real, networks=out / "policies"),
+                partial(localization_experiment, loc, scenes[k], real, networks=out / "policies"),
                 rerun=only == "localization")
     if only is not None:
         return {"stages": {**{f"driving {r}": v for r, v in driving.items()},
@@ -125,7 +126,7 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         "stage_seconds": dict(stages.seconds), "wall_seconds": time.perf_counter() - t_start}
     report.trajectories_figure(out / "trajectories.png", scenes[first], driving, drive.routes)
     results["street_views"] = noprior_scene is not None and real == "reference"
-    if results["street_views"]:
+    if noprior_scene is not None and real == "reference":
         report.street_views(out / "street_views.png", scenes[first], noprior_scene, drive.routes[0])
     best = report.best_drive(results["table_ii"])
     report.drive_gif(out / "best_method.gif", scenes[first], driving[best[1]]["paths"][best[2]], best[1], real)
