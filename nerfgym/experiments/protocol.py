@@ -16,7 +16,6 @@ from nerfgym.capture import CaptureConfig
 from nerfgym.errors import ConfigError
 from nerfgym.field.config import FieldConfig
 
-
 TINY_ROUTE = "0,0 1,0 1,1"  # two streets and a left turn: 4.9 m, a third of the loop
 
 

@@ -6,7 +6,7 @@ import numpy as np
 from highway_env.road.road import RoadNetwork
 
 from nerfgym.cameras import Camera, project, rotation_from_axis_angle
-from nerfgym.town.roads import lane_indices
+from nerfgym.town.roads import sample_lane_points
 
 
 def corrected_poses(c2w: np.ndarray, corrections: np.ndarray) -> np.ndarray:
@@ -29,13 +29,7 @@ def world_rays(c2w: np.ndarray, image_idx: np.ndarray, dirs_cam: np.ndarray) -> 
 
 def sample_road_points(road: RoadNetwork, n: int, rng: np.random.Generator) -> np.ndarray:
     """(n, 2) points spread uniformly over the road surface (the union of all lanes) [m]."""
-    lanes = [road.get_lane(i) for i in lane_indices(road)]
-    lengths = np.array([lane.length for lane in lanes])
-    which = rng.choice(len(lanes), size=n, p=lengths / lengths.sum())
-    s = rng.uniform(0, 1, n)
-    lat = rng.uniform(-0.5, 0.5, n)
-    return np.array([lanes[k].position(u * lanes[k].length, v * lanes[k].width) for k, u, v in zip(which, s, lat,
-                                                                                                    strict=True)])
+    return sample_lane_points(road, n, rng, lateral_share=1.0)[0]
 
 
 def road_prior_rays(points: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
