@@ -142,8 +142,8 @@ def _reproduce(args: argparse.Namespace) -> None:
     results = reproduce(args.out, protocol, quiet=args.quiet, command=command, aerial=args.aerial, roads=args.roads,
                         only=args.only)
     if args.only:
-        for name, result in results["stages"].items():
-            print(f"{name}: " + json.dumps(result["table"] if result and "table" in result else result))
+        for name, result in results["stages"].items():  # a table's rows, a field's metrics, a town's timings
+            print(f"{name}: " + json.dumps(result.get("table", result.get("metrics", result.get("seconds")))))
         print(f"stage records in {args.out}/stages/ (no report: --only)")
     else:
         print(f"wrote {args.out}/report.md and results.json in {results['wall_seconds'] / 60:.1f} min")

@@ -10,8 +10,9 @@ Stages, each cached in ``OUT/stages/NAME.json`` with the key it was computed for
 4. ``localization{k}_seed{s}`` (Table I): :func:`.localization.localization_experiment` per scenario.
 5. The report: ``report.md``, figures, a GIF and ``results.json`` with every number (:mod:`.report`).
 
-``only`` reruns one kind of stage ("town", "field", "driving" or "localization") even if it is cached,
-runs what it needs as usual (cached stages are read), and skips the rest and the report.
+``only`` reruns one kind of stage ("town", "field", "driving" or "localization") even if it is cached
+(fields are fitted afresh), runs what it needs as usual (cached stages are read), and skips the rest and
+the report.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ RESULTS_FORMAT, RESULTS_VERSION = "nerfgym.reproduce_results", 2
 def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command: str = "",
               aerial: str | Path | None = None, roads: str | Path | None = None, only: str | None = None) -> dict:
     """Run every stage of ``protocol`` into folder ``out``; returns results.json's content (with ``only``:
-    ``{"stages": {name: result}}`` of the stages it reran, and no report).
+    ``{"stages": {name: result}}`` of the stages it ran, and no report).
 
     With ``aerial`` (a folder or file: a user's aerial ``transforms.json``) the same protocol runs on
     that capture instead of the generated scenarios: one field (the road network ``roads``, by default
@@ -68,21 +69,21 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
             stages.run(f"town{k}", {"scenario": k, "seed": protocol.seed, "capture": p["capture"]},
                        partial(make_town, towns[k], k, protocol.seed, capture, quiet), rerun=only == "town")
         if only == "town":
-            return {"stages": dict.fromkeys(stages.seconds)}
+            return {"stages": stages.ran}
         for k in scenarios:
             stages.run(f"field{k}", world, partial(fit_and_bake, towns[k] / "aerial", out / "fields" / f"aerial{k}",
-                                                   scenes[k], fit, quiet), rerun=refit)
+                                                   scenes[k], fit, quiet, fresh=refit), rerun=refit)
         first = scenarios[0]
         gv_scene = out / "scenes" / f"ground{first}"
         noprior_scene = out / "scenes" / f"aerial{first}_noprior"
         if only != "localization":  # the GV methods' field
             stages.run(f"gv{first}", world, partial(fit_and_bake, towns[first] / "ground",
-                                                    out / "fields" / f"ground{first}", gv_scene, fit, quiet),
-                       rerun=refit)
+                                                    out / "fields" / f"ground{first}", gv_scene, fit, quiet,
+                                                    fresh=refit), rerun=refit)
         if only in (None, "field"):  # the report's street views
             stages.run(f"field{first}_noprior", {**world, "fit": noprior.to_dict()},
                        partial(fit_and_bake, towns[first] / "aerial", out / "fields" / f"aerial{first}_noprior",
-                               noprior_scene, noprior, quiet), rerun=refit)
+                               noprior_scene, noprior, quiet, fresh=refit), rerun=refit)
         source: dict[str, Any] = {"scenarios": scenarios}
     else:
         dataset = Path(aerial)
@@ -91,10 +92,11 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         scenes = {1: out / "scenes" / "own"}
         source = {"aerial": str(dataset.resolve()), "roads": str(Path(roads).resolve()) if roads else None}
         stages.run("field_own", {"fit": p["fit"], **source},
-                   partial(fit_and_bake, dataset, out / "fields" / "own", scenes[1], fit, quiet, roads), rerun=refit)
+                   partial(fit_and_bake, dataset, out / "fields" / "own", scenes[1], fit, quiet, roads, refit),
+                   rerun=refit)
     real = "reference" if (scenes[first] / "scene.json").exists() else "field"
-    if only in ("town", "field"):
-        return {"stages": dict.fromkeys(stages.seconds)}
+    if only == "field":
+        return {"stages": stages.ran}
 
     drive, loc = protocol.driving, protocol.localization
     base = {**world, **source}
@@ -113,8 +115,7 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
                 partial(localization_experiment, loc, scenes[k], real, networks=out / "policies"),
                 rerun=only == "localization")
     if only is not None:
-        return {"stages": {**{f"driving {r}": v for r, v in driving.items()},
-                           **{f"localization {k}": v for k, v in localization.items()}}}
+        return {"stages": stages.ran}
 
     results: dict[str, Any] = {
         "format": RESULTS_FORMAT, "format_version": RESULTS_VERSION, "command": command, "protocol": p,

@@ -22,6 +22,7 @@ class Stages:
         (self.out / "stages").mkdir(parents=True, exist_ok=True)
         self.log_path = self.out / "reproduce.log"
         self.seconds: dict[str, float] = {}
+        self.ran: dict[str, dict] = {}  # the results of the stages that ran (not read from the cache)
 
     def log(self, message: str) -> None:
         line = f"{time.strftime('%H:%M:%S')} {message}"
@@ -51,6 +52,7 @@ class Stages:
         t0 = time.perf_counter()
         result = fn()
         self.seconds[name] = time.perf_counter() - t0
+        self.ran[name] = result
         record = {"format": STAGE_FORMAT, "format_version": STAGE_VERSION, "config": key, "result": result,
                   "seconds": self.seconds[name]}
         atomic_write_bytes(path, json.dumps(record, indent=1).encode())

@@ -19,13 +19,17 @@ def make_town(folder: Path, scenario: int, seed: int, capture: CaptureConfig, qu
 
 
 def fit_and_bake(dataset: Path, run: Path, scene: Path, fit: FieldConfig, quiet: bool = True,
-                 roads: str | Path | None = None) -> dict:
-    """Fit a field to ``dataset`` into ``run`` (resuming its checkpoint), evaluate it, bake it into ``scene``."""
+                 roads: str | Path | None = None, fresh: bool = False) -> dict:
+    """Fit a field to ``dataset`` into ``run`` (resuming its checkpoint, unless ``fresh``), evaluate it, bake it
+    into ``scene``."""
+    from nerfgym.field.backend import CHECKPOINT
     from nerfgym.field.bake import bake_run
     from nerfgym.field.evaluate import evaluate
     from nerfgym.field.trainer import Trainer
 
     trainer = Trainer(dataset, run, fit, roads=roads)
+    if fresh:
+        (Path(run) / CHECKPOINT).unlink(missing_ok=True)
     trainer.resume()
     trainer.run(progress=not quiet)
     metrics = evaluate(run, trainer=trainer, n_street=10)
