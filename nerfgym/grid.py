@@ -109,6 +109,15 @@ def box_and_background(origins, dirs, lo, hi, zenith, horizon, ground):
     return near, far, colour
 
 
+@njit(parallel=True, cache=True)
+def backgrounds(dirs, zenith, horizon, ground):
+    """:func:`background` of a batch of unit directions (R, 3) float64: colours (R, 3) in [0, 1]."""
+    out = np.empty((dirs.shape[0], 3))
+    for r in prange(dirs.shape[0]):
+        out[r, 0], out[r, 1], out[r, 2] = background(dirs[r, 2], zenith, horizon, ground)
+    return out
+
+
 @dataclass
 class BakedField:
     """A baked grid and what is needed to render it (the module docstring has the format)."""

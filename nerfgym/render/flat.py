@@ -10,10 +10,11 @@ import numpy as np
 from highway_env.road.road import RoadNetwork
 
 from nerfgym.cameras import Camera, camera_rays
+from nerfgym.grid import backgrounds
 from nerfgym.town.roads import drivable_raster
 
 ROAD, GRASS = np.array([80, 80, 84], np.uint8), np.array([77, 128, 54], np.uint8)
-ZENITH, HORIZON = np.array([92.0, 143.0, 219.0]), np.array([204.0, 219.0, 237.0])
+ZENITH, HORIZON = np.array([92.0, 143.0, 219.0]) / 255, np.array([204.0, 219.0, 237.0]) / 255
 RESOLUTION = 0.01  # [m] of the road raster
 
 
@@ -35,6 +36,6 @@ class FlatRenderer:
         c = np.clip(((xy[..., 0] - self.bounds[0]) / RESOLUTION).astype(np.int64), 0, w - 1)
         r = np.clip(((xy[..., 1] - self.bounds[1]) / RESOLUTION).astype(np.int64), 0, h - 1)
         ground = np.where(self.road[r, c][..., None], ROAD, GRASS)
-        e = np.sqrt(np.clip(d[..., 2] / np.linalg.norm(d, axis=-1), 0, 1))[..., None]
-        sky = (HORIZON + (ZENITH - HORIZON) * e).astype(np.uint8)
+        unit = (d / np.linalg.norm(d, axis=-1, keepdims=True)).reshape(-1, 3)
+        sky = np.rint(backgrounds(unit, ZENITH, HORIZON, GRASS / 255) * 255).astype(np.uint8).reshape(d.shape)
         return np.where(down[..., None], ground, sky), t.astype(np.float32)
