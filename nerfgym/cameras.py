@@ -55,6 +55,12 @@ class Camera:
         f = 0.5 * width / math.tan(math.radians(hfov_deg) / 2)
         return cls(f, f, width / 2, height / 2, int(width), int(height))
 
+    def scaled(self, factor: float) -> Camera:
+        """The same camera at ``factor`` times the resolution (the same field of view)."""
+        w, h = max(1, round(self.width * factor)), max(1, round(self.height * factor))
+        sx, sy = w / self.width, h / self.height
+        return Camera(self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy, w, h)
+
     @property
     def K(self) -> np.ndarray:
         """(3, 3) float64 intrinsic matrix."""

@@ -179,7 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_dataclass_args(fit, FieldConfig)
     fit.set_defaults(func=_fit)
 
-    ev = sub.add_parser("eval", help="held-out aerial and street-level metrics of a fitted field")
+    ev = sub.add_parser("eval", help="held-out aerial and street-level metrics of a fitted field",
+                        description="Held-out aerial PSNR/SSIM, and street views against the ground capture: "
+                                    "PSNR, SSIM and depth error overall and per semantic class (sky, road, "
+                                    "sidewalk, vegetation, house, pole), and the cross-domain retrieval error.")
     ev.add_argument("run")
     ev.add_argument("--ground", help="car-camera dataset with reference images (default: the aerial dataset's "
                                      "sibling ground/)")

@@ -37,6 +37,10 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
     assert results["table_i"]["1"]["Ours+IMU"]["estimates_used"] > 0
     report = (out / "report.md").read_text()
     assert "Table I" in report and "Table II" in report and "Ours+GV" in report and "nan" not in report
+    fields = results["fields"]  # the aerial fields' street views, per class and by retrieval
+    assert set(fields) == {"aerial1", "aerial1_noprior"}
+    assert {"sky", "road", "house"} <= set(fields["aerial1"]["classes"])
+    assert fields["aerial1"]["retrieval"]["queries"] == 12 and "retrieval median" in report
     for name in ("trajectories.png", "street_views.png", "best_method.gif"):
         assert (out / name).stat().st_size > 1000
     # a rerun finds every stage cached and gives the same tables

@@ -144,7 +144,29 @@ def report_markdown(results: dict) -> str:
               f"Best drive: trajectory {results['best']['trajectory']} ({results['best']['route']}), "
               f"{results['best']['method']}: `best_method.gif`.", "",
               "![trajectories](trajectories.png)", ""]
+    lines += street_table(results.get("fields", {}))
     if results["street_views"]:
         lines += ["Street views along trajectory 1: the aerial field with the road prior | without it | the reference.",
                   "", "![street views](street_views.png)", ""]
     return "\n".join(lines)
+
+
+STREET_CLASSES = ("sky", "road", "sidewalk", "vegetation", "house")
+
+
+def street_table(fields: dict) -> list[str]:
+    """The report's lines on the aerial fields' street views: PSNR per class against the ground capture, and the
+    cross-domain retrieval error (``fields``: name -> held-out aerial PSNR and the field's street metrics)."""
+    if not fields:
+        return []
+    lines = ["## The fields' street views (against the reference town's ground capture)", "",
+             "| field | aerial PSNR | street PSNR | " + " | ".join(STREET_CLASSES) + " | retrieval median [m] |",
+             "|---" * (4 + len(STREET_CLASSES)) + "|"]
+    for name, f in fields.items():
+        classes, retrieval = f.get("classes", {}), f.get("retrieval", {})
+        cells = [_cell(classes[c]["psnr"], 1) if c in classes else "n/a" for c in STREET_CLASSES]
+        lines.append(f"| {name} | {_cell(f['aerial_psnr'], 1)} | {_cell(f.get('psnr', np.nan), 1)} | "
+                     + " | ".join(cells) + f" | {_cell(retrieval.get('median_m', np.nan))} |")
+    return lines + ["", "PSNR [dB] per semantic class, pooled over the class's pixels in the ground capture's views; "
+                        "retrieval: each reference view's nearest field view on a 0.1 m grid of lane poses, by "
+                        "normalised 16x12 pixels, and the distance between the two cameras.", ""]

@@ -61,6 +61,7 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
     noprior_scene: Path | None = None
     world = {"seed": protocol.seed, "capture": p["capture"], "fit": p["fit"]}
     refit = only == "field"
+    fields: dict[str, dict] = {}  # the aerial fields' stage results, for the report's street table
     if aerial is None:
         scenarios = list(protocol.scenarios)
         towns = {k: out / "towns" / f"s{k}" for k in scenarios}
@@ -71,8 +72,9 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         if only == "town":
             return {"stages": stages.ran}
         for k in scenarios:
-            stages.run(f"field{k}", world, partial(fit_and_bake, towns[k] / "aerial", out / "fields" / f"aerial{k}",
-                                                   scenes[k], fit, quiet, fresh=refit), rerun=refit)
+            fields[f"aerial{k}"] = stages.run(
+                f"field{k}", world, partial(fit_and_bake, towns[k] / "aerial", out / "fields" / f"aerial{k}", scenes[k],
+                                            fit, quiet, fresh=refit), rerun=refit)
         first = scenarios[0]
         gv_scene = out / "scenes" / f"ground{first}"
         noprior_scene = out / "scenes" / f"aerial{first}_noprior"
@@ -81,9 +83,10 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
                                                     out / "fields" / f"ground{first}", gv_scene, fit, quiet,
                                                     fresh=refit), rerun=refit)
         if only in (None, "field"):  # the report's street views
-            stages.run(f"field{first}_noprior", {**world, "fit": noprior.to_dict()},
-                       partial(fit_and_bake, towns[first] / "aerial", out / "fields" / f"aerial{first}_noprior",
-                               noprior_scene, noprior, quiet, fresh=refit), rerun=refit)
+            fields[f"aerial{first}_noprior"] = stages.run(
+                f"field{first}_noprior", {**world, "fit": noprior.to_dict()},
+                partial(fit_and_bake, towns[first] / "aerial", out / "fields" / f"aerial{first}_noprior", noprior_scene,
+                        noprior, quiet, fresh=refit), rerun=refit)
         source: dict[str, Any] = {"scenarios": scenarios}
     else:
         dataset = Path(aerial)
@@ -91,7 +94,7 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         first, scenarios = 1, [1]
         scenes = {1: out / "scenes" / "own"}
         source = {"aerial": str(dataset.resolve()), "roads": str(Path(roads).resolve()) if roads else None}
-        stages.run("field_own", {"fit": p["fit"], **source},
+        fields["own"] = stages.run("field_own", {"fit": p["fit"], **source},
                    partial(fit_and_bake, dataset, out / "fields" / "own", scenes[1], fit, quiet, roads, refit),
                    rerun=refit)
     real = "reference" if (scenes[first] / "scene.json").exists() else "field"
@@ -124,6 +127,8 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
         "table_i": {str(k): v["table"] for k, v in localization.items()},
         "table_ii": {str(t): {"route": r, **driving[r]["table"]} for t, r in enumerate(drive.routes, 1)},
         "sanity": {r: driving[r]["sanity"] for r in drive.routes},
+        "fields": {name: {"aerial_psnr": r["metrics"]["aerial_holdout"]["psnr"], **r["metrics"].get("street", {})}
+                   for name, r in fields.items()},
         "stage_seconds": dict(stages.seconds), "wall_seconds": time.perf_counter() - t_start}
     report.trajectories_figure(out / "trajectories.png", scenes[first], driving, drive.routes)
     results["street_views"] = noprior_scene is not None and real == "reference"

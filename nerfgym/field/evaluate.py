@@ -2,7 +2,8 @@
 
 Street-level figures use the car-camera captures (`ground/transforms.json`): their images and
 depth come from the reference renderer and serve as ground truth only; the field never trained
-on them. Road pixels are those the reference's semantic mask labels road or marking.
+on them. They are given per semantic class, and as a cross-domain retrieval error
+(:mod:`nerfgym.field.street`).
 """
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ import numpy as np
 from nerfgym.data.transforms import load_transforms
 from nerfgym.field.backend import render_image
 from nerfgym.field.metrics import psnr, ssim
+from nerfgym.field.street import field_retrieval, street_metrics
 from nerfgym.field.trainer import Trainer
 from nerfgym.io import write_artifact, write_png
-from nerfgym.town.config import Label
 
 METRICS_FORMAT = "nerfgym.field_metrics"
 METRICS_VERSION = 1
@@ -101,28 +102,13 @@ def plot_history(history: list[dict], path: Path) -> None:
 
 
 def _street(tr: Trainer, ground_path: Path, n: int, run: Path) -> dict:
+    """The street figures (:mod:`nerfgym.field.street`) at ``n`` ground views, and retrieval on the road graph."""
+    from nerfgym.town.roads import load_road_network
+
     gds = load_transforms(ground_path)
-    cam = gds.camera(0)
-    pick = np.linspace(0, len(gds) - 1, min(n, len(gds))).round().astype(int)
-    scores: dict[str, list[float]] = {k: [] for k in ("psnr", "ssim", "depth_mae", "road_psnr", "road_depth_mae")}
-    rows = []
-    for k, i in enumerate(pick):
-        ref = gds.images[i].astype(np.float64) / 255
-        rgb, depth, _ = render_image(tr.field, gds.c2w[i], cam)
-        scores["psnr"].append(psnr(rgb, ref))
-        scores["ssim"].append(ssim(rgb, ref))
-        if k < 4:
-            rows.append((ref, rgb))
-        if gds.depth is None:
-            continue
-        valid = np.isfinite(gds.depth[i])
-        scores["depth_mae"].append(float(np.abs(depth - gds.depth[i])[valid].mean()))
-        if gds.semantics is not None:
-            road = np.isin(gds.semantics[i], [Label.ROAD, Label.MARKING]) & valid
-            if road.any():
-                scores["road_psnr"].append(psnr(rgb, ref, road))
-                scores["road_depth_mae"].append(float(np.abs(depth - gds.depth[i])[road].mean()))
+    out, rows = street_metrics(tr.field, gds, n)
     write_png(run / "street_side_by_side.png", _side_by_side(rows))
-    out: dict = {k: float(np.mean(v)) for k, v in scores.items() if v}
-    out.update(views=len(pick), dataset=str(ground_path))
+    if tr.roads_path.exists():
+        out["retrieval"] = field_retrieval(tr.field, gds, load_road_network(tr.roads_path))
+    out["dataset"] = str(ground_path)
     return out

@@ -14,6 +14,11 @@ def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
 
 def ssim(a: np.ndarray, b: np.ndarray) -> float:
     """Mean structural similarity of two (H, W, 3) images in [0, 1]: Gaussian window, sigma 1.5 px."""
+    return float(ssim_map(a, b).mean())
+
+
+def ssim_map(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Structural similarity per pixel (H, W) of two (H, W, 3) images in [0, 1], averaged over the channels."""
     import cv2
 
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
@@ -26,4 +31,4 @@ def ssim(a: np.ndarray, b: np.ndarray) -> float:
     var_a, var_b = blur(a * a) - mu_a**2, blur(b * b) - mu_b**2
     cov = blur(a * b) - mu_a * mu_b
     s = ((2 * mu_a * mu_b + c1) * (2 * cov + c2)) / ((mu_a**2 + mu_b**2 + c1) * (var_a + var_b + c2))
-    return float(s.mean())
+    return s.mean(-1)

@@ -27,6 +27,13 @@ class Label(IntEnum):
     POLE = 10
 
 
+# the classes street views are judged by: each a group of labels
+CLASSES: dict[str, tuple[Label, ...]] = {
+    "sky": (Label.SKY,), "road": (Label.ROAD, Label.MARKING), "sidewalk": (Label.SIDEWALK,),
+    "vegetation": (Label.GRASS, Label.TREE), "house": (Label.WALL, Label.ROOF, Label.WINDOW, Label.DOOR),
+    "pole": (Label.POLE,)}
+
+
 @dataclass(frozen=True)
 class TownConfig:
     """A procedural 1/10-scale mini-city: a grid of two-way, two-lane roads with houses around it."""
