@@ -99,6 +99,18 @@ def test_clearing_the_air_empties_haze_in_the_grid_and_its_average():
     assert (field.ema[:, :, 3:, 0] == cfg.initial_density).all() and (field.grid[:, :, :2, 0] == 3.0).all()
 
 
+def test_solid_interiors_fill_under_roofs_only():
+    cfg = replace(TINY_FIT, resolution=32, coarse_stages=0, upsample_steps=(), solid_interiors=0.25)
+    field = VoxelField(cfg, np.array([[0.0, 0.0, -0.1], [3.1, 3.1, 0.5]]), np.zeros(3))  # 0.1 m cells, z = 0 at 1
+    for grid in (field.grid, field.ema):
+        grid[:, :, 1, 0] = 3.0  # the ground (25 /m)
+        grid[8:12, 8:12, 4, 0] = 6.0  # a roof 0.3 m up (75 /m), hollow under it
+        grid[20, 20, 2, 0] = 6.0  # a kerb 0.1 m up: under solid_interiors, left alone
+    assert field.fill_interiors() == 2 * 16 * 3  # 4 x 4 columns, vertices 1..3, grid and average
+    assert (field.ema[8:12, 8:12, 1:5, 0] == 6.0).all() and (field.grid[8:12, 8:12, 0, 0] == cfg.initial_density).all()
+    assert field.grid[20, 20, 1, 0] == 3.0 and (field.grid[0, 0, 2:, 0] == cfg.initial_density).all()
+
+
 def test_corrupt_checkpoint_is_a_clear_error(tiny_run, tmp_path):
     run, _ = tiny_run
     data = (run / CHECKPOINT).read_bytes()

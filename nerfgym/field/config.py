@@ -8,7 +8,7 @@ from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
 VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
-              "threads")
+              "solid_interiors", "threads")
 """Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
@@ -78,6 +78,10 @@ class FieldConfig:
     steps of the finest stage (0: never). Aerial views barely see a thin haze, street views look through
     metres of it: on the default town, 2 sharpens the road (road depth error 0.12 -> 0.05 m) and renders
     1.4x faster baked, but costs 2.3 dB of aerial PSNR (benchmarks/RESULTS.md). Voxel only."""
+    solid_interiors: float = 0.0
+    """Height [m] above the ground from which a column's topmost surface (5 /m) counts as a roof or a canopy:
+    every 64 steps of the finest stage, what lies under it becomes as dense as the column's densest vertex, so
+    that walls are opaque from the street (0: never). Voxel only."""
     road_height: float = 2.5
     """Distance above the road from which the prior rays start [m] (the drone's height)."""
     holdout_every: int = 10
@@ -114,6 +118,9 @@ class FieldConfig:
         for name in ("max_steps", "batch_rays", "eval_every", "occupancy_every", "holdout_every", "threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"FieldConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.solid_interiors < 0 or self.haze_threshold < 0:
+            raise ConfigError(f"FieldConfig: solid_interiors and haze_threshold must be >= 0, got "
+                              f"{self.solid_interiors} and {self.haze_threshold}")
         if self.lr < 0:
             raise ConfigError(f"FieldConfig.lr must be > 0, or 0 for the backend's own, got {self.lr}")
 

@@ -83,6 +83,19 @@ class VoxelField:
         solid, haze = raw_density(SOLID), raw_density(cfg.haze_threshold)
         return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
 
+    def fill_interiors(self) -> int:
+        """Make solid (grid and EMA) what lies under each column's topmost surface when that is at least
+        solid_interiors above the ground (a roof, a canopy): its density rises to the column's densest.
+        Returns how many vertices it raised.
+
+        Aerial views see roofs well and walls obliquely; a street view looks at the walls, which a field
+        fitted to aerial views leaves half transparent.
+        """
+        cell = (self.box[1, 2] - self.box[0, 2]) / (self.grid.shape[2] - 1)
+        ground = int(round(-self.box[0, 2] / cell))  # the vertex at z = 0
+        lowest = ground + int(np.ceil(self.config.solid_interiors / cell))
+        return sum(int(vk.fill_interiors(g, raw_density(SOLID), ground, lowest)) for g in (self.grid, self.ema))
+
     def update_occupancy(self) -> None:
         occ = vk.occupancy(self.grid, OCC_DIV, raw_density(self.config.occupancy_threshold))
         # dilate by one cell so that surfaces can still grow into their neighbourhood
@@ -115,8 +128,11 @@ class VoxelField:
             vk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**EMA_EVERY)
         if self.step % cfg.occupancy_every == 0 and self.step >= cfg.occupancy_warmup:
             self.update_occupancy()
-        if cfg.haze_threshold > 0 and self.stage == cfg.coarse_stages and self.step % CLEAR_EVERY == 0:
-            self.clear_air()
+        if self.stage == cfg.coarse_stages and self.step % CLEAR_EVERY == 0:
+            if cfg.solid_interiors > 0:
+                self.fill_interiors()
+            if cfg.haze_threshold > 0:
+                self.clear_air()
         if self.stage < cfg.coarse_stages and self.step >= cfg.upsample_steps[self.stage]:
             self.upsample()
         return rgb, loss, g_o, g_d

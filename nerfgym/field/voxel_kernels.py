@@ -315,3 +315,29 @@ def clear_air(grid, solid, haze, floor):
                     grid[i, j, k, 0] = floor
                     count[i] += 1
     return count.sum()
+
+
+@njit(parallel=True, cache=True)
+def fill_interiors(grid, solid, ground, lowest):
+    """Make solid what lies under a raised surface, in place: in each column whose topmost vertex over ``solid``
+    (a raw value) has index ``lowest`` or more, the raw density of the vertices from index ``ground`` up to
+    that one rises to the column's largest. Returns how many vertices it raised."""
+    nx, ny, nz = grid.shape[:3]
+    count = np.zeros(nx, np.int64)
+    for i in prange(nx):
+        for j in range(ny):
+            top = -1
+            for k in range(nz - 1, -1, -1):
+                if grid[i, j, k, 0] > solid:
+                    top = k
+                    break
+            if top < lowest:
+                continue
+            peak = grid[i, j, 0, 0]
+            for k in range(top + 1):
+                peak = max(peak, grid[i, j, k, 0])
+            for k in range(max(ground, 0), top):
+                if grid[i, j, k, 0] < peak:
+                    grid[i, j, k, 0] = peak
+                    count[i] += 1
+    return count.sum()
