@@ -296,6 +296,15 @@ def occupancy(grid, div, raw_threshold):
     return occ
 
 
+@njit(inline="always")
+def _top(grid, i, j, solid):
+    """Index of the topmost vertex of column (i, j) whose raw density is over ``solid``; -1 if none."""
+    for k in range(grid.shape[2] - 1, -1, -1):
+        if grid[i, j, k, 0] > solid:
+            return k
+    return -1
+
+
 @njit(parallel=True, cache=True)
 def clear_air(grid, solid, haze, floor):
     """Set raw density to ``floor`` where it is under ``haze`` above the topmost vertex over ``solid`` (raw
@@ -304,11 +313,7 @@ def clear_air(grid, solid, haze, floor):
     count = np.zeros(nx, np.int64)
     for i in prange(nx):
         for j in range(ny):
-            top = -1
-            for k in range(nz - 1, -1, -1):
-                if grid[i, j, k, 0] > solid:
-                    top = k
-                    break
+            top = _top(grid, i, j, solid)
             for k in range(top + 2, nz):
                 x = grid[i, j, k, 0]
                 if floor < x < haze:
@@ -322,15 +327,11 @@ def fill_interiors(grid, solid, ground, lowest):
     """Make solid what lies under a raised surface, in place: in each column whose topmost vertex over ``solid``
     (a raw value) has index ``lowest`` or more, the raw density of the vertices from index ``ground`` up to
     that one rises to the column's largest. Returns how many vertices it raised."""
-    nx, ny, nz = grid.shape[:3]
+    nx, ny = grid.shape[:2]
     count = np.zeros(nx, np.int64)
     for i in prange(nx):
         for j in range(ny):
-            top = -1
-            for k in range(nz - 1, -1, -1):
-                if grid[i, j, k, 0] > solid:
-                    top = k
-                    break
+            top = _top(grid, i, j, solid)
             if top < lowest:
                 continue
             peak = grid[i, j, 0, 0]
