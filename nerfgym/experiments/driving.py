@@ -86,15 +86,15 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
         available |= {"reference_demos"} | ({"gv_perturbations"} if gv_scene is not None else set())
     chosen = [m for m in methods if set(DATA[m]) <= available]
     needed = {part for m in chosen for part in DATA[m]}
-    data: dict[str, dict] = {}  # made in this order, so that each seed draws as it always has
+    data: dict[str, dict] = {}
     aerial = env(scene_arg, "field")
-    if needed & {"field_demos"}:
+    if "field_demos" in needed:
         data["field_demos"] = collect_demos(aerial, p.demos, seed=p.seed, noise=p.noise)
-    if needed & {"field_perturbations"}:
+    if "field_perturbations" in needed:
         data["field_perturbations"] = augmentation_views(aerial, replace(p.augment, seed=p.seed))
-    if needed & {"reference_demos"}:
+    if "reference_demos" in needed:
         data["reference_demos"] = collect_demos(env(scene_arg, "reference"), p.demos, seed=p.seed, noise=p.noise)
-    if needed & {"gv_perturbations"}:
+    if "gv_perturbations" in needed:
         data["gv_perturbations"] = augmentation_views(env(str(gv_scene), "field"), replace(p.augment, seed=p.seed + 1))
 
     table, paths = {}, {}
