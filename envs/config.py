@@ -75,7 +75,10 @@ class CityConfig:
     """The pure-pursuit expert's lookahead [m] (info["expert_action"])."""
 
     def __post_init__(self) -> None:
-        self.car_camera  # noqa: B018  (validates the camera)
+        try:
+            _ = self.car_camera
+        except ConfigError as e:
+            raise ConfigError(f"NerfCity: camera_height, camera_pitch or hfov out of range: {e}") from None
         if self.renderer not in ("field", "reference", "flat"):
             raise ConfigError(f"NerfCity: renderer={self.renderer!r}, expected 'field', 'reference' or 'flat'")
         if self.control not in CONTROLS:

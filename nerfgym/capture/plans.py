@@ -57,7 +57,10 @@ class CaptureConfig:
             raise ConfigError("CaptureConfig: lawnmower and orbit are both 0, so there are no aerial views")
         if min(self.pose_noise_m, self.pose_noise_deg, self.ground_images, self.orbit, self.lawnmower) < 0:
             raise ConfigError("CaptureConfig: counts and noise levels must be >= 0")
-        self.car_camera  # noqa: B018  (validates the camera)
+        try:
+            _ = self.car_camera
+        except ConfigError as e:
+            raise ConfigError(f"CaptureConfig: camera_height, camera_pitch or ground_hfov out of range: {e}") from None
 
     @property
     def car_camera(self) -> CarCamera:
