@@ -111,21 +111,6 @@ def test_solid_interiors_fill_under_roofs_only():
     assert field.grid[20, 20, 1, 0] == 3.0 and (field.grid[0, 0, 2:, 0] == cfg.initial_density).all()
 
 
-def test_wall_margin_spares_the_air_around_raised_columns():
-    cfg = replace(TINY_FIT, resolution=32, coarse_stages=0, upsample_steps=(), haze_threshold=2.0,
-                  solid_interiors=0.25, wall_margin=0.2)
-    field = VoxelField(cfg, np.array([[0.0, 0.0, -0.1], [3.1, 3.1, 0.5]]), np.zeros(3))  # 0.1 m cells, z = 0 at 1
-    for grid in (field.grid, field.ema):
-        grid[:, :, 1, 0] = 3.0  # the ground
-        grid[:, :, 2:, 0] = 0.0  # haze (1.2 /m) everywhere above it
-        grid[10:12, 10:12, 4, 0] = 6.0  # a roof 0.3 m up
-    field.clear_air()
-    assert (field.grid[8:14, 8:14, 2:4, 0] == 0.0).all()  # within 0.2 m of the house: its walls' haze stays
-    assert (field.grid[15:, 15:, 3:, 0] == cfg.initial_density).all()  # farther out: cleared
-    with pytest.raises(ConfigError, match="wall_margin"):
-        replace(cfg, solid_interiors=0.0)
-
-
 def test_corrupt_checkpoint_is_a_clear_error(tiny_run, tmp_path):
     run, _ = tiny_run
     data = (run / CHECKPOINT).read_bytes()

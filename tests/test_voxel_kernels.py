@@ -141,7 +141,7 @@ def test_clear_air_empties_haze_above_surfaces_only():
     grid[:, :, 2:, 0] = 0.0  # haze above it everywhere
     grid[0, 0, 7, 0] = 5.0  # a canopy over column (0, 0): the haze under it stays
     grid[1, 1, 5, 0] = 2.0  # denser than the haze threshold: stays
-    cleared = vk.clear_air(grid, solid=4.0, haze=1.0, floor=-3.0, spare=np.zeros(grid.shape[:2], bool))
+    cleared = vk.clear_air(grid, solid=4.0, haze=1.0, floor=-3.0)
     assert (grid[:, :, :2, 0] == 5.0).all() and grid[0, 0, 7, 0] == 5.0 and grid[1, 1, 5, 0] == 2.0
     assert (grid[0, 0, 2:7, 0] == 0.0).all()  # under the canopy (the vertex just above a surface stays too)
     assert (grid[0, 0, 9, 0] == -3.0)  # above it, cleared

@@ -8,7 +8,7 @@ from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
 VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
-              "solid_interiors", "wall_margin", "threads")
+              "solid_interiors", "threads")
 """Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
@@ -82,10 +82,6 @@ class FieldConfig:
     """Height [m] above the ground from which a column's topmost surface (5 /m) counts as a roof or a canopy:
     every 64 steps of the finest stage, what lies under it becomes as dense as the column's densest vertex, so
     that walls are opaque from the street (0: never). Voxel only."""
-    wall_margin: float = 0.0
-    """Distance [m]: clearing the air (haze_threshold) spares the columns this close to a raised column (one whose
-    top surface is solid_interiors or more above the ground), where a house's walls stand (0: spares none;
-    needs solid_interiors > 0). Voxel only."""
     road_height: float = 2.5
     """Distance above the road from which the prior rays start [m] (the drone's height)."""
     holdout_every: int = 10
@@ -125,9 +121,6 @@ class FieldConfig:
         if self.solid_interiors < 0 or self.haze_threshold < 0:
             raise ConfigError(f"FieldConfig: solid_interiors and haze_threshold must be >= 0, got "
                               f"{self.solid_interiors} and {self.haze_threshold}")
-        if self.wall_margin < 0 or (self.wall_margin > 0 and self.solid_interiors <= 0):
-            raise ConfigError(f"FieldConfig.wall_margin={self.wall_margin}: expected >= 0, and solid_interiors > 0 "
-                              "(it says which columns are raised) when it is > 0")
         if self.lr < 0:
             raise ConfigError(f"FieldConfig.lr must be > 0, or 0 for the backend's own, got {self.lr}")
 

@@ -81,20 +81,7 @@ class VoxelField:
         """
         cfg = self.config
         solid, haze = raw_density(SOLID), raw_density(cfg.haze_threshold)
-        spare = np.zeros(self.grid.shape[:2], bool)
-        if cfg.wall_margin > 0:  # the columns around a raised one hold its walls
-            from scipy.ndimage import binary_dilation
-
-            raised = vk.column_tops(self.grid, solid) >= self._raised_index()[1]
-            cell = float(((self.box[1, :2] - self.box[0, :2]) / (np.array(self.grid.shape[:2]) - 1)).min())
-            spare = binary_dilation(raised, np.ones((3, 3), bool), iterations=int(np.ceil(cfg.wall_margin / cell)))
-        return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density, spare)) for g in (self.grid, self.ema))
-
-    def _raised_index(self) -> tuple[int, int]:
-        """Vertex indices along z of the ground (z = 0) and of solid_interiors above it."""
-        cell = (self.box[1, 2] - self.box[0, 2]) / (self.grid.shape[2] - 1)
-        ground = int(round(-self.box[0, 2] / cell))
-        return ground, ground + int(np.ceil(self.config.solid_interiors / cell))
+        return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
 
     def fill_interiors(self) -> int:
         """Make solid (grid and EMA) what lies under each column's topmost surface when that is at least
@@ -104,7 +91,9 @@ class VoxelField:
         Aerial views see roofs well and walls obliquely; a street view looks at the walls, which a field
         fitted to aerial views leaves half transparent.
         """
-        ground, lowest = self._raised_index()
+        cell = (self.box[1, 2] - self.box[0, 2]) / (self.grid.shape[2] - 1)
+        ground = int(round(-self.box[0, 2] / cell))  # the vertex at z = 0
+        lowest = ground + int(np.ceil(self.config.solid_interiors / cell))
         return sum(int(vk.fill_interiors(g, raw_density(SOLID), ground, lowest)) for g in (self.grid, self.ema))
 
     def update_occupancy(self) -> None:

@@ -306,27 +306,13 @@ def _top(grid, i, j, solid):
 
 
 @njit(parallel=True, cache=True)
-def column_tops(grid, solid):
-    """(nx, ny) int64: each column's topmost vertex index with raw density over ``solid``; -1 where none."""
-    nx, ny = grid.shape[:2]
-    out = np.empty((nx, ny), np.int64)
-    for i in prange(nx):
-        for j in range(ny):
-            out[i, j] = _top(grid, i, j, solid)
-    return out
-
-
-@njit(parallel=True, cache=True)
-def clear_air(grid, solid, haze, floor, spare):
+def clear_air(grid, solid, haze, floor):
     """Set raw density to ``floor`` where it is under ``haze`` above the topmost vertex over ``solid`` (raw
-    values) of its column, in place, except in the columns ``spare`` (nx, ny) bool marks; returns how many
-    vertices were cleared."""
+    values) of its column, in place; returns how many vertices were cleared."""
     nx, ny, nz = grid.shape[:3]
     count = np.zeros(nx, np.int64)
     for i in prange(nx):
         for j in range(ny):
-            if spare[i, j]:
-                continue
             top = _top(grid, i, j, solid)
             for k in range(top + 2, nz):
                 x = grid[i, j, k, 0]
