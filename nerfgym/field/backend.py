@@ -52,16 +52,28 @@ def pixel_directions(camera: Camera) -> np.ndarray:
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
+def render_views(field, c2w: np.ndarray, camera: Camera, batch: int = 64) -> tuple[np.ndarray, ...]:
+    """Render views of a field at poses c2w (N, 4, 4): rgb (N, H, W, 3) float in [0, 1], depth (N, H, W) [m]
+    along the camera axis, opacity (N, H, W); ``batch`` cameras per call of ``field.render``."""
+    dirs_cam = pixel_directions(camera)
+    out: list[list[np.ndarray]] = [[], [], []]
+    for a in range(0, len(c2w), batch):
+        poses = np.asarray(c2w[a:a + batch], np.float64)
+        origins = np.repeat(poses[:, :3, 3], len(dirs_cam), axis=0)
+        dirs = np.concatenate([dirs_cam @ pose[:3, :3].T for pose in poses])
+        rgb, dist, acc = field.render(origins, dirs)
+        shape = (len(poses), camera.height, camera.width)
+        out[0].append(rgb.reshape(*shape, 3))
+        out[1].append((dist.reshape(len(poses), -1) * -dirs_cam[:, 2]).reshape(shape))
+        out[2].append(acc.reshape(shape))
+    return tuple(np.concatenate(v) for v in out)
+
+
 def render_image(field, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Render one view of a field at pose c2w (4, 4): rgb (H, W, 3) float in [0, 1], depth (H, W) [m] along the
     camera axis, opacity (H, W)."""
-    dirs_cam = pixel_directions(camera)
-    origins = np.broadcast_to(c2w[:3, 3], dirs_cam.shape)
-    dirs = dirs_cam @ c2w[:3, :3].T
-    rgb, dist, acc = field.render(origins, dirs)
-    depth = dist * -dirs_cam[:, 2]
-    shape = (camera.height, camera.width)
-    return rgb.reshape(*shape, 3), depth.reshape(shape), acc.reshape(shape)
+    rgb, depth, acc = render_views(field, np.asarray(c2w)[None], camera)
+    return rgb[0], depth[0], acc[0]
 
 
 def read_checkpoint(path: str | os.PathLike, arrays: bool = True) -> tuple[dict, dict[str, np.ndarray]]:

@@ -16,29 +16,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from nerfgym.cameras import Camera, CarCamera
-from nerfgym.field.backend import pixel_directions
+from nerfgym.cameras import CarCamera
+from nerfgym.field.backend import render_views
 from nerfgym.field.metrics import psnr, ssim, ssim_map
 from nerfgym.town.config import CLASSES
 
 DESCRIPTOR = (16, 12)  # (width, height) [px] of a retrieval descriptor
-
-
-def render_views(field, c2w: np.ndarray, camera: Camera, batch: int = 64) -> tuple[np.ndarray, ...]:
-    """Render views at poses c2w (N, 4, 4): rgb (N, H, W, 3) float in [0, 1], depth (N, H, W) [m] along the
-    camera axis, opacity (N, H, W); ``batch`` cameras per call of ``field.render``."""
-    dirs_cam = pixel_directions(camera)
-    out: list[list[np.ndarray]] = [[], [], []]
-    for a in range(0, len(c2w), batch):
-        poses = np.asarray(c2w[a:a + batch], np.float64)
-        origins = np.repeat(poses[:, :3, 3], len(dirs_cam), axis=0)
-        dirs = np.einsum("nij,pj->npi", poses[:, :3, :3], dirs_cam).reshape(-1, 3)
-        rgb, dist, acc = field.render(origins, dirs)
-        shape = (len(poses), camera.height, camera.width)
-        out[0].append(rgb.reshape(*shape, 3))
-        out[1].append((dist.reshape(len(poses), -1) * -dirs_cam[:, 2]).reshape(shape))
-        out[2].append(acc.reshape(shape))
-    return tuple(np.concatenate(v) for v in out)
 
 
 def class_metrics(rgb: np.ndarray, depth: np.ndarray, opacity: np.ndarray, ref: np.ndarray,
