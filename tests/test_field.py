@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 from conftest import TINY_FIT
 
+from nerfgym.cameras import Camera, look_at, project
 from nerfgym.capture import CaptureConfig, capture_town
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.field.backend import CHECKPOINT, read_checkpoint
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.evaluate import evaluate
-from nerfgym.field.rays import road_prior_rays, sample_road_points
+from nerfgym.field.rays import estimate_border_colour, road_prior_rays, sample_road_points
 from nerfgym.field.trainer import Trainer
 from nerfgym.field.voxel import VoxelField
 from nerfgym.io import write_npz_artifact
@@ -106,9 +107,27 @@ def test_solid_interiors_fill_under_roofs_only():
         grid[:, :, 1, 0] = 3.0  # the ground (25 /m)
         grid[8:12, 8:12, 4, 0] = 6.0  # a roof 0.3 m up (75 /m), hollow under it
         grid[20, 20, 2, 0] = 6.0  # a kerb 0.1 m up: under solid_interiors, left alone
-    assert field.fill_interiors() == 2 * 16 * 3  # 4 x 4 columns, vertices 1..3, grid and average
+        grid[25:27, 25:27, 4, 0] = 6.0  # a floater 0.3 m up, 0.04 m^2: under roof_min_area, left alone
+    assert field.fill_interiors() == 2 * 16 * 3  # 4 x 4 columns (0.16 m^2), vertices 1..3, grid and average
     assert (field.ema[8:12, 8:12, 1:5, 0] == 6.0).all() and (field.grid[8:12, 8:12, 0, 0] == cfg.initial_density).all()
     assert field.grid[20, 20, 1, 0] == 3.0 and (field.grid[0, 0, 2:, 0] == cfg.initial_density).all()
+    assert (field.grid[25:27, 25:27, 2:4, 0] == cfg.initial_density).all()
+
+
+def test_border_colour_is_the_ground_where_the_box_ends():
+    """A nadir view of a 10 m box: grass within 0.5 m of its sides, road inside; the background below the
+    horizon takes the grass's colour, not the picture's median (the road's)."""
+    box = np.array([[0.0, 0.0, -0.05], [10.0, 10.0, 1.0]])
+    camera = Camera(fx=100.0, fy=100.0, cx=100.0, cy=100.0, width=200, height=200)
+    c2w = look_at(np.array([5.0, 5.0, 8.0]), np.array([5.0, 5.0, 0.0]), up=np.array([0.0, 1.0, 0.0]))
+    u, v = np.meshgrid(np.arange(200) + 0.5, np.arange(200) + 0.5)
+    xy = 5.0 + (np.stack([u, -v], -1) - [100, -100]) / 100 * 8.0  # where each pixel meets z = 0
+    grass = (np.minimum(xy, 10.0 - xy) < 0.5).any(-1) & ((xy >= 0) & (xy <= 10)).all(-1)
+    image = np.where(grass[..., None], [60, 120, 40], [80, 80, 80]).astype(np.uint8)[None]
+    px, _ = project(np.array([[0.2, 5.0, 0.0]]), c2w, camera)  # the pixel grid and project() agree
+    assert grass[int(px[0, 1]), int(px[0, 0])]
+    colour = estimate_border_colour(box, 0.05, image, c2w[None], camera, np.random.default_rng(0))
+    assert np.allclose(colour * 255, [60, 120, 40]) and np.median(image.reshape(-1, 3), 0).tolist() == [80, 80, 80]
 
 
 def test_corrupt_checkpoint_is_a_clear_error(tiny_run, tmp_path):

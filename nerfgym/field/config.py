@@ -8,7 +8,7 @@ from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
 VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
-              "solid_interiors", "threads")
+              "solid_interiors", "roof_min_area", "threads")
 """Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
@@ -82,6 +82,9 @@ class FieldConfig:
     """Height [m] above the ground from which a column's topmost surface (5 /m) counts as a roof or a canopy:
     every 64 steps of the finest stage, what lies under it becomes as dense as the column's densest vertex, so
     that walls are opaque from the street (0: never). Voxel only."""
+    roof_min_area: float = 0.05
+    """Smallest raised area [m^2] that solid_interiors fills: a floater or a tree's crown is smaller than a house's
+    roof (on the built-in tenth-scale towns, roofs are 0.15 m^2 or more and crowns 0.03 or less). Voxel only."""
     road_height: float = 2.5
     """Distance above the road from which the prior rays start [m] (the drone's height)."""
     holdout_every: int = 10
@@ -98,6 +101,10 @@ class FieldConfig:
     """Background colour straight up; aerial images never see the sky, so it is set, not learned."""
     sky_horizon: tuple[float, float, float] = (0.80, 0.86, 0.93)
     """Background colour at the horizon."""
+    ground_band: float = 0.05
+    """The background below the horizon (what a ray sees past the box's sides) takes the median colour of the
+    aerial pixels showing the ground (z = 0) within this fraction of the box's extent from its sides: the world
+    goes on as it ends. 0: the median of all training pixels."""
     eval_every: int = 400
     """Steps between held-out evaluations (the PSNR-against-time curve)."""
     checkpoint_minutes: float = 2.0
@@ -118,6 +125,8 @@ class FieldConfig:
         for name in ("max_steps", "batch_rays", "eval_every", "occupancy_every", "holdout_every", "threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"FieldConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if not 0 <= self.ground_band < 0.5:
+            raise ConfigError(f"FieldConfig.ground_band must be in [0, 0.5), got {self.ground_band}")
         if self.solid_interiors < 0 or self.haze_threshold < 0:
             raise ConfigError(f"FieldConfig: solid_interiors and haze_threshold must be >= 0, got "
                               f"{self.solid_interiors} and {self.haze_threshold}")

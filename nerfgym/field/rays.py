@@ -42,18 +42,35 @@ def road_prior_rays(points: np.ndarray, height: float) -> tuple[np.ndarray, np.n
     return origins, dirs, np.full(len(points), height)
 
 
-def estimate_road_colour(road: RoadNetwork, images: np.ndarray, c2w: np.ndarray, camera: Camera,
-                         rng: np.random.Generator, n_points: int = 2000) -> np.ndarray:
-    """Median colour (3,) in [0, 1] of the aerial pixels onto which random road points project.
+def median_colour(points: np.ndarray, images: np.ndarray, c2w: np.ndarray, camera: Camera) -> np.ndarray:
+    """Median colour (3,) in [0, 1] of the pixels of ``images`` (N, H, W, 3) uint8 onto which world ``points``
+    (M, 3) project, over all views.
 
-    Occlusion is ignored; the median over many views and points is robust to the few pixels that
-    show a tree or a roof instead of the road.
+    Occlusion is ignored; the median over many views and points is robust to the few pixels that show
+    something in front of the points.
     """
-    pts = np.column_stack([sample_road_points(road, n_points, rng), np.zeros(n_points)])
     samples = []
     for img, pose in zip(images, c2w, strict=True):
-        px, depth = project(pts, pose, camera)
+        px, depth = project(points, pose, camera)
         u, v = np.floor(px[:, 0]).astype(int), np.floor(px[:, 1]).astype(int)
         ok = (depth > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
         samples.append(img[v[ok], u[ok]])
     return np.median(np.concatenate(samples), axis=0) / 255.0
+
+
+def estimate_road_colour(road: RoadNetwork, images: np.ndarray, c2w: np.ndarray, camera: Camera,
+                         rng: np.random.Generator, n_points: int = 2000) -> np.ndarray:
+    """:func:`median_colour` (3,) of random points on the roads."""
+    return median_colour(np.column_stack([sample_road_points(road, n_points, rng), np.zeros(n_points)]), images, c2w,
+                         camera)
+
+
+def estimate_border_colour(box: np.ndarray, band: float, images: np.ndarray, c2w: np.ndarray, camera: Camera,
+                           rng: np.random.Generator, n_points: int = 2000) -> np.ndarray:
+    """:func:`median_colour` (3,) of random ground points (z = 0) within ``band`` (a fraction of the box's
+    horizontal extent) of the sides of ``box`` (2, 3) [m]: what the world looks like where the box ends."""
+    lo, hi = box[0, :2], box[1, :2]
+    width = band * (hi - lo).max()
+    xy = rng.uniform(lo, hi, (20 * n_points, 2))
+    xy = xy[(np.minimum(xy - lo, hi - xy) < width).any(1)][:n_points]
+    return median_colour(np.column_stack([xy, np.zeros(len(xy))]), images, c2w, camera)

@@ -28,7 +28,14 @@ from nerfgym.field.backend import (
 )
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.metrics import psnr
-from nerfgym.field.rays import corrected_poses, estimate_road_colour, road_prior_rays, sample_road_points, world_rays
+from nerfgym.field.rays import (
+    corrected_poses,
+    estimate_border_colour,
+    estimate_road_colour,
+    road_prior_rays,
+    sample_road_points,
+    world_rays,
+)
 from nerfgym.io import atomic_write_json, write_npz_artifact
 
 
@@ -94,7 +101,9 @@ class Trainer:
         self.road_colour = (estimate_road_colour(self.road, train_img, self.ds.c2w[self.train_idx], self.camera,
                                                  np.random.default_rng([config.seed, 1]))
                             if self.road is not None else None)
-        ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
+        ground = (estimate_border_colour(self.box, config.ground_band, train_img, self.ds.c2w[self.train_idx],
+                                         self.camera, np.random.default_rng([config.seed, 2]))
+                  if config.ground_band > 0 else np.median(train_img.reshape(-1, 3), axis=0) / 255.0)
         self.field = make_backend(config, self.box, ground)
         self.poses = _Adam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0

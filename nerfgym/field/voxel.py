@@ -84,17 +84,24 @@ class VoxelField:
         return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
 
     def fill_interiors(self) -> int:
-        """Make solid (grid and EMA) what lies under each column's topmost surface when that is at least
-        solid_interiors above the ground (a roof, a canopy): its density rises to the column's densest.
-        Returns how many vertices it raised.
+        """Make solid (grid and EMA) what lies under each column's topmost surface where that is a roof: at
+        least solid_interiors above the ground, in a raised area of roof_min_area or more (a floater or a
+        tree's crown is smaller, and is left as it is). Its density rises to the column's densest. Returns how
+        many vertices it raised.
 
         Aerial views see roofs well and walls obliquely; a street view looks at the walls, which a field
         fitted to aerial views leaves half transparent.
         """
-        cell = (self.box[1, 2] - self.box[0, 2]) / (self.grid.shape[2] - 1)
-        ground = int(round(-self.box[0, 2] / cell))  # the vertex at z = 0
-        lowest = ground + int(np.ceil(self.config.solid_interiors / cell))
-        return sum(int(vk.fill_interiors(g, raw_density(SOLID), ground, lowest)) for g in (self.grid, self.ema))
+        from scipy.ndimage import label
+
+        cfg, solid = self.config, raw_density(SOLID)
+        cell = (self.box[1] - self.box[0]) / (np.array(self.grid.shape[:3]) - 1)
+        ground = int(round(-self.box[0, 2] / cell[2]))  # the vertex at z = 0
+        raised = vk.column_tops(self.grid, solid) >= ground + int(np.ceil(cfg.solid_interiors / cell[2]))
+        areas, n = label(raised, np.ones((3, 3), bool))
+        size = np.bincount(areas.ravel(), minlength=n + 1) * cell[0] * cell[1]  # [m^2] per raised area
+        roofs = (size >= cfg.roof_min_area)[areas] & raised
+        return sum(int(vk.fill_interiors(g, solid, ground, roofs)) for g in (self.grid, self.ema))
 
     def update_occupancy(self) -> None:
         occ = vk.occupancy(self.grid, OCC_DIV, raw_density(self.config.occupancy_threshold))

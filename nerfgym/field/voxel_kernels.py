@@ -323,17 +323,28 @@ def clear_air(grid, solid, haze, floor):
 
 
 @njit(parallel=True, cache=True)
-def fill_interiors(grid, solid, ground, lowest):
-    """Make solid what lies under a raised surface, in place: in each column whose topmost vertex over ``solid``
-    (a raw value) has index ``lowest`` or more, the raw density of the vertices from index ``ground`` up to
-    that one rises to the column's largest. Returns how many vertices it raised."""
+def column_tops(grid, solid):
+    """(nx, ny) int64: each column's topmost vertex index with raw density over ``solid``; -1 where none."""
+    nx, ny = grid.shape[:2]
+    out = np.empty((nx, ny), np.int64)
+    for i in prange(nx):
+        for j in range(ny):
+            out[i, j] = _top(grid, i, j, solid)
+    return out
+
+
+@njit(parallel=True, cache=True)
+def fill_interiors(grid, solid, ground, columns):
+    """Make solid what lies under the topmost surface of the columns ``columns`` (nx, ny) bool marks, in place:
+    the raw density of their vertices from index ``ground`` up to their topmost one over ``solid`` (a raw
+    value) rises to the column's largest. Returns how many vertices it raised."""
     nx, ny = grid.shape[:2]
     count = np.zeros(nx, np.int64)
     for i in prange(nx):
         for j in range(ny):
-            top = _top(grid, i, j, solid)
-            if top < lowest:
+            if not columns[i, j]:
                 continue
+            top = _top(grid, i, j, solid)
             peak = grid[i, j, 0, 0]
             for k in range(top + 1):
                 peak = max(peak, grid[i, j, k, 0])
