@@ -70,6 +70,18 @@ def test_every_aerial_view_sees_the_town(town, renderer):
     assert inside.mean(axis=(1, 2)).min() >= 0.9
 
 
+def test_street_passes_look_at_the_walls(town, renderer):
+    """The low passes along the streets see walls about head-on, where the high pass sees them edge-on."""
+    cam = Camera.from_fov(64, 48, CaptureConfig().aerial_hfov)
+    share = {}
+    for name, cfg in (("high", CaptureConfig()), ("street", CaptureConfig(lawnmower=0, orbit=0, street_views=24))):
+        poses = aerial_poses(town, cfg)
+        _, _, labels = renderer.render_with_labels(poses, cam)
+        share[name] = np.isin(labels, [Label.WALL, Label.WINDOW, Label.DOOR]).mean(axis=(1, 2))
+    assert len(share["street"]) == 24 and share["street"].min() > 0.1
+    assert share["street"].mean() > 2 * share["high"].mean()
+
+
 def test_rendering_is_deterministic(town, renderer):
     poses = aerial_poses(town, CaptureConfig())[:3]
     cam = Camera.from_fov(40, 30, 70.0)

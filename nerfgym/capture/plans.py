@@ -32,6 +32,13 @@ class CaptureConfig:
     """Drone altitude of the lawnmower pass [m]; the orbit flies 0.3 m higher."""
     pitch: float = 55.0
     """How far the lawnmower camera looks below the horizon [deg] (90 would be nadir)."""
+    street_views: int = 0
+    """Views of the low oblique passes along the streets, added to the lawnmower and the orbit: the drone flies
+    over every road's lanes and looks across at the facades (0: none)."""
+    street_altitude: float = 0.8
+    """Drone altitude of the street passes [m]."""
+    street_pitch: float = 25.0
+    """How far the street-pass camera looks below the horizon [deg]."""
     pose_noise_m: float = 0.0
     """Std of the noise added to each aerial camera position [m] (true poses are kept)."""
     pose_noise_deg: float = 0.0
@@ -53,9 +60,10 @@ class CaptureConfig:
         for name in ("aerial_width", "aerial_height", "ground_width", "ground_height"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"CaptureConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.lawnmower < 1 and self.orbit < 1:
-            raise ConfigError("CaptureConfig: lawnmower and orbit are both 0, so there are no aerial views")
-        if min(self.pose_noise_m, self.pose_noise_deg, self.ground_images, self.orbit, self.lawnmower) < 0:
+        if self.lawnmower < 1 and self.orbit < 1 and self.street_views < 1:
+            raise ConfigError("CaptureConfig: lawnmower, orbit and street_views are all 0: no aerial views")
+        if min(self.pose_noise_m, self.pose_noise_deg, self.ground_images, self.orbit, self.lawnmower,
+               self.street_views) < 0:
             raise ConfigError("CaptureConfig: counts and noise levels must be >= 0")
         try:
             _ = self.car_camera
@@ -72,10 +80,11 @@ class CaptureConfig:
 
 
 def aerial_poses(town: Town, cfg: CaptureConfig) -> np.ndarray:
-    """(N, 4, 4) c2w of the drone: a lawnmower over the town, then an orbit around its centre.
+    """(N, 4, 4) c2w of the drone: a lawnmower over the town, an orbit around its centre, then the street passes.
 
     Lawnmower rows alternate east and west; each camera looks ahead and down by ``cfg.pitch``,
-    at a target kept inside the town so that the views stay on it.
+    at a target kept inside the town so that the views stay on it. The orbit looks in, at the centre.
+    The street passes (:func:`street_poses`) look across the streets at the walls the others see edge-on.
     """
     xmin, ymin, xmax, ymax = town.bounds
     cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
@@ -96,7 +105,30 @@ def aerial_poses(town: Town, cfg: CaptureConfig) -> np.ndarray:
         a = 2 * np.pi * k / cfg.orbit
         eye = np.array([cx + radius * np.cos(a), cy + radius * np.sin(a), cfg.altitude + 0.3])
         poses.append(look_at(eye, np.array([cx + 0.25 * radius * np.cos(a), cy + 0.25 * radius * np.sin(a), 0.0])))
-    return np.stack(poses)
+    return np.concatenate([np.array(poses).reshape(-1, 4, 4), street_poses(town, cfg)])
+
+
+STREET_SQUINT = 35.0  # [deg] the street-pass views alternate this far ahead and behind looking square to the lane
+
+
+def street_poses(town: Town, cfg: CaptureConfig) -> np.ndarray:
+    """(street_views, 4, 4) c2w: evenly spaced over the lanes between intersections (each road's two lanes, so
+    both sides of it), above the lane centre at ``street_altitude``, looking right of the lane and down by
+    ``street_pitch``, alternately STREET_SQUINT ahead and behind so that each wall is seen from two sides."""
+    from nerfgym.town.roads import is_road_segment, lane_indices
+
+    lanes = [town.road.get_lane(i) for i in lane_indices(town.road) if is_road_segment(i)]
+    ends = np.cumsum([lane.length for lane in lanes])
+    poses = []
+    for k, at in enumerate((np.arange(cfg.street_views) + 0.5) * ends[-1] / max(cfg.street_views, 1)):
+        q = int(np.searchsorted(ends, at))
+        lane, s = lanes[q], at - (ends[q - 1] if q else 0.0)
+        x, y = lane.position(s, 0.0)
+        yaw = lane.heading_at(s) - np.pi / 2 + np.radians(STREET_SQUINT) * (1 if k % 2 else -1)
+        pitch = np.radians(cfg.street_pitch)
+        eye = np.array([x, y, cfg.street_altitude])
+        poses.append(look_at(eye, eye + [np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), -np.sin(pitch)]))
+    return np.array(poses).reshape(-1, 4, 4)
 
 
 def perturb_poses(c2w: np.ndarray, sigma_m: float, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:
