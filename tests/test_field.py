@@ -100,21 +100,6 @@ def test_clearing_the_air_empties_haze_in_the_grid_and_its_average():
     assert (field.ema[:, :, 3:, 0] == cfg.initial_density).all() and (field.grid[:, :, :2, 0] == 3.0).all()
 
 
-def test_wall_margin_spares_the_air_beside_a_roof_under_its_line_only():
-    cfg = replace(TINY_FIT, resolution=32, coarse_stages=0, upsample_steps=(), haze_threshold=2.0,
-                  solid_interiors=0.25, wall_margin=0.2)
-    field = VoxelField(cfg, np.array([[0.0, 0.0, -0.1], [3.1, 3.1, 0.5]]), np.zeros(3))  # 0.1 m cells, z = 0 at 1
-    for grid in (field.grid, field.ema):
-        grid[:, :, 1, 0] = 3.0  # the ground (25 /m)
-        grid[:, :, 2:, 0] = 0.0  # haze over it (1.2 /m)
-        grid[8:12, 8:12, 4, 0] = 6.0  # a roof 0.3 m up
-    field.clear_air()
-    g = field.grid[..., 0]
-    assert (g[6, 10, 2:5] == 0.0).all() and (g[6, 10, 5:] == cfg.initial_density).all()  # 0.2 m from the roof
-    assert (g[5, 10, 3:] == cfg.initial_density).all()  # 0.3 m away: cleared
-    assert (g[10, 10, 6:] == cfg.initial_density).all()  # over the roof: cleared
-
-
 def test_solid_interiors_fill_under_roofs_only():
     cfg = replace(TINY_FIT, resolution=32, coarse_stages=0, upsample_steps=(), solid_interiors=0.25)
     field = VoxelField(cfg, np.array([[0.0, 0.0, -0.1], [3.1, 3.1, 0.5]]), np.zeros(3))  # 0.1 m cells, z = 0 at 1

@@ -141,16 +141,12 @@ def test_clear_air_empties_haze_above_surfaces_only():
     grid[:, :, 2:, 0] = 0.0  # haze above it everywhere
     grid[0, 0, 7, 0] = 5.0  # a canopy over column (0, 0): the haze under it stays
     grid[1, 1, 5, 0] = 2.0  # denser than the haze threshold: stays
-    spare = np.zeros((6, 6), np.int64)
-    spare[5, 5] = 8  # nothing under vertex 8 of column (5, 5) is cleared
-    cleared = vk.clear_air(grid, solid=4.0, haze=1.0, floor=-3.0, spare_below=spare)
+    cleared = vk.clear_air(grid, solid=4.0, haze=1.0, floor=-3.0)
     assert (grid[:, :, :2, 0] == 5.0).all() and grid[0, 0, 7, 0] == 5.0 and grid[1, 1, 5, 0] == 2.0
     assert (grid[0, 0, 2:7, 0] == 0.0).all()  # under the canopy (the vertex just above a surface stays too)
     assert (grid[0, 0, 9, 0] == -3.0)  # above it, cleared
-    assert (grid[5, 5, 2:8, 0] == 0.0).all() and (grid[5, 5, 8:, 0] == -3.0).all()
-    grid[5, 5, 3:8, 0] = -3.0  # as if cleared, for the checks below
     assert (grid[2:, 2:, 3:, 0] == -3.0).all() and (grid[2:, 2:, 2, 0] == 0.0).all()
-    assert cleared == 34 * 7 - 1 + 1 + 2  # 34 plain columns x 7, less the dense one; over the canopy 1, the spared 2
+    assert cleared == 35 * 7 - 1 + 1  # 35 plain columns x 7 vertices, less the dense one; 1 over the canopy
 
 
 def test_box_interval_and_background_of_a_batch():

@@ -8,7 +8,7 @@ from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
 VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
-              "solid_interiors", "roof_min_area", "wall_margin", "threads")
+              "solid_interiors", "roof_min_area", "threads")
 """Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
@@ -85,10 +85,6 @@ class FieldConfig:
     roof_min_area: float = 0.05
     """Smallest raised area [m^2] that solid_interiors fills: a floater or a tree's crown is smaller than a house's
     roof (on the built-in tenth-scale towns, roofs are 0.15 m^2 or more and crowns 0.03 or less). Voxel only."""
-    wall_margin: float = 0.0
-    """Distance [m] from a roof (see solid_interiors) within which clearing the air (haze_threshold) spares what
-    lies under the roof line, where the house's walls stand (0: spares nothing; needs solid_interiors > 0).
-    Voxel only."""
     road_height: float = 2.5
     """Distance above the road from which the prior rays start [m] (the drone's height)."""
     holdout_every: int = 10
@@ -134,9 +130,6 @@ class FieldConfig:
         if self.solid_interiors < 0 or self.haze_threshold < 0:
             raise ConfigError(f"FieldConfig: solid_interiors and haze_threshold must be >= 0, got "
                               f"{self.solid_interiors} and {self.haze_threshold}")
-        if self.wall_margin < 0 or (self.wall_margin > 0 and self.solid_interiors <= 0):
-            raise ConfigError(f"FieldConfig.wall_margin={self.wall_margin}: expected >= 0, and solid_interiors > 0 "
-                              "(it says which columns are roofs) when it is > 0")
         if self.lr < 0:
             raise ConfigError(f"FieldConfig.lr must be > 0, or 0 for the backend's own, got {self.lr}")
 

@@ -74,36 +74,14 @@ class VoxelField:
 
     def clear_air(self) -> int:
         """Empty the air (grid and EMA): density under haze_threshold above each column's topmost surface
-        goes back to initial_density, except, with wall_margin, under the roof line of a roof that close.
-        Returns how many vertices it cleared.
+        goes back to initial_density. Returns how many vertices it cleared.
 
         Aerial views barely see a thin haze over the ground; street views look through metres of it.
         Done during the fit, so that the unbaked field and its bake agree, and the bake's rays leap.
         """
         cfg = self.config
         solid, haze = raw_density(SOLID), raw_density(cfg.haze_threshold)
-        spare = np.zeros(self.grid.shape[:2], np.int64)
-        if cfg.wall_margin > 0:  # a wall stands beside its roof, and no higher: spare what is under the roof line
-            from scipy.ndimage import maximum_filter
-
-            tops, roofs, _ = self._roofs()
-            cell = float(((self.box[1, :2] - self.box[0, :2]) / (np.array(self.grid.shape[:2]) - 1)).min())
-            spare = maximum_filter(np.where(roofs, tops + 1, 0), size=2 * int(np.ceil(cfg.wall_margin / cell)) + 1)
-        return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density, spare)) for g in (self.grid, self.ema))
-
-    def _roofs(self) -> tuple[np.ndarray, np.ndarray, int]:
-        """Each column's topmost vertex over SOLID (nx, ny), the columns under a roof (at least solid_interiors
-        above the ground, in a raised area of roof_min_area or more), and the vertex index of z = 0."""
-        from scipy.ndimage import label
-
-        cfg = self.config
-        cell = (self.box[1] - self.box[0]) / (np.array(self.grid.shape[:3]) - 1)
-        ground = int(round(-self.box[0, 2] / cell[2]))
-        tops = vk.column_tops(self.grid, raw_density(SOLID))
-        raised = tops >= ground + int(np.ceil(cfg.solid_interiors / cell[2]))
-        areas, n = label(raised, np.ones((3, 3), bool))
-        size = np.bincount(areas.ravel(), minlength=n + 1) * cell[0] * cell[1]  # [m^2] per raised area
-        return tops, (size >= cfg.roof_min_area)[areas] & raised, ground
+        return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
 
     def fill_interiors(self) -> int:
         """Make solid (grid and EMA) what lies under each column's topmost surface where that is a roof: at
@@ -114,8 +92,16 @@ class VoxelField:
         Aerial views see roofs well and walls obliquely; a street view looks at the walls, which a field
         fitted to aerial views leaves half transparent.
         """
-        _, roofs, ground = self._roofs()
-        return sum(int(vk.fill_interiors(g, raw_density(SOLID), ground, roofs)) for g in (self.grid, self.ema))
+        from scipy.ndimage import label
+
+        cfg, solid = self.config, raw_density(SOLID)
+        cell = (self.box[1] - self.box[0]) / (np.array(self.grid.shape[:3]) - 1)
+        ground = int(round(-self.box[0, 2] / cell[2]))  # the vertex at z = 0
+        raised = vk.column_tops(self.grid, solid) >= ground + int(np.ceil(cfg.solid_interiors / cell[2]))
+        areas, n = label(raised, np.ones((3, 3), bool))
+        size = np.bincount(areas.ravel(), minlength=n + 1) * cell[0] * cell[1]  # [m^2] per raised area
+        roofs = (size >= cfg.roof_min_area)[areas] & raised
+        return sum(int(vk.fill_interiors(g, solid, ground, roofs)) for g in (self.grid, self.ema))
 
     def update_occupancy(self) -> None:
         occ = vk.occupancy(self.grid, OCC_DIV, raw_density(self.config.occupancy_threshold))

@@ -306,16 +306,15 @@ def _top(grid, i, j, solid):
 
 
 @njit(parallel=True, cache=True)
-def clear_air(grid, solid, haze, floor, spare_below):
+def clear_air(grid, solid, haze, floor):
     """Set raw density to ``floor`` where it is under ``haze`` above the topmost vertex over ``solid`` (raw
-    values) of its column and at index ``spare_below[i, j]`` (nx, ny) or higher, in place; returns how many
-    vertices were cleared."""
+    values) of its column, in place; returns how many vertices were cleared."""
     nx, ny, nz = grid.shape[:3]
     count = np.zeros(nx, np.int64)
     for i in prange(nx):
         for j in range(ny):
             top = _top(grid, i, j, solid)
-            for k in range(max(top + 2, spare_below[i, j]), nz):
+            for k in range(top + 2, nz):
                 x = grid[i, j, k, 0]
                 if floor < x < haze:
                     grid[i, j, k, 0] = floor
