@@ -19,9 +19,8 @@ def _rays(rng, n):
     return origins, dirs
 
 
-def _torch_render(grid, o, d, jitter, sparsity=0.0, distortion=0.0):
-    """The kernel's forward pass written with torch ops, one ray at a time; the priors are the sparsity and
-    distortion losses."""
+def _torch_render(grid, o, d, jitter, sparsity=0.0):
+    """The kernel's forward pass written with torch ops, one ray at a time."""
     res = torch.tensor(grid.shape[:3])
     scale = (res - 1) / torch.tensor(HI - LO)
     out_rgb, out_depth, priors = [], [], []
@@ -33,7 +32,6 @@ def _torch_render(grid, o, d, jitter, sparsity=0.0, distortion=0.0):
         C = torch.zeros(3, dtype=torch.float64)
         D = torch.tensor(0.0, dtype=torch.float64)
         prior = torch.tensor(0.0, dtype=torch.float64)
-        weights = []
         for t in ts:
             p = o[r] + t * d[r]
             u = (p - torch.tensor(LO)) * scale
@@ -48,14 +46,9 @@ def _torch_render(grid, o, d, jitter, sparsity=0.0, distortion=0.0):
             sigma = torch.nn.functional.softplus(raw[0] + DENSITY_SHIFT) * DENSITY_SCALE
             alpha = 1 - torch.exp(-sigma * STEP)
             prior = prior + sparsity * torch.log1p(2 * sigma**2)
-            weights.append(T * alpha)
             C = C + T * alpha * torch.sigmoid(raw[1:])
             D = D + T * alpha * t
             T = T * (1 - alpha)
-        if weights:
-            w, tt = torch.stack(weights), torch.tensor(ts, dtype=torch.float64)
-            prior = prior + distortion * ((w[:, None] * w[None] * (tt[:, None] - tt[None]).abs()).sum()
-                                          + STEP / 3 * (w**2).sum())
         dn = d[r].detach().numpy()
         bg = SKY[1] + (SKY[0] - SKY[1]) * np.sqrt(dn[2]) if dn[2] > 0 else SKY[2]
         out_rgb.append(C + T * torch.tensor(bg))
@@ -76,14 +69,14 @@ def test_numba_gradients_match_torch_autograd():
     grads = np.zeros((2, *grid.shape), dtype=np.float32)
     mark = np.zeros(grid.shape[:3], dtype=np.uint8)
     out = [np.zeros((12, 3)), np.zeros(12), np.zeros(12), np.zeros((12, 3)), np.zeros((12, 3))]
-    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, 0.01, 0.05, grid, occ, 1, LO, HI,
-                  STEP, *SKY, grads, mark, True, *out)
+    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, 0.01, grid, occ, 1, LO, HI, STEP,
+                  *SKY, grads, mark, True, *out)
     rgb, depth, loss, g_o, g_d = out
 
     tg = torch.tensor(grid, dtype=torch.float64, requires_grad=True)
     to = torch.tensor(origins, requires_grad=True)
     td = torch.tensor(dirs, requires_grad=True)
-    t_rgb, t_depth, t_prior = _torch_render(tg, to, td, jitter, sparsity=0.01, distortion=0.05)
+    t_rgb, t_depth, t_prior = _torch_render(tg, to, td, jitter, sparsity=0.01)
     t_loss = (torch.tensor(w_rgb) * ((t_rgb - torch.tensor(target)) ** 2).mean(1)
               + torch.tensor(w_depth) * (t_depth - torch.tensor(target_depth)) ** 2 + t_prior)
     t_loss.sum().backward()

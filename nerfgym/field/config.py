@@ -7,8 +7,8 @@ from dataclasses import asdict, dataclass, fields
 from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
-VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "distortion",
-              "haze_threshold", "solid_interiors", "roof_min_area", "threads")
+VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
+              "solid_interiors", "roof_min_area", "threads")
 """Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
@@ -55,10 +55,6 @@ class FieldConfig:
     sparsity: float = 1e-5
     """Weight of the Cauchy sparsity prior log(1 + 2 sigma^2) per sample in an occupied cell (against fog in
     street views)."""
-    distortion: float = 0.0
-    """Weight of Mip-NeRF 360's distortion loss per ray, sum_ij w_i w_j |t_i - t_j| + step / 3 sum_i w_i^2 over
-    its sample weights w at distances t [m]: it gathers each ray's weight at one depth, against haze and
-    floaters in front of surfaces (voxel only)."""
     occupancy_threshold: float = 0.5
     """Density [1/m] under which an occupancy cell counts as empty and is skipped (and, in a bake, under which
     a vertex counts as unseen)."""

@@ -42,22 +42,13 @@ def _cell(p, lo, scale, res, a):
     return i, min(max(u - i, 0.0), 1.0)
 
 
-@njit(inline="always")
-def _distortion_dw(before, after, weight, step):
-    """d/dw_q of the distortion loss (without its weight): 2 sum_j w_j |t_q - t_j| + 2/3 step w_q, given
-    ``before`` = sum_j<q w_j (t_q - t_j) and ``after`` = sum_j>q w_j (t_j - t_q)."""
-    return 2.0 * (before + after) + 2.0 / 3.0 * step * weight
-
-
 @njit(cache=True)
 def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, horizon, ground, rgb,
-           train, target_rgb, target_depth, w_rgb, w_depth, sparsity, distortion, g_grid, mark, g_o, g_d):
+           train, target_rgb, target_depth, w_rgb, w_depth, sparsity, g_grid, mark, g_o, g_d):
     """One ray: forward, and with ``train`` the loss and a second pass that accumulates gradients.
 
     The loss adds ``sparsity * log(1 + 2 sigma^2)`` per visited sample (Plenoxels' Cauchy prior),
-    which empties faint fog that aerial views hardly notice but long street-level rays do, and
-    ``distortion * (sum_ij w_i w_j |t_i - t_j| + step / 3 sum_i w_i^2)`` over the ray's sample weights
-    (Mip-NeRF 360's distortion loss, t in metres), which gathers each ray's weight at one depth.
+    which empties faint fog that aerial views hardly notice but long street-level rays do.
     ``rgb`` (3,) receives the colour. Returns (depth [m along the ray], opacity, loss).
     """
     t0, t1 = box_interval(o[0], o[1], o[2], d[0], d[1], d[2], lo, hi)
@@ -118,22 +109,6 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
     d_depth = w_depth * 2.0 * ddiff
     pose = g_o.shape[0] > 0
     g_raw = np.empty(4)
-    w_total = 1.0 - T
-    # the distortion loss's dL/dw_q needs the sums of w and w t before and after q; its dL/dsigma_q needs
-    # sum_k>q w_k dL/dw_k, hence a first pass for the total of w dL/dw (and the loss itself)
-    wg_total = 0.0
-    if distortion > 0:
-        T = 1.0
-        acc_d = 0.0
-        for q in range(n_kept):
-            weight = T * (1.0 - math.exp(-_softplus(kept[q, 7] + DENSITY_SHIFT) * DENSITY_SCALE * step))
-            t = kept[q, 6]
-            before = t * (1.0 - T) - acc_d  # sum_j<q w_j (t - t_j)
-            loss += distortion * (2.0 * weight * before + weight * weight * step / 3.0)
-            T -= weight
-            acc_d += weight * t
-            wg_total += weight * _distortion_dw(before, total_d - acc_d - t * (w_total - 1.0 + T), weight, step)
-    wg_acc = 0.0
     T, acc_d = 1.0, 0.0
     acc_c[:] = 0.0
     for q in range(n_kept):
@@ -149,11 +124,6 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
         # dC/dsigma_i = step (T_{i+1} c_i - (C - C_<=i)), and likewise for the depth with t_i
         g_sigma = d_depth * step * (T_next * t - (total_d - acc_d))
         g_sigma += sparsity * 4.0 * sigma / (1.0 + 2.0 * sigma * sigma)
-        if distortion > 0:
-            g_w = _distortion_dw(t * (1.0 - T) - (acc_d - weight * t), total_d - acc_d - t * (w_total - 1.0 + T_next),
-                                 weight, step)
-            wg_acc += weight * g_w
-            g_sigma += distortion * step * (T_next * g_w - (wg_total - wg_acc))
         for ch in range(3):
             col = row[8 + ch]
             g_sigma += d_rgb[ch] * step * (T_next * col - (rgb[ch] - acc_c[ch]))
@@ -194,7 +164,7 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
     for r in prange(origins.shape[0]):
         rgb = np.empty(3)
         dep, acc, _ = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
-                             zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, 0.0, 0.0, dummy_g,
+                             zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, 0.0, dummy_g,
                              dummy_m, none, none)
         out_rgb[r] = rgb
         out_depth[r] = dep
@@ -202,13 +172,12 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
 
 
 @njit(parallel=True, cache=True)
-def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, sparsity, distortion, grid, occ,
-               occ_div, lo, hi, step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss,
-               out_go, out_gd):
+def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, sparsity, grid, occ, occ_div, lo,
+               hi, step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss, out_go, out_gd):
     """Forward, loss and backward for a batch of rays.
 
-    Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2 + the sparsity prior + the distortion loss
-    (see :func:`_march`), D the expected ray distance [m].
+    Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2 + the sparsity prior, D the expected
+    ray distance [m].
     Gradients go to ``grads[chunk]`` (the rays split evenly into ``grads.shape[0]`` chunks, each
     run by one thread) and ``mark`` flags the touched vertices. With ``ray_grads``, dL/d(origin)
     and dL/d(direction) land in out_go, out_gd (R, 3).
@@ -224,7 +193,7 @@ def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 
             gd = np.zeros(3 if ray_grads else 0)
             dep, _, loss = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
                                   zenith, horizon, ground, rgb, True, target_rgb[r], target_depth[r], w_rgb[r],
-                                  w_depth[r], sparsity, distortion, grads[c], mark, go, gd)
+                                  w_depth[r], sparsity, grads[c], mark, go, gd)
             out_rgb[r] = rgb
             out_depth[r] = dep
             out_loss[r] = loss
