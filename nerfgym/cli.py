@@ -71,7 +71,8 @@ def _eval(args: argparse.Namespace) -> None:
 
     from nerfgym.field.evaluate import evaluate
 
-    print(json.dumps(evaluate(args.run, ground=args.ground, n_street=args.views), indent=2))
+    print(json.dumps(evaluate(args.run, ground=args.ground, n_street=args.views,
+                                       other_aerial=args.aerial), indent=2))
 
 
 def _render(args: argparse.Namespace) -> None:
@@ -187,6 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--ground", help="car-camera dataset with reference images (default: the aerial dataset's "
                                      "sibling ground/)")
     ev.add_argument("--views", type=int, default=50, help="street views to evaluate (default: 50)")
+    ev.add_argument("--aerial", help="another aerial dataset of the same town (another flight plan's) whose held-out "
+                                     "views are scored too, as metrics.aerial_other")
     ev.set_defaults(func=_eval)
 
     render = sub.add_parser("render", help="render a fitted field at the poses of a transforms.json")

@@ -47,8 +47,11 @@ def _train_psnr(trainer):
 
 def test_metrics_and_pictures(tiny_run, tiny_aerial):
     run, trainer = tiny_run
-    metrics = evaluate(run, trainer=trainer)
+    metrics = evaluate(run, trainer=trainer, other_aerial=tiny_aerial / "aerial")
     saved = json.loads((run / "metrics.json").read_text())
+    # the run's own dataset as the "other" flight: the same held-out views, the same score
+    assert metrics["aerial_other"]["views"] == metrics["aerial_holdout"]["views"] > 0
+    assert metrics["aerial_other"]["psnr"] == pytest.approx(metrics["aerial_holdout"]["psnr"], abs=1e-6)
     assert saved["format"] == "nerfgym.field_metrics" and saved["config"]["resolution"] == 96
     assert metrics["street"]["views"] == 12
     for key in ("psnr", "ssim", "depth_mae", "road_psnr", "road_depth_mae"):

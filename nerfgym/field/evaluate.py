@@ -17,7 +17,7 @@ from nerfgym.data.transforms import load_transforms
 from nerfgym.field.backend import render_image
 from nerfgym.field.metrics import psnr, ssim
 from nerfgym.field.street import field_retrieval, street_metrics
-from nerfgym.field.trainer import Trainer
+from nerfgym.field.trainer import Trainer, split
 from nerfgym.io import write_artifact, write_png
 
 METRICS_FORMAT = "nerfgym.field_metrics"
@@ -52,11 +52,13 @@ def _side_by_side(rows: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
 
 
 def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_street: int = 50,
-             trainer: Trainer | None = None) -> dict:
+             trainer: Trainer | None = None, other_aerial: str | os.PathLike | None = None) -> dict:
     """Compute every figure, write ``metrics.json`` and the side-by-side PNGs into the run folder.
 
     The held-out aerial views need the aerial images: without ``trainer``, the run's dataset is read
-    again from where it was fitted (:meth:`Trainer.from_run`).
+    again from where it was fitted (:meth:`Trainer.from_run`). ``other_aerial``: another aerial dataset of the
+    same town (another flight plan's, say), whose held-out views are scored too (``aerial_other``), so
+    that fields fitted to different flights compare on the same pictures.
     """
     run = Path(run)
     tr = trainer or Trainer.from_run(run)
@@ -73,6 +75,15 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
     metrics: dict = {"aerial_holdout": {"views": len(aerial), "psnr": float(np.mean([a[0] for a in aerial])),
                                         "ssim": float(np.mean([a[1] for a in aerial]))},
                      "steps": tr.step, "seconds": tr.elapsed}
+    if other_aerial is not None:
+        other, scores = load_transforms(other_aerial), []
+        for i in split(len(other), tr.config.holdout_every)[1]:
+            rgb = render_image(tr.field, other.c2w[i], other.camera(i))[0]
+            image = other.images[i].astype(np.float64) / 255
+            scores.append((psnr(rgb, image), ssim(rgb, image)))
+        metrics["aerial_other"] = {"dataset": str(other.path), "views": len(scores),
+                                   "psnr": float(np.mean([a[0] for a in scores])),
+                                   "ssim": float(np.mean([a[1] for a in scores]))}
     if tr.ds.true_c2w is not None:
         idx = tr.train_idx
         metrics["poses"] = {"before": pose_errors(tr.ds.c2w[idx], tr.ds.true_c2w[idx]),
