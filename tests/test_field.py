@@ -131,6 +131,8 @@ def test_border_colour_is_the_ground_where_the_box_ends():
     assert grass[int(px[0, 1]), int(px[0, 0])]
     colour = estimate_border_colour(box, 0.05, image, c2w[None], camera, np.random.default_rng(0))
     assert np.allclose(colour * 255, [60, 120, 40]) and np.median(image.reshape(-1, 3), 0).tolist() == [80, 80, 80]
+    away = look_at(np.array([5.0, 5.0, 8.0]), np.array([5.0, 5.0, 20.0]), up=np.array([0.0, 1.0, 0.0]))
+    assert estimate_border_colour(box, 0.05, image, away[None], camera, np.random.default_rng(0)) is None
 
 
 def test_corrupt_checkpoint_is_a_clear_error(tiny_run, tmp_path):

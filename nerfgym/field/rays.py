@@ -42,9 +42,9 @@ def road_prior_rays(points: np.ndarray, height: float) -> tuple[np.ndarray, np.n
     return origins, dirs, np.full(len(points), height)
 
 
-def median_colour(points: np.ndarray, images: np.ndarray, c2w: np.ndarray, camera: Camera) -> np.ndarray:
+def median_colour(points: np.ndarray, images: np.ndarray, c2w: np.ndarray, camera: Camera) -> np.ndarray | None:
     """Median colour (3,) in [0, 1] of the pixels of ``images`` (N, H, W, 3) uint8 onto which world ``points``
-    (M, 3) project, over all views.
+    (M, 3) project, over all views; None if no point falls in any view.
 
     Occlusion is ignored; the median over many views and points is robust to the few pixels that show
     something in front of the points.
@@ -55,18 +55,19 @@ def median_colour(points: np.ndarray, images: np.ndarray, c2w: np.ndarray, camer
         u, v = np.floor(px[:, 0]).astype(int), np.floor(px[:, 1]).astype(int)
         ok = (depth > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
         samples.append(img[v[ok], u[ok]])
-    return np.median(np.concatenate(samples), axis=0) / 255.0
+    pixels = np.concatenate(samples)
+    return np.median(pixels, axis=0) / 255.0 if len(pixels) else None
 
 
 def estimate_road_colour(road: RoadNetwork, images: np.ndarray, c2w: np.ndarray, camera: Camera,
-                         rng: np.random.Generator, n_points: int = 2000) -> np.ndarray:
+                         rng: np.random.Generator, n_points: int = 2000) -> np.ndarray | None:
     """:func:`median_colour` (3,) of random points on the roads."""
     return median_colour(np.column_stack([sample_road_points(road, n_points, rng), np.zeros(n_points)]), images, c2w,
                          camera)
 
 
 def estimate_border_colour(box: np.ndarray, band: float, images: np.ndarray, c2w: np.ndarray, camera: Camera,
-                           rng: np.random.Generator, n_points: int = 2000) -> np.ndarray:
+                           rng: np.random.Generator, n_points: int = 2000) -> np.ndarray | None:
     """:func:`median_colour` (3,) of random ground points (z = 0) within ``band`` (a fraction of the box's
     horizontal extent) of the sides of ``box`` (2, 3) [m]: what the world looks like where the box ends."""
     lo, hi = box[0, :2], box[1, :2]

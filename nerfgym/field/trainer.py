@@ -103,7 +103,9 @@ class Trainer:
                             if self.road is not None else None)
         ground = (estimate_border_colour(self.box, config.ground_band, train_img, self.ds.c2w[self.train_idx],
                                          self.camera, np.random.default_rng([config.seed, 2]))
-                  if config.ground_band > 0 else np.median(train_img.reshape(-1, 3), axis=0) / 255.0)
+                  if config.ground_band > 0 else None)
+        if ground is None:  # no band asked for, or no view sees it: the median of every pixel
+            ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
         self.field = make_backend(config, self.box, ground)
         self.poses = _Adam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
