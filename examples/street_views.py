@@ -33,7 +33,7 @@ def main() -> None:
     pick = np.linspace(0, len(gds) - 1, min(50, len(gds))).round().astype(int)
     house = np.isin(gds.semantics[pick], CLASSES["house"]).mean((1, 2))
     ranked = pick[np.argsort(-house)]  # every few ranks apart, so that the rows are not one street corner
-    pick = ranked[np.linspace(0, len(ranked) // 3, args.poses).round().astype(int)]
+    pick = ranked[np.linspace(0, len(ranked) // 2, args.poses).round().astype(int)]
     columns = [gds.images[pick].astype(np.float64) / 255]
     columns += [render_views(load_field(run).field, gds.c2w[pick], gds.camera(0))[0] for run in args.runs]
     picture = np.concatenate([np.concatenate(list(c), 0) for c in columns], 1)
