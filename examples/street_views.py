@@ -14,6 +14,7 @@ import numpy as np
 from nerfgym.data.transforms import load_transforms
 from nerfgym.field.backend import render_views
 from nerfgym.field.run import load_field
+from nerfgym.field.street import spread
 from nerfgym.io import write_png
 from nerfgym.town.config import CLASSES
 
@@ -30,7 +31,7 @@ def main() -> None:
     gds = load_transforms(args.ground)
     if gds.semantics is None:
         parser.error(f"{args.ground}: no semantic masks to find the houses in")
-    pick = np.linspace(0, len(gds) - 1, min(50, len(gds))).round().astype(int)
+    pick = spread(len(gds), 50)  # the views nerfgym eval scores
     house = np.isin(gds.semantics[pick], CLASSES["house"]).mean((1, 2))
     ranked = pick[np.argsort(-house)]  # every few ranks apart, so that the rows are not one street corner
     pick = ranked[np.linspace(0, len(ranked) // 2, args.poses).round().astype(int)]

@@ -79,9 +79,9 @@ class FieldConfig:
     metres of it: on the default town, 2 sharpens the road (road depth error 0.12 -> 0.05 m) and renders
     1.4x faster baked, but costs 2.3 dB of aerial PSNR (benchmarks/RESULTS.md). Voxel only."""
     solid_interiors: float = 0.0
-    """Height [m] above the ground from which a column's topmost surface (5 /m) counts as a roof or a canopy:
-    every 64 steps of the finest stage, what lies under it becomes as dense as the column's densest vertex, so
-    that walls are opaque from the street (0: never). Voxel only."""
+    """Height [m] above the ground from which a column's topmost surface (5 /m) counts as a roof (in a raised area
+    of roof_min_area or more): every 64 steps of the finest stage, what lies under it becomes as dense as the
+    column's densest vertex, so that walls are opaque from the street (0: never). Voxel only."""
     roof_min_area: float = 0.05
     """Smallest raised area [m^2] that solid_interiors fills: a floater or a tree's crown is smaller than a house's
     roof (on the built-in tenth-scale towns, roofs are 0.15 m^2 or more and crowns 0.03 or less). Voxel only."""

@@ -18,18 +18,27 @@ import numpy as np
 
 from nerfgym.cameras import CarCamera
 from nerfgym.field.backend import render_views
-from nerfgym.field.metrics import psnr, ssim, ssim_map
+from nerfgym.field.metrics import psnr, ssim_map
 from nerfgym.town.config import CLASSES
 
 DESCRIPTOR = (16, 12)  # (width, height) [px] of a retrieval descriptor
 
 
+def spread(count: int, n: int) -> np.ndarray:
+    """Indices of ``n`` (at most ``count``) views spread evenly over a capture of ``count``, first and last
+    included."""
+    return np.linspace(0, count - 1, min(n, count)).round().astype(int)
+
+
 def class_metrics(rgb: np.ndarray, depth: np.ndarray, opacity: np.ndarray, ref: np.ndarray,
-                  ref_depth: np.ndarray | None, labels: np.ndarray) -> dict[str, dict[str, float]]:
+                  ref_depth: np.ndarray | None, labels: np.ndarray,
+                  smap: np.ndarray | None = None) -> dict[str, dict[str, float]]:
     """Per class of :data:`CLASSES`, over the pixels of views (N, H, W): ``share`` of the pixels, ``psnr`` and
     ``ssim`` pooled over them, ``opacity`` (the field's mean) and, where the reference has depth,
-    ``depth_mae`` [m]. rgb and ref (N, H, W, 3) in [0, 1]; depths (N, H, W) [m], inf where none."""
-    smap = np.stack([ssim_map(a, b) for a, b in zip(rgb, ref, strict=True)])
+    ``depth_mae`` [m]. rgb and ref (N, H, W, 3) in [0, 1]; depths (N, H, W) [m], inf where none; ``smap``
+    (N, H, W) the views' :func:`ssim_map` if the caller has it already."""
+    if smap is None:
+        smap = np.stack([ssim_map(a, b) for a, b in zip(rgb, ref, strict=True)])
     out: dict[str, dict[str, float]] = {}
     for name, group in CLASSES.items():
         mask = np.isin(labels, group)
@@ -49,11 +58,12 @@ def street_metrics(field, gds, n: int = 50) -> tuple[dict, list[tuple[np.ndarray
     per-view means ``psnr``, ``ssim``, ``depth_mae``, ``road_psnr``, ``road_depth_mae``, the per-class table
     ``classes`` (:func:`class_metrics`), and the first four (reference, field) image pairs."""
     cam = gds.camera(0)
-    pick = np.linspace(0, len(gds) - 1, min(n, len(gds))).round().astype(int)
+    pick = spread(len(gds), n)
     rgb, depth, acc = render_views(field, gds.c2w[pick], cam)
     ref = gds.images[pick].astype(np.float64) / 255
+    smap = np.stack([ssim_map(a, b) for a, b in zip(rgb, ref, strict=True)])  # per view: ssim() is its mean
     out: dict = {"psnr": float(np.mean([psnr(a, b) for a, b in zip(rgb, ref, strict=True)])),
-                 "ssim": float(np.mean([ssim(a, b) for a, b in zip(rgb, ref, strict=True)]))}
+                 "ssim": float(np.mean(smap.mean(axis=(1, 2))))}
     if gds.depth is not None:
         ref_depth = gds.depth[pick]
         valid = np.isfinite(ref_depth)
@@ -68,7 +78,7 @@ def street_metrics(field, gds, n: int = 50) -> tuple[dict, list[tuple[np.ndarray
                                                        for k in views]))
     if gds.semantics is not None:
         out["classes"] = class_metrics(rgb, depth, acc, ref, None if gds.depth is None else gds.depth[pick],
-                                       gds.semantics[pick])
+                                       gds.semantics[pick], smap)
     out["views"] = len(pick)
     return out, [(ref[k], rgb[k]) for k in range(min(4, len(pick)))]
 
@@ -114,7 +124,7 @@ def retrieval_error(queries: np.ndarray, query_xy: np.ndarray, database: np.ndar
 def field_retrieval(field, gds, road, spacing: float = 0.1, n: int = 200) -> dict[str, float]:
     """:func:`retrieval_error` of ``n`` views of the ground capture ``gds`` against renders of ``field`` on the
     :func:`lane_grid` of ``road``, from car cameras at the capture's height and pitch."""
-    pick = np.linspace(0, len(gds) - 1, min(n, len(gds))).round().astype(int)
+    pick = spread(len(gds), n)
     c2w = gds.c2w[pick]
     forward = -c2w[:, :3, 2]
     camera = CarCamera(height=float(np.median(c2w[:, 2, 3])),
