@@ -19,7 +19,7 @@ def _rays(rng, n):
     return origins, dirs
 
 
-def _torch_render(grid, o, d, jitter, sparsity=0.0, entropy=0.0):
+def _torch_render(grid, o, d, jitter, sparsity=0.0):
     """The kernel's forward pass written with torch ops, one ray at a time."""
     res = torch.tensor(grid.shape[:3])
     scale = (res - 1) / torch.tensor(HI - LO)
@@ -46,9 +46,6 @@ def _torch_render(grid, o, d, jitter, sparsity=0.0, entropy=0.0):
             sigma = torch.nn.functional.softplus(raw[0] + DENSITY_SHIFT) * DENSITY_SCALE
             alpha = 1 - torch.exp(-sigma * STEP)
             prior = prior + sparsity * torch.log1p(2 * sigma**2)
-            if entropy:
-                a = (1 - torch.exp(-sigma * vk.ENTROPY_LENGTH)).clamp(1e-6, 1 - 1e-6)
-                prior = prior - entropy * STEP * (a * torch.log(a) + (1 - a) * torch.log(1 - a))
             C = C + T * alpha * torch.sigmoid(raw[1:])
             D = D + T * alpha * t
             T = T * (1 - alpha)
@@ -72,14 +69,14 @@ def test_numba_gradients_match_torch_autograd():
     grads = np.zeros((2, *grid.shape), dtype=np.float32)
     mark = np.zeros(grid.shape[:3], dtype=np.uint8)
     out = [np.zeros((12, 3)), np.zeros(12), np.zeros(12), np.zeros((12, 3)), np.zeros((12, 3))]
-    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, 0.01, 0.05, grid, occ, 1, LO, HI, STEP,
+    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, 0.01, grid, occ, 1, LO, HI, STEP,
                   *SKY, grads, mark, True, *out)
     rgb, depth, loss, g_o, g_d = out
 
     tg = torch.tensor(grid, dtype=torch.float64, requires_grad=True)
     to = torch.tensor(origins, requires_grad=True)
     td = torch.tensor(dirs, requires_grad=True)
-    t_rgb, t_depth, t_prior = _torch_render(tg, to, td, jitter, sparsity=0.01, entropy=0.05)
+    t_rgb, t_depth, t_prior = _torch_render(tg, to, td, jitter, sparsity=0.01)
     t_loss = (torch.tensor(w_rgb) * ((t_rgb - torch.tensor(target)) ** 2).mean(1)
               + torch.tensor(w_depth) * (t_depth - torch.tensor(target_depth)) ** 2 + t_prior)
     t_loss.sum().backward()

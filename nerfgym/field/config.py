@@ -8,7 +8,7 @@ from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
 VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
-              "solid_interiors", "roof_min_area", "entropy", "threads")
+              "solid_interiors", "roof_min_area", "threads")
 """Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
@@ -55,9 +55,6 @@ class FieldConfig:
     sparsity: float = 1e-5
     """Weight of the Cauchy sparsity prior log(1 + 2 sigma^2) per sample in an occupied cell (against fog in
     street views)."""
-    entropy: float = 0.0
-    """Weight of a binary-entropy prior per metre of ray on each sample's opacity over a surface's thickness
-    (Binary Opacity Grids): density is pushed to empty air or a solid surface (0: off; voxel only)."""
     occupancy_threshold: float = 0.5
     """Density [1/m] under which an occupancy cell counts as empty and is skipped (and, in a bake, under which
     a vertex counts as unseen)."""

@@ -122,8 +122,7 @@ class VoxelField:
         n = len(origins)
         rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
-        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, cfg.sparsity, cfg.entropy,
-                      self.grid,
+        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, cfg.sparsity, self.grid,
                       self.occ, OCC_DIV,
                       self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, ray_grads,
                       rgb, depth, loss, g_o, g_d)
@@ -150,7 +149,7 @@ class VoxelField:
         n = len(origins)
         rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
-        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 0.0, 0.0, self.ema, self.occ, OCC_DIV,
+        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 0.0, self.ema, self.occ, OCC_DIV,
                       self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, True,
                       rgb, depth, loss, g_o, g_d)
         touched = vk.take_marked(self.mark)

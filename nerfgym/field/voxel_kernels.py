@@ -21,7 +21,6 @@ from numba import njit, prange
 from nerfgym.grid import DENSITY_SCALE, DENSITY_SHIFT, background, box_interval
 
 T_MIN = 1e-4
-ENTROPY_LENGTH = 0.139  # [m]: ln 2 / SOLID, so the entropy prior pushes up what is denser than a surface
 
 
 @njit(inline="always")
@@ -45,13 +44,11 @@ def _cell(p, lo, scale, res, a):
 
 @njit(cache=True)
 def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, horizon, ground, rgb,
-           train, target_rgb, target_depth, w_rgb, w_depth, sparsity, entropy, g_grid, mark, g_o, g_d):
+           train, target_rgb, target_depth, w_rgb, w_depth, sparsity, g_grid, mark, g_o, g_d):
     """One ray: forward, and with ``train`` the loss and a second pass that accumulates gradients.
 
     The loss adds ``sparsity * log(1 + 2 sigma^2)`` per visited sample (Plenoxels' Cauchy prior),
-    which empties faint fog that aerial views hardly notice but long street-level rays do, and
-    ``entropy * step * H(a)`` with H the binary entropy of a = 1 - exp(-sigma * ENTROPY_LENGTH), the
-    opacity of a surface's thickness (Binary Opacity Grids): density is pushed to empty or solid.
+    which empties faint fog that aerial views hardly notice but long street-level rays do.
     ``rgb`` (3,) receives the colour. Returns (depth [m along the ray], opacity, loss).
     """
     t0, t1 = box_interval(o[0], o[1], o[2], d[0], d[1], d[2], lo, hi)
@@ -88,9 +85,6 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
         acc_d += weight * t
         if train:
             loss += sparsity * math.log1p(2.0 * sigma * sigma)
-            if entropy > 0:
-                a = min(max(1.0 - math.exp(-sigma * ENTROPY_LENGTH), 1e-6), 1.0 - 1e-6)
-                loss -= entropy * step * (a * math.log(a) + (1.0 - a) * math.log(1.0 - a))
             row = kept[n_kept]
             row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = i, j, m, fx, fy, fz, t, raw[0]
             for ch in range(3):
@@ -130,10 +124,6 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
         # dC/dsigma_i = step (T_{i+1} c_i - (C - C_<=i)), and likewise for the depth with t_i
         g_sigma = d_depth * step * (T_next * t - (total_d - acc_d))
         g_sigma += sparsity * 4.0 * sigma / (1.0 + 2.0 * sigma * sigma)
-        if entropy > 0:  # dH/da = log((1 - a) / a), da/dsigma = L exp(-sigma L)
-            e = math.exp(-sigma * ENTROPY_LENGTH)
-            a = min(max(1.0 - e, 1e-6), 1.0 - 1e-6)
-            g_sigma += entropy * step * math.log((1.0 - a) / a) * ENTROPY_LENGTH * e
         for ch in range(3):
             col = row[8 + ch]
             g_sigma += d_rgb[ch] * step * (T_next * col - (rgb[ch] - acc_c[ch]))
@@ -174,7 +164,7 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
     for r in prange(origins.shape[0]):
         rgb = np.empty(3)
         dep, acc, _ = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
-                             zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, 0.0, 0.0, dummy_g,
+                             zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, 0.0, dummy_g,
                              dummy_m, none, none)
         out_rgb[r] = rgb
         out_depth[r] = dep
@@ -182,8 +172,7 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
 
 
 @njit(parallel=True, cache=True)
-def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, sparsity, entropy, grid, occ,
-               occ_div, lo,
+def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, sparsity, grid, occ, occ_div, lo,
                hi, step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss, out_go, out_gd):
     """Forward, loss and backward for a batch of rays.
 
@@ -204,7 +193,7 @@ def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 
             gd = np.zeros(3 if ray_grads else 0)
             dep, _, loss = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
                                   zenith, horizon, ground, rgb, True, target_rgb[r], target_depth[r], w_rgb[r],
-                                  w_depth[r], sparsity, entropy, grads[c], mark, go, gd)
+                                  w_depth[r], sparsity, grads[c], mark, go, gd)
             out_rgb[r] = rgb
             out_depth[r] = dep
             out_loss[r] = loss
