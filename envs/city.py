@@ -32,6 +32,12 @@ class Fleet:
         self.config, self.n = config, n
         self.scene = load_scene(config.scene)
         self.renderer = self.scene.renderer(config.renderer)
+        if config.renderer == "field" and config.device != "cpu":
+            from nerfgym.render.surface import TorchSurfaceRenderer, resolve_device
+
+            device = resolve_device(config.device)
+            if device != "cpu":
+                self.renderer = TorchSurfaceRenderer(self.renderer, device)
         self.route = Route.build(self.scene.road, config.route if isinstance(config.route, str) else list(config.route))
         self.car_camera = config.car_camera
         self.camera = self.car_camera.intrinsics(config.width, config.height)
@@ -147,7 +153,7 @@ class Fleet:
 
     def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64) -> np.ndarray:
         """Camera images (N, H, W, 3) uint8 of cars at ``poses`` (N, 3), rendered ``batch`` at a time by the
-        fleet's renderer or the scene's ``renderer`` ("field", "reference", "flat")."""
+        fleet's renderer or the scene's ``renderer`` (:data:`~nerfgym.envs.config.RENDERERS`)."""
         r = self.renderer if renderer is None else self.scene.renderer(renderer)
         c2w = self.camera_poses(poses)
         return np.concatenate([r.render(c2w[a:a + batch], self.camera)[0] for a in range(0, len(c2w), batch)])
@@ -230,7 +236,7 @@ class CityView:
 
     def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64) -> np.ndarray:
         """Camera images (N, H, W, 3) uint8 of cars at ``poses`` (N, 3) [x, y, yaw], rendered ``batch`` at a
-        time by the env's renderer or the scene's ``renderer`` ("field", "reference", "flat")."""
+        time by the env's renderer or the scene's ``renderer`` (:data:`~nerfgym.envs.config.RENDERERS`)."""
         return self._fleet.views(poses, renderer, batch)
 
     def _map_frame(self, i: int, obs: Any) -> np.ndarray:

@@ -8,6 +8,7 @@ from nerfgym.cameras import CarCamera
 from nerfgym.errors import ConfigError
 
 CONTROLS = ("steer", "steer_speed")
+RENDERERS = ("field", "volumetric", "reference", "flat")
 
 
 @dataclass(frozen=True)
@@ -15,9 +16,15 @@ class CityConfig:
     """Every option of the env. Lengths in metres, angles in radians (the camera's in degrees), times in seconds."""
 
     scene: str | None = None
-    """Scene folder (baked.npz, road_network.json, scene.json); None: the default town shipped with nerfgym."""
+    """Scene folder (surface.npz, baked.npz, road_network.json, scene.json); None: the default town shipped with
+    nerfgym."""
     renderer: str = "field"
-    """What the camera sees: "field" (the baked field), "reference" (the reference town) or "flat" (tests)."""
+    """What the camera sees: "field" (the field's opaque surface bake, one hit per ray), "volumetric" (its
+    volumetric bake, haze and all), "reference" (the reference town) or "flat" (tests)."""
+    device: str = "cpu"
+    """Where the "field" renderer traces rays: "cpu" (numba kernels), "cuda" (torch on the GPU; its pictures are
+    the CPU kernels', checked on the CPU by the tests, untested on a GPU so far) or "auto" (cuda when torch sees a
+    GPU)."""
     route: str | tuple[str, ...] = "loop"
     """A named route ("loop", "outer", "zigzag") or the intersections to drive through, e.g. ("0,0", "1,0", "1,1")."""
     width: int = 64
@@ -79,8 +86,13 @@ class CityConfig:
             _ = self.car_camera
         except ConfigError as e:
             raise ConfigError(f"NerfCity: camera_height, camera_pitch or hfov out of range: {e}") from None
-        if self.renderer not in ("field", "reference", "flat"):
-            raise ConfigError(f"NerfCity: renderer={self.renderer!r}, expected 'field', 'reference' or 'flat'")
+        if self.renderer not in RENDERERS:
+            raise ConfigError(f"NerfCity: renderer={self.renderer!r}, expected one of {RENDERERS}")
+        if self.device not in ("cpu", "cuda", "auto"):
+            raise ConfigError(f"NerfCity: device={self.device!r}, expected 'cpu', 'cuda' or 'auto'")
+        if self.device == "cuda" and self.renderer != "field":
+            raise ConfigError(f"NerfCity: device='cuda' needs renderer='field' (the surface bake); renderer="
+                              f"{self.renderer!r} renders on the CPU")
         if self.control not in CONTROLS:
             raise ConfigError(f"NerfCity: control={self.control!r}, expected one of {CONTROLS}")
         for name in ("width", "height"):

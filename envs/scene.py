@@ -1,4 +1,5 @@
-"""A scene folder, as the env reads it: ``baked.npz`` (the field), ``road_network.json`` and, for towns
+"""A scene folder, as the env reads it: ``surface.npz`` and ``baked.npz`` (the field's surface and volumetric
+bakes), ``road_network.json`` and, for towns
 from the reference generator, ``scene.json`` (houses, for collisions and the reference renderer).
 
 Scenes are loaded once per process and shared by every env that names them (read-only).
@@ -12,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from nerfgym.envs.config import RENDERERS
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.town.roads import drivable_raster, lane_indices, load_road_network
 
-RENDERERS = ("field", "reference", "flat")
 RASTER = 0.01  # [m] per cell of the drivable-surface raster
 
 
@@ -65,11 +66,21 @@ class Scene:
         return np.asarray(((x >= hs[:, 0]) & (x <= hs[:, 2]) & (y >= hs[:, 1]) & (y <= hs[:, 3])).any(1))
 
     def renderer(self, kind: str):
-        """``"field"`` (the baked field), ``"reference"`` (the reference town) or ``"flat"`` (tests)."""
+        """``"field"`` (the surface bake, ``surface.npz``), ``"volumetric"`` (the volumetric bake, ``baked.npz``),
+        ``"reference"`` (the reference town) or ``"flat"`` (tests)."""
         if kind not in RENDERERS:
             raise ConfigError(f"renderer={kind!r}: expected one of {RENDERERS}")
         if kind not in self._renderers:
             if kind == "field":
+                if not (self.path / "surface.npz").exists():
+                    raise ArtifactError(f"{self.path / 'surface.npz'}: not found; scenes baked before nerfgym 0.6 "
+                                        "hold only the volumetric bake: pass renderer='volumetric', or re-bake with "
+                                        "`nerfgym bake RUN --out SCENE`")
+                from nerfgym.grid import SurfaceField
+                from nerfgym.render.surface import SurfaceRenderer
+
+                self._renderers[kind] = SurfaceRenderer(SurfaceField.load(self.path / "surface.npz"))
+            elif kind == "volumetric":
                 from nerfgym.grid import BakedField
                 from nerfgym.render.baked import BakedRenderer
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from dataclasses import fields
 from itertools import pairwise
 
+from nerfgym.envs.config import RENDERERS
 from nerfgym.errors import NerfgymError
 
 
@@ -96,12 +98,17 @@ def _render(args: argparse.Namespace) -> None:
 def _bake(args: argparse.Namespace) -> None:
     from pathlib import Path
 
-    from nerfgym.field.bake import BAKED_FILE, bake_run
+    from nerfgym.field.bake import BAKED_FILE, SURFACE_FILE, bake_run
 
-    baked = bake_run(args.run, args.out)
-    size = (Path(args.out) / BAKED_FILE).stat().st_size / 1e6
-    print(f"baked {args.run} into {args.out}: grid {baked.grid.shape[:3]}, {size:.1f} MB on disk, "
-          f"{baked.config['bake']['floater_vertices_removed']} floater vertices removed; "
+    t0 = time.perf_counter()
+    baked, surface = bake_run(args.run, args.out)
+    mb = {name: (Path(args.out) / name).stat().st_size / 1e6 for name in (BAKED_FILE, SURFACE_FILE)}
+    assert surface is not None
+    opts = surface.config["surface"]
+    print(f"baked {args.run} into {args.out} in {time.perf_counter() - t0:.0f} s: {SURFACE_FILE} "
+          f"({mb[SURFACE_FILE]:.1f} MB, {opts['surface_cells']} surface cells, {opts['floaters_removed']} floater "
+          f"cells removed, {opts['cells_filled']} filled under roofs) and {BAKED_FILE} (volumetric, "
+          f"{mb[BAKED_FILE]:.1f} MB); "
           f"gym.make('NerfCity-v0', scene={str(args.out)!r}) drives it")
 
 
@@ -199,8 +206,10 @@ def build_parser() -> argparse.ArgumentParser:
     render.set_defaults(func=_render)
 
     bake = sub.add_parser("bake", help="freeze a fitted field into a scene folder for NerfCity-v0",
-                          description="Bake RUN's field (its moving-average weights) into OUT/baked.npz, beside the "
-                                      "road network and town layout it was fitted for.")
+                          description="Bake RUN's field (its moving-average weights) into OUT/surface.npz (opaque "
+                                      "surfaces, the env's renderer='field') and OUT/baked.npz (volumetric, "
+                                      "renderer='volumetric'), beside the road network and town layout it was "
+                                      "fitted for.")
     bake.add_argument("run")
     bake.add_argument("--out", required=True, help="scene folder")
     bake.set_defaults(func=_bake)
@@ -212,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--out", required=True, help="dataset file to write (.npz)")
     collect.add_argument("--scene", default=None, help="scene folder (default: the town shipped with nerfgym)")
     collect.add_argument("--route", default="loop", help="named route (loop, outer, zigzag) (default: loop)")
-    collect.add_argument("--renderer", default="field", choices=("field", "reference", "flat"))
+    collect.add_argument("--renderer", default="field", choices=RENDERERS)
     collect.add_argument("--episodes", type=int, default=3, help="expert episodes (default: 3)")
     collect.add_argument("--noise", type=float, default=0.1,
                          help="std of the steering noise executed while the clean label is recorded (default: 0.1)")

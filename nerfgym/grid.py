@@ -167,3 +167,82 @@ class BakedField:
         return cls(np.ascontiguousarray(grid), np.ascontiguousarray(empty, np.uint8),
                    np.ascontiguousarray(dense, np.uint8), np.asarray(header["box"], np.float64),
                    tuple(header["density_range"]), float(header["step"]), bg, header["config"])  # type: ignore[arg-type]
+
+
+SURFACE_FORMAT = "nerfgym.surface_field"
+SURFACE_VERSION = 1
+
+
+@dataclass
+class SurfaceField:
+    """An opaque surface bake: which cells are solid, and the colour each shows (:mod:`nerfgym.render.surface`).
+
+    **Cells.** The cells of a grid of (nx, ny, nz) vertices spanning ``box``: (nx-1, ny-1, nz-1), each solid or
+    empty, above the ground plane z = 0. A ray stops at the first solid cell it enters and takes that cell's
+    colour for the axis of the face it entered through (x, y or z: a roof's edge shows the roof from above and
+    the wall from the side), or else at the ground plane, whose colour is one per column (i, j).
+
+    **File.** ``surface.npz``: a JSON header (format, version, the producing config, box, background) and the
+    arrays ``solid`` (the cells' occupancy, ``np.packbits`` of the C-order flat array), ``colours``
+    (S, 3, 3) uint8, for each surface cell (a solid cell with an empty or outside 6-neighbour) in C order,
+    its colour per entry axis, and ``ground`` (nx-1, ny-1, 3) uint8.
+    """
+
+    solid: np.ndarray  # (nx-1, ny-1, nz-1) bool
+    colours: np.ndarray  # (S, 3, 3) uint8: surface cells in C order, entry axis x / y / z, RGB
+    ground: np.ndarray  # (nx-1, ny-1, 3) uint8: the ground plane's colour per column
+    box: np.ndarray  # (2, 3) float64 [m]
+    background: tuple[np.ndarray, np.ndarray, np.ndarray]  # sky zenith, sky horizon, ground colours (3,) in [0, 1]
+    config: dict  # what produced it: the field's config, the bake options, the town
+
+    @property
+    def surface(self) -> np.ndarray:
+        """(nx-1, ny-1, nz-1) bool: solid cells with a 6-neighbour that is empty or outside the grid."""
+        return surface_cells(self.solid)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.solid.size // 8 + self.colours.nbytes + self.ground.nbytes)
+
+    def save(self, path: str | os.PathLike) -> None:
+        header = {"format": SURFACE_FORMAT, "format_version": SURFACE_VERSION, "config": self.config,
+                  "box": self.box.tolist(), "shape": list(self.solid.shape),
+                  "background": [c.tolist() for c in self.background]}
+        write_npz_artifact(path, header, {"solid": np.packbits(self.solid.ravel()), "colours": self.colours,
+                                          "ground": self.ground}, compress=True)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SurfaceField:
+        path = Path(path)
+        header, data = read_npz_artifact(path, SURFACE_FORMAT, SURFACE_VERSION, "surface field",
+                                         hint="make one with `nerfgym bake RUN --out DIR`")
+        missing = {"solid", "colours", "ground"} - set(data)
+        if missing:
+            raise ArtifactError(f"{path}: array(s) {sorted(missing)} missing from the surface field")
+        shape = tuple(int(n) for n in header["shape"])
+        bits, colours = data["solid"], data["colours"]
+        if len(shape) != 3 or bits.dtype != np.uint8 or bits.size != -(-math.prod(shape) // 8):
+            raise ArtifactError(f"{path}: array 'solid' holds {bits.size} bytes, expected {-(-math.prod(shape) // 8)} "
+                                f"for cells {shape}")
+        solid = np.unpackbits(bits, count=math.prod(shape)).astype(bool).reshape(shape)
+        n_surface = int(surface_cells(solid).sum())
+        if colours.dtype != np.uint8 or colours.shape != (n_surface, 3, 3):
+            raise ArtifactError(f"{path}: array 'colours' has shape {colours.shape} {colours.dtype}, expected "
+                                f"({n_surface}, 3, 3) uint8 (one per surface cell)")
+        ground = data["ground"]
+        if ground.dtype != np.uint8 or ground.shape != (*shape[:2], 3):
+            raise ArtifactError(f"{path}: array 'ground' has shape {ground.shape} {ground.dtype}, expected "
+                                f"({shape[0]}, {shape[1]}, 3) uint8 (one colour per column)")
+        bg = tuple(np.asarray(c, np.float64) for c in header["background"])
+        return cls(solid, np.ascontiguousarray(colours), np.ascontiguousarray(ground),
+                   np.asarray(header["box"], np.float64), bg, header["config"])  # type: ignore[arg-type]
+
+
+def surface_cells(solid: np.ndarray) -> np.ndarray:
+    """(nx, ny, nz) bool: the solid cells of ``solid`` (same shape) with a 6-neighbour empty or outside it."""
+    padded = np.pad(solid, 1, constant_values=False)
+    inner = np.ones_like(solid)
+    for a in range(3):
+        for s in (-1, 1):
+            inner &= np.roll(padded, s, axis=a)[1:-1, 1:-1, 1:-1]
+    return solid & ~inner

@@ -19,7 +19,7 @@ from nerfgym.render.baked import BakedRenderer
 @pytest.fixture(scope="module")
 def baked_tiny(tiny_run, tmp_path_factory):
     out = tmp_path_factory.mktemp("scene")
-    return out, bake_run(tiny_run[0], out)
+    return out, bake_run(tiny_run[0], out)[0]
 
 
 def test_baked_render_matches_the_unbaked_field(tiny_run, tiny_aerial, baked_tiny):

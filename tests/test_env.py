@@ -16,7 +16,7 @@ from nerfgym.town.routes import NAMED_ROUTES
 OBS_MODES = [{}, {"depth": True}, {"state": True}, {"depth": True, "state": True, "control": "steer_speed"}]
 
 
-@pytest.mark.parametrize("renderer", ["field", "reference"])
+@pytest.mark.parametrize("renderer", ["field", "volumetric", "reference"])
 @pytest.mark.parametrize("mode", OBS_MODES, ids=["rgb", "depth", "state", "all"])
 def test_gymnasium_and_sb3_checkers_pass_without_warnings(renderer, mode):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -172,13 +172,18 @@ def test_missing_or_incompatible_scene_names_the_file(tmp_path):
     scene = tmp_path / "scene"
     scene.mkdir()
     (scene / "road_network.json").write_bytes((default_scene() / "road_network.json").read_bytes())
+    with pytest.raises(ArtifactError, match="surface.npz: not found.*renderer='volumetric'.*nerfgym bake"):
+        NerfCityEnv(scene=str(scene))
+    (scene / "surface.npz").write_bytes(b"not a zip file")
+    with pytest.raises(ArtifactError, match="surface.npz.*corrupt"):
+        NerfCityEnv(scene=str(scene))
     (scene / "baked.npz").write_bytes(b"not a zip file")
     with pytest.raises(ArtifactError, match="baked.npz.*corrupt"):
-        NerfCityEnv(scene=str(scene))
+        NerfCityEnv(scene=str(scene), renderer="volumetric")
     old = np.frombuffer(b'{"format": "nerfgym.baked_field", "format_version": 0}', np.uint8)
     np.savez(scene / "baked.npz", header=old, grid=np.zeros(1), empty=np.zeros(1), dense=np.zeros(1))
     with pytest.raises(ArtifactError, match="baked.npz.*version 0"):
-        NerfCityEnv(scene=str(scene))
+        NerfCityEnv(scene=str(scene), renderer="volumetric")
     NerfCityEnv(scene=str(scene), renderer="flat")  # a road graph alone drives the flat renderer
     with pytest.raises(ArtifactError, match="scene.json"):
         NerfCityEnv(scene=str(scene), renderer="reference")

@@ -44,7 +44,8 @@ def _same_scene(a, b):
 def test_a_run_bakes_and_renders_with_its_dataset_gone(fitted, tmp_path):
     shutil.move(fitted / "town" / "aerial", tmp_path / "aerial")  # the dataset, its road network and layout
     try:
-        assert main(["bake", str(fitted / "run"), "--out", str(tmp_path / "scene")]) == 0
+        with pytest.warns(UserWarning, match="aerial dataset is gone; the surfaces' colours are fitted to the field's"):
+            assert main(["bake", str(fitted / "run"), "--out", str(tmp_path / "scene")]) == 0
         assert main(["render", str(fitted / "run"), "--poses", str(fitted / "town" / "ground"),
                      "--out", str(tmp_path / "views")]) == 0
     finally:

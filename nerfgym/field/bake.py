@@ -8,22 +8,71 @@ also removes floaters: whatever dense is not connected to the ground goes.
 
 from __future__ import annotations
 
+import itertools
 import os
+import warnings
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from highway_env.road.road import RoadNetwork
 
-from nerfgym.errors import ArtifactError
+from nerfgym.cameras import Camera
+from nerfgym.data.transforms import Dataset
+from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.field.run import CHECKPOINT, load_field
-from nerfgym.grid import COLOUR_RANGE, SOLID, BakedField, density
+from nerfgym.grid import COLOUR_RANGE, SOLID, BakedField, SurfaceField, density, surface_cells
 from nerfgym.io import atomic_write_bytes
+from nerfgym.render.baked import BakedRenderer
 
 BAKED_FILE = "baked.npz"
+SURFACE_FILE = "surface.npz"
 
 
-def bake_run(run: str | os.PathLike, out: str | os.PathLike) -> BakedField:
-    """Freeze ``run``'s field (its EMA weights) into ``out/baked.npz``; write the road network and, when the
-    dataset came from a reference town, its ``scene.json`` beside it. Needs the run folder alone."""
+@dataclass(frozen=True)
+class SurfaceBakeConfig:
+    """How :func:`bake_surface` turns a fitted field into opaque surfaces. Lengths in metres."""
+
+    threshold: float = 10.0
+    """Density [1/m] of a cell (its 8 vertices' mean raw value, activated) from which it is solid."""
+    fill_height: float = 0.15
+    """A column whose topmost solid cell lies this high above the ground, in a raised area of roof_min_area
+    or more, is a roof: the cells under it are filled down to the ground, so walls are opaque (0: no fill).
+    The default suits the built-in tenth-scale towns."""
+    roof_opacity: float = 0.3
+    """A column's top is the cell where a vertical ray from above reaches this opacity (what aerial views see
+    best); 0: its topmost solid cell."""
+    roof_min_area: float = 0.05
+    """Smallest raised area [m^2] that is filled: a floater or a tree's crown is smaller than a roof."""
+    ground_tolerance: float = 0.03
+    """The fitted ground is replaced by the plane z = 0 (the world frame's ground): solid cells lower than this
+    go, but for those under a roof. The default suits the built-in tenth-scale towns."""
+    street_views: int = 600
+    """Renders of the field (its volumetric bake) at street-level poses that the colours are fitted to."""
+    street_size: int = 96
+    """Their width and height [px]."""
+    aerial_weight: float = 5.0
+    """Weight of an aerial training image's pixel in the colour fit, against a street render's (0: street
+    renders alone)."""
+    seed: int = 0
+    """Seed of the street-level poses."""
+
+    def __post_init__(self) -> None:
+        if self.threshold <= 0 or self.fill_height < 0 or self.roof_min_area < 0 or self.street_views < 0:
+            raise ConfigError(f"SurfaceBakeConfig: threshold > 0, fill_height, roof_min_area and street_views >= 0 "
+                              f"expected, got {self}")
+
+
+def bake_run(run: str | os.PathLike, out: str | os.PathLike,
+             surface: SurfaceBakeConfig | None = SurfaceBakeConfig()) -> tuple[BakedField, SurfaceField | None]:
+    """Freeze ``run``'s field (its EMA weights) into ``out/baked.npz`` (volumetric) and ``out/surface.npz``
+    (opaque surfaces, unless ``surface`` is None); write the road network and, when the dataset came from a
+    reference town, its ``scene.json`` beside it. Needs the run folder alone; the surfaces' colours are fitted
+    to its aerial training images too when its dataset is still where it was fitted."""
+    from nerfgym.data.transforms import load_transforms
+    from nerfgym.field.trainer import split
+    from nerfgym.town.roads import load_road_network
+
     fitted = load_field(run)
     if fitted.road_network_json is None:
         raise ArtifactError(f"{Path(run) / CHECKPOINT}: the run has no road network (there was none beside its "
@@ -41,7 +90,20 @@ def bake_run(run: str | os.PathLike, out: str | os.PathLike) -> BakedField:
     atomic_write_bytes(out / "road_network.json", fitted.road_network_json.encode())
     if fitted.scene_json is not None:
         atomic_write_bytes(out / "scene.json", fitted.scene_json.encode())
-    return baked
+    if surface is None:
+        return baked, None
+    aerial = None
+    if Path(fitted.dataset).exists():
+        ds = load_transforms(fitted.dataset)
+        train, _ = split(len(ds), fitted.config.holdout_every)
+        aerial = replace(ds, images=ds.images[train], c2w=ds.c2w[train], K=ds.K[train])
+    else:
+        warnings.warn(f"{fitted.dataset}: the run's aerial dataset is gone; the surfaces' colours are fitted to the "
+                      "field's street-level renders alone", stacklevel=2)
+    surf = bake_surface(raw, fitted.box, fitted.field.background, config, BakedRenderer(baked),
+                        load_road_network(out / "road_network.json"), aerial, surface)
+    surf.save(out / SURFACE_FILE)
+    return baked, surf
 
 
 def bake(raw: np.ndarray, box: np.ndarray, step: float, background, config: dict, fog_threshold: float = 0.5,
@@ -114,3 +176,140 @@ def _ground_connected(sigma: np.ndarray, threshold: float) -> tuple[np.ndarray, 
     grounded = np.unique(labels[:, :, 0])
     keep = np.isin(labels, grounded[grounded > 0])
     return _vertices_of(dense & ~keep) & ~_vertices_of(keep), keep
+
+
+
+def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, volumetric: BakedRenderer | None,
+                 road: RoadNetwork | None, aerial: Dataset | None = None,
+                 options: SurfaceBakeConfig = SurfaceBakeConfig()) -> SurfaceField:
+    """Opaque surfaces of a raw grid (nx, ny, nz, 4) float32 over the ground plane z = 0: solid cells, roofs
+    filled down to the ground, floaters dropped, nothing on ``road``'s drivable surface, and the colours of each
+    surface cell's faces and of the ground fitted by least squares to ``volumetric``'s renders at street-level
+    poses on ``road`` and to ``aerial``'s images (the field's colour where neither sees it)."""
+    from scipy import ndimage
+
+    box = np.asarray(box, np.float64)
+    cell_raw = _cell_mean(np.asarray(raw, np.float32))  # (nx-1, ny-1, nz-1, 4)
+    solid = density(cell_raw[..., 0]) > options.threshold
+    cell = (box[1] - box[0]) / np.array(solid.shape)
+    bottoms = box[0, 2] + np.arange(solid.shape[2]) * cell[2]  # each cell layer's lower face [m]
+    ground = int(np.searchsorted(bottoms, 0.0, side="right") - 1)  # the layer holding z = 0
+    tops = np.where(solid.any(2), solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2), -1)
+    if options.roof_opacity > 0:  # the layer where a vertical ray from above reaches that opacity
+        tau = np.cumsum((density(cell_raw[..., 0]) * cell[2])[:, :, ::-1], axis=2)[:, :, ::-1]
+        tops = (tau >= -np.log1p(-options.roof_opacity)).sum(2) - 1
+    roofs = np.zeros(solid.shape[:2], bool)
+    if options.fill_height > 0:
+        raised = bottoms[np.maximum(tops, 0)] >= options.fill_height
+        areas, n = ndimage.label(raised, np.ones((3, 3), bool))
+        size = np.bincount(areas.ravel(), minlength=n + 1) * cell[0] * cell[1]
+        roofs = (size >= options.roof_min_area)[areas] & raised
+    if road is not None:  # the drivable surface is free space: nothing solid stands on it
+        free = _columns_on(road, box, solid.shape[:2])
+        roofs &= ~free
+        solid[free] = False
+    fill = roofs[..., None] & (np.arange(solid.shape[2]) >= ground) & (np.arange(solid.shape[2]) <= tops[..., None])
+    filled = int((fill & ~solid).sum())
+    solid |= fill
+    # what is not connected to the ground (a roof is, through its fill) is a floater; then the fitted ground
+    # itself goes, for the plane z = 0 stands for it
+    labels, _ = ndimage.label(solid, structure=np.ones((3, 3, 3)))
+    grounded = np.unique(labels[:, :, :ground + 1])
+    kept = np.isin(labels, grounded[grounded > 0])
+    floaters = int(solid.sum() - kept.sum())
+    solid = kept
+    solid[:, :, bottoms < options.ground_tolerance] &= roofs[..., None]
+    solid[:, :, :ground] = False
+    surface = surface_cells(solid)
+    colours = np.repeat(_colour_codes(cell_raw[surface][:, 1:])[:, None, :], 3, axis=1)  # the field's colour there
+    terrain = np.clip(tops, 0, ground + 1)  # the ground's colour: the field's at its fitted top (or at z = 0)
+    ground_colours = _colour_codes(np.take_along_axis(cell_raw[..., 1:], terrain[..., None, None], axis=2)[:, :, 0])
+    opts = {**asdict(options), "floaters_removed": floaters, "cells_filled": filled, "solid_cells": int(solid.sum()),
+            "surface_cells": int(surface.sum())}
+    baked = SurfaceField(solid, colours, ground_colours, box, tuple(np.asarray(c, np.float64) for c in background),  # type: ignore[arg-type]
+                         {**config, "surface": opts})
+    views = []
+    if volumetric is not None and road is not None and options.street_views > 0:
+        views.append(street_views(volumetric, street_poses(road, options), options.street_size))
+    if aerial is not None and options.aerial_weight > 0:
+        views.append([(aerial.c2w, aerial.camera(0), aerial.images, options.aerial_weight)])
+    if views:
+        fit_colours(baked, itertools.chain(*views))
+    return baked
+
+
+def _columns_on(road: RoadNetwork, box: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(nx-1, ny-1) bool: the cell columns whose centres lie on ``road``'s drivable surface."""
+    from nerfgym.town.roads import drivable_raster
+
+    size = (box[1, :2] - box[0, :2]) / np.array(shape)
+    raster = drivable_raster(road, (box[0, 0], box[0, 1], box[0, 0] + shape[0] * size[0],
+                                    box[0, 1] + shape[1] * size[0]), float(size[0])).T
+    out = np.zeros(shape, bool)
+    w, h = min(shape[0], raster.shape[0]), min(shape[1], raster.shape[1])
+    out[:w, :h] = raster[:w, :h]
+    return out
+
+
+def _colour_codes(raw_rgb: np.ndarray) -> np.ndarray:
+    """uint8 colours of raw colour values (any shape, last axis RGB)."""
+    return np.rint(255.0 / (1.0 + np.exp(-raw_rgb))).astype(np.uint8)
+
+
+def street_poses(road: RoadNetwork, options: SurfaceBakeConfig) -> np.ndarray:
+    """(street_views, 4, 4) car-camera c2w on ``road``'s lanes, across most of the lane, headings off the lane's
+    by up to 45 deg either way (as a perturbed car sees the street)."""
+    from nerfgym.cameras import CarCamera
+    from nerfgym.town.roads import sample_lane_points
+
+    rng = np.random.default_rng(options.seed)
+    xy, heading = sample_lane_points(road, options.street_views, rng, lateral_share=0.8)
+    yaw = heading + rng.uniform(-np.pi / 4, np.pi / 4, len(xy))
+    return CarCamera().c2w(xy[:, 0], xy[:, 1], yaw)
+
+
+def fit_colours(surface: SurfaceField, views, batch: int = 64) -> None:
+    """Fit ``surface``'s colours (in place) by least squares to images of it: ``views`` yields (c2w (N, 4, 4),
+    camera, images (N, H, W, 3) uint8, weight). With one hit per ray and one colour per surface cell and entry
+    axis, that is the weighted mean of the pixels whose ray enters that face. A face no ray enters takes its
+    cell's mean over the faces seen, and a cell none of whose faces is seen keeps its colour."""
+    from nerfgym.render.surface import SurfaceRenderer
+
+    tracer = SurfaceRenderer(surface)
+    n_cells, n_columns = len(surface.colours), surface.ground.shape[0] * surface.ground.shape[1]
+    n_faces = n_cells * 3 + n_columns
+    sums, counts = np.zeros((n_faces, 3)), np.zeros(n_faces)
+    for c2w, camera, images, weight in views:
+        for k in range(0, len(c2w), batch):
+            _, _, hit, _ = tracer.trace(c2w[k:k + batch], camera)
+            seen = hit >= 0
+            faces, pixels = hit[seen], images[k:k + batch][seen].astype(np.float64)
+            counts += weight * np.bincount(faces, minlength=n_faces)
+            for ch in range(3):
+                sums[:, ch] += weight * np.bincount(faces, pixels[:, ch], minlength=n_faces)
+    seen = counts[n_cells * 3:] > 0
+    plane = surface.ground.reshape(-1, 3)
+    plane[seen] = np.rint(sums[n_cells * 3:][seen] / counts[n_cells * 3:][seen, None]).astype(np.uint8)
+    sums, counts = sums[:n_cells * 3].reshape(-1, 3, 3), counts[:n_cells * 3].reshape(-1, 3)
+    cell_seen = counts.sum(1)
+    cell_mean = sums.sum(1) / np.maximum(cell_seen, 1e-9)[:, None]
+    face = np.where(counts[..., None] > 0, sums / np.maximum(counts, 1e-9)[..., None], cell_mean[:, None, :])
+    fitted = np.rint(np.clip(face, 0, 255)).astype(np.uint8)
+    surface.colours[cell_seen > 0] = fitted[cell_seen > 0]
+    surface.config["surface"]["faces_seen"] = int((counts > 0).sum())
+    surface.config["surface"]["ground_seen"] = int(seen.sum())
+
+
+def street_views(source, poses: np.ndarray, size: int, batch: int = 64):
+    """What :func:`fit_colours` reads from ``source``'s renders (any renderer) at ``poses``, size x size px."""
+    camera = Camera.from_fov(size, size, 90.0)
+    for k in range(0, len(poses), batch):
+        yield poses[k:k + batch], camera, source.render(poses[k:k + batch], camera)[0], 1.0
+
+
+def _cell_mean(values: np.ndarray) -> np.ndarray:
+    """(nx-1, ny-1, nz-1, C): the mean of each cell's 8 vertices of ``values`` (nx, ny, nz, C)."""
+    out = np.zeros((values.shape[0] - 1, values.shape[1] - 1, values.shape[2] - 1, values.shape[3]), np.float32)
+    for a, b, c in np.ndindex(2, 2, 2):
+        out += values[a:a + out.shape[0], b:b + out.shape[1], c:c + out.shape[2]]
+    return out / 8.0
