@@ -1,9 +1,11 @@
 """NerfCity-v0 steps/s against highway-env's ``highway-fast-v0`` with image observations, same run.
 
-1. NerfCity-v0, 64x64 RGB from the baked field, one env (``gym.make``), random steering.
+1. NerfCity-v0, 64x64 RGB from the field's surface bake (``renderer="field"``, the default), one env
+   (``gym.make``), random steering.
 2. The same, 8 envs in one natively batched vector env (``gym.make_vec``): env steps/s in total.
-3. The same single env with the trivial flat renderer: what the env costs without the field.
-4. highway-fast-v0 with a 64x64 grayscale image observation (its pygame renderer), random actions.
+3. The single env and the 8 batched on the volumetric bake (``renderer="volumetric"``).
+4. The single env with the trivial flat renderer: what the env costs without the field.
+5. highway-fast-v0 with a 64x64 grayscale image observation (its pygame renderer), random actions.
 
 With ``--rss-steps N`` it also drives N steps and reports the process's resident memory along the
 way (it must stay flat). Needs ``pip install pygame`` for the highway-env peer.
@@ -73,6 +75,9 @@ def main() -> None:
 
     single = steps_per_second(gym.make("NerfCity-v0"), args.seconds)
     batched = steps_per_second(gym.make_vec("NerfCity-v0", num_envs=8), args.seconds, vector=True)
+    vol = steps_per_second(gym.make("NerfCity-v0", renderer="volumetric"), args.seconds)
+    vol_batched = steps_per_second(gym.make_vec("NerfCity-v0", num_envs=8, renderer="volumetric"), args.seconds,
+                                   vector=True)
     flat = steps_per_second(gym.make("NerfCity-v0", renderer="flat"), args.seconds)
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     import highway_env  # noqa: F401
@@ -83,10 +88,14 @@ def main() -> None:
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}")
-    print(f"NerfCity-v0, 64x64 RGB, baked field, 1 env:      {single:8.1f} steps/s  ({single / peer:.1f}x the peer)")
-    print(f"NerfCity-v0, 64x64 RGB, baked field, 8 batched:  {batched:8.1f} steps/s  ({batched / peer:.1f}x)")
-    print(f"NerfCity-v0, 64x64 RGB, flat renderer, 1 env:    {flat:8.1f} steps/s  (env without the field)")
-    print(f"highway-fast-v0, 64x64 grayscale image (peer):  {peer:8.1f} steps/s")
+    print(f"NerfCity-v0, 64x64 RGB, surface bake, 1 env:       {single:8.1f} steps/s  ({single / peer:.1f}x the peer, "
+          f"{single / vol:.1f}x volumetric)")
+    print(f"NerfCity-v0, 64x64 RGB, surface bake, 8 batched:   {batched:8.1f} steps/s  ({batched / peer:.1f}x, "
+          f"{batched / vol_batched:.1f}x volumetric)")
+    print(f"NerfCity-v0, 64x64 RGB, volumetric bake, 1 env:    {vol:8.1f} steps/s  ({vol / peer:.1f}x)")
+    print(f"NerfCity-v0, 64x64 RGB, volumetric bake, 8 batched:{vol_batched:8.1f} steps/s  ({vol_batched / peer:.1f}x)")
+    print(f"NerfCity-v0, 64x64 RGB, flat renderer, 1 env:      {flat:8.1f} steps/s  (env without the field)")
+    print(f"highway-fast-v0, 64x64 grayscale image (peer):    {peer:8.1f} steps/s")
     if args.rss_steps:
         marks = long_rollout(args.rss_steps)
         print(f"RSS after {marks[0][0]} steps {marks[0][1]:.0f} MB, after {marks[-1][0]} steps {marks[-1][1]:.0f} MB")

@@ -87,7 +87,7 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     chosen = [m for m in methods if set(DATA[m]) <= available]
     needed = {part for m in chosen for part in DATA[m]}
     data: dict[str, dict] = {}
-    aerial = env(scene_arg, "field")
+    aerial = env(scene_arg, p.renderer)
     if "field_demos" in needed:
         data["field_demos"] = collect_demos(aerial, p.demos, seed=p.seed, noise=p.noise)
     if "field_perturbations" in needed:
@@ -95,7 +95,8 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     if "reference_demos" in needed:
         data["reference_demos"] = collect_demos(env(scene_arg, "reference"), p.demos, seed=p.seed, noise=p.noise)
     if "gv_perturbations" in needed:
-        data["gv_perturbations"] = augmentation_views(env(str(gv_scene), "field"), replace(p.augment, seed=p.seed + 1))
+        data["gv_perturbations"] = augmentation_views(env(str(gv_scene), p.renderer),
+                                                      replace(p.augment, seed=p.seed + 1))
 
     table, paths = {}, {}
     for method in chosen:

@@ -34,10 +34,14 @@ class DrivingProtocol:
     views, seed + 1 for the ground-view field's)."""
     epochs: int = 100
     """Training epochs of every steering network."""
+    renderer: str = "field"
+    """Which bake of a field the field-trained methods learn from: "field" (the surface bake) or "volumetric"."""
     seed: int = 0
     """Seed of the demos, the perturbation views, the networks' training and the deployment."""
 
     def __post_init__(self) -> None:
+        if self.renderer not in ("field", "volumetric"):
+            raise ConfigError(f"DrivingProtocol: renderer={self.renderer!r}, expected 'field' or 'volumetric'")
         if self.augment.seed != 0:
             raise ConfigError(f"DrivingProtocol: augment.seed={self.augment.seed}; set DrivingProtocol.seed instead "
                               "(the perturbation views' seeds derive from it)")
