@@ -1,9 +1,13 @@
-"""Bake a fitted run into a scene folder the env loads: ``baked.npz`` plus the town's road graph (and layout).
+"""Bake a fitted run into a scene folder the env loads: ``surface.npz`` and ``baked.npz`` plus the town's road
+graph (and layout).
 
-Baking freezes the field's raw grid into the format of :mod:`nerfgym.grid` (one byte per value), with
-each cell's distance to the nearest seen and the nearest dense cell so that the renderer
-(:mod:`nerfgym.render.baked`) leaps through empty space and takes long samples through thin fog. It
-also removes floaters: whatever dense is not connected to the ground goes.
+:func:`bake_surface` turns the field into opaque cells over the ground plane z = 0, coloured by least squares
+to views of the field and to the aerial images (:class:`nerfgym.grid.SurfaceField`, rendered by
+:mod:`nerfgym.render.surface`, one hit per ray: the env's ``renderer="field"``). :func:`bake` freezes the
+field's raw grid as it is (:class:`nerfgym.grid.BakedField`, one byte per value), with each cell's distance to
+the nearest seen and the nearest dense cell so that :mod:`nerfgym.render.baked` leaps through empty space and
+takes long samples through thin fog (``renderer="volumetric"``). Both remove floaters: whatever dense is not
+connected to the ground goes.
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ class SurfaceBakeConfig:
     threshold: float = 10.0
     """Density [1/m] of a cell (its 8 vertices' mean raw value, activated) from which it is solid."""
     fill_height: float = 0.15
-    """A column whose topmost solid cell lies this high above the ground, in a raised area of roof_min_area
+    """A column whose top (see roof_opacity) lies this high above the ground, in a raised area of roof_min_area
     or more, is a roof: the cells under it are filled down to the ground, so walls are opaque (0: no fill).
     The default suits the built-in tenth-scale towns."""
     roof_opacity: float = 0.3
@@ -178,7 +182,6 @@ def _ground_connected(sigma: np.ndarray, threshold: float) -> tuple[np.ndarray, 
     return _vertices_of(dense & ~keep) & ~_vertices_of(keep), keep
 
 
-
 def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, volumetric: BakedRenderer | None,
                  road: RoadNetwork | None, aerial: Dataset | None = None,
                  options: SurfaceBakeConfig = SurfaceBakeConfig()) -> SurfaceField:
@@ -194,10 +197,11 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
     cell = (box[1] - box[0]) / np.array(solid.shape)
     bottoms = box[0, 2] + np.arange(solid.shape[2]) * cell[2]  # each cell layer's lower face [m]
     ground = int(np.searchsorted(bottoms, 0.0, side="right") - 1)  # the layer holding z = 0
-    tops = np.where(solid.any(2), solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2), -1)
-    if options.roof_opacity > 0:  # the layer where a vertical ray from above reaches that opacity
+    if options.roof_opacity > 0:  # each column's top: the layer where a ray from above reaches that opacity
         tau = np.cumsum((density(cell_raw[..., 0]) * cell[2])[:, :, ::-1], axis=2)[:, :, ::-1]
         tops = (tau >= -np.log1p(-options.roof_opacity)).sum(2) - 1
+    else:  # its topmost solid cell (-1: none)
+        tops = np.where(solid.any(2), solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2), -1)
     roofs = np.zeros(solid.shape[:2], bool)
     if options.fill_height > 0:
         raised = bottoms[np.maximum(tops, 0)] >= options.fill_height
@@ -239,7 +243,8 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
 
 
 def _columns_on(road: RoadNetwork, box: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """(nx-1, ny-1) bool: the cell columns whose centres lie on ``road``'s drivable surface."""
+    """(nx-1, ny-1) bool: the cell columns whose centres lie on ``road``'s drivable surface (a raster at the
+    cells' x size: grid_shape makes them square to within a vertex)."""
     from nerfgym.town.roads import drivable_raster
 
     size = (box[1, :2] - box[0, :2]) / np.array(shape)

@@ -4,12 +4,12 @@ A ray leaps through empty space by each cell's chessboard distance to the neares
 cells closer than that is empty, so the ray jumps to where it leaves that cube, and near a surface (distance
 1) this is an exact voxel traversal. It stops at the first solid cell and takes that cell's colour for the
 axis of the face it entered through, or at the ground plane z = 0 and takes its column's colour; depth comes
-from the hit. :func:`nerfgym.field.bake.bake_surface` makes
-one from a fitted field.
+from the hit. :func:`nerfgym.field.bake.bake_surface` makes one from a fitted field.
 
-Why hand-written kernels: no library traverses a voxel grid by distance leaps on the CPU (Embree casts
-against meshes; a mesh of a 13M-cell grid's faces is the alternative the bake benchmark measures).
-:func:`trace_torch` is the same traversal in torch, the path for the batched env on a GPU.
+Why hand-written kernels: no library traverses a voxel grid by distance leaps on the CPU. Embree casts
+against meshes; a mesh of the grid's faces (with per-face colours) is the alternative, not built because
+this route meets the env's speed target (``benchmarks/RESULTS.md``). :func:`trace_torch` is the same
+traversal in torch, the path for the batched env on a GPU.
 """
 
 from __future__ import annotations
