@@ -35,6 +35,7 @@ OPTIONS = {
     "roof opacity 0.5": {"roof_opacity": 0.5},
     "roof top = topmost solid cell (roof_opacity 0)": {"roof_opacity": 0.0},
     "no roof fill (fill_height 0)": {"fill_height": 0.0},
+    "one colour per cell, not per entry axis (per_face False)": {"per_face": False},
     "street renders only (aerial_weight 0)": {"aerial_weight": 0.0},
     "aerial images only (street_views 0)": {"street_views": 0},
     "neither: the field's colour at the cell": {"street_views": 0, "aerial_weight": 0.0},

@@ -98,10 +98,10 @@ def _render(args: argparse.Namespace) -> None:
 def _bake(args: argparse.Namespace) -> None:
     from pathlib import Path
 
-    from nerfgym.field.bake import BAKED_FILE, SURFACE_FILE, bake_run
+    from nerfgym.field.bake import BAKED_FILE, SURFACE_FILE, SurfaceBakeConfig, bake_run
 
     t0 = time.perf_counter()
-    baked, surface = bake_run(args.run, args.out)
+    baked, surface = bake_run(args.run, args.out, _config(SurfaceBakeConfig, args))
     mb = {name: (Path(args.out) / name).stat().st_size / 1e6 for name in (BAKED_FILE, SURFACE_FILE)}
     assert surface is not None
     opts = surface.config["surface"]
@@ -175,6 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_dataclass_args(town, CaptureConfig, skip=("seed",))
     town.set_defaults(func=_town)
 
+    from nerfgym.field.bake import SurfaceBakeConfig
     from nerfgym.field.config import FieldConfig
 
     fit = sub.add_parser("fit", help="fit a radiance field to an aerial transforms.json dataset",
@@ -212,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "fitted for.")
     bake.add_argument("run")
     bake.add_argument("--out", required=True, help="scene folder")
+    _add_dataclass_args(bake, SurfaceBakeConfig)
     bake.set_defaults(func=_bake)
 
     collect = sub.add_parser("collect", help="record expert demos (and perturbation views) in NerfCity-v0",

@@ -70,7 +70,7 @@ def test_numba_gradients_match_torch_autograd():
     mark = np.zeros(grid.shape[:3], dtype=np.uint8)
     out = [np.zeros((12, 3)), np.zeros(12), np.zeros(12), np.zeros((12, 3)), np.zeros((12, 3))]
     vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, 0.01, grid, occ, 1, LO, HI, STEP,
-                  *SKY, grads, mark, True, *out)
+                  *SKY, grads, mark, True, *out, np.zeros((2, 0, 0, 0), np.uint16))
     rgb, depth, loss, g_o, g_d = out
 
     tg = torch.tensor(grid, dtype=torch.float64, requires_grad=True)
@@ -166,3 +166,24 @@ def test_raw_density_inverts_the_activation():
     sigma = np.geomspace(1e-6, 1e4, 200)
     assert np.allclose(density(raw_density(sigma)), sigma, rtol=1e-9, atol=0)
     assert np.isfinite(raw_density(sigma)).all()
+
+
+def test_free_space_counts_the_air_rays_cross_and_not_the_surface_they_end_on():
+    rng = np.random.default_rng(5)
+    n = (11, 9, 7)  # vertices 0.1 m apart over LO..HI
+    grid = np.zeros((*n, 4), np.float32)
+    grid[..., 0] = raw_density(0.5)  # thin haze everywhere
+    grid[:, :, :2, 0] = raw_density(400.0)  # an opaque floor up to z = 0.1 m
+    occ = np.ones((10, 8, 6), np.bool_)
+    origins = np.column_stack([rng.uniform(0.2, 0.8, 200), rng.uniform(0.2, 0.6, 200), np.full(200, 0.9)])
+    dirs = np.tile([0.0, 0.0, -1.0], (200, 1))
+    grads = np.zeros((2, *grid.shape), np.float32)
+    free = np.zeros((2, *n), np.uint16)
+    out = [np.zeros((200, 3)), np.zeros(200), np.zeros(200), np.zeros((0, 3)), np.zeros((0, 3))]
+    vk.train_rays(origins, dirs, rng.uniform(0, 1, 200), np.full((200, 3), 0.5), np.zeros(200), np.ones(200),
+                  np.zeros(200), 0.0, grid, occ, 1, LO, HI, STEP, *SKY, grads, np.zeros(n, np.uint8), False, *out,
+                  free)
+    counts = free.sum(0)
+    assert counts[:, :, 4:].sum() > 1000  # the haze the rays crossed on their way down
+    assert counts[:, :, :2].sum() == 0  # not the floor they ended on
+    assert counts[0].sum() == 0 and counts[:, 0].sum() == 0  # nor air no ray crossed

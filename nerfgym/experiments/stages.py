@@ -11,7 +11,8 @@ from pathlib import Path
 
 from nerfgym.io import atomic_write_bytes
 
-STAGE_FORMAT, STAGE_VERSION = "nerfgym.reproduce_stage", 2
+# 3: scenes carry the surface bake (surface.npz), so stages cached before it are recomputed
+STAGE_FORMAT, STAGE_VERSION = "nerfgym.reproduce_stage", 3
 
 
 class Stages:

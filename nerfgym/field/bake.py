@@ -17,17 +17,21 @@ import os
 import warnings
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from highway_env.road.road import RoadNetwork
 
 from nerfgym.cameras import Camera
-from nerfgym.data.transforms import Dataset
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.field.run import CHECKPOINT, load_field
 from nerfgym.grid import COLOUR_RANGE, SOLID, BakedField, SurfaceField, density, surface_cells
 from nerfgym.io import atomic_write_bytes
 from nerfgym.render.baked import BakedRenderer
+
+if TYPE_CHECKING:
+    from highway_env.road.road import RoadNetwork
+
+    from nerfgym.data.transforms import Dataset
 
 BAKED_FILE = "baked.npz"
 SURFACE_FILE = "surface.npz"
@@ -55,6 +59,9 @@ class SurfaceBakeConfig:
     """Renders of the field (its volumetric bake) at street-level poses that the colours are fitted to."""
     street_size: int = 96
     """Their width and height [px]."""
+    per_face: bool = True
+    """A colour per surface cell and entry axis (a roof's edge shows the roof from above and the wall from the
+    side); False: one per cell."""
     aerial_weight: float = 5.0
     """Weight of an aerial training image's pixel in the colour fit, against a street render's (0: street
     renders alone)."""
@@ -238,7 +245,7 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
     if aerial is not None and options.aerial_weight > 0:
         views.append([(aerial.c2w, aerial.camera(0), aerial.images, options.aerial_weight)])
     if views:
-        fit_colours(baked, itertools.chain(*views))
+        fit_colours(baked, itertools.chain(*views), options.per_face)
     return baked
 
 
@@ -273,11 +280,12 @@ def street_poses(road: RoadNetwork, options: SurfaceBakeConfig) -> np.ndarray:
     return CarCamera().c2w(xy[:, 0], xy[:, 1], yaw)
 
 
-def fit_colours(surface: SurfaceField, views, batch: int = 64) -> None:
+def fit_colours(surface: SurfaceField, views, per_face: bool = True, batch: int = 64) -> None:
     """Fit ``surface``'s colours (in place) by least squares to images of it: ``views`` yields (c2w (N, 4, 4),
     camera, images (N, H, W, 3) uint8, weight). With one hit per ray and one colour per surface cell and entry
     axis, that is the weighted mean of the pixels whose ray enters that face. A face no ray enters takes its
-    cell's mean over the faces seen, and a cell none of whose faces is seen keeps its colour."""
+    cell's mean over the faces seen (every face does, unless ``per_face``), and a cell none of whose faces is
+    seen keeps its colour."""
     from nerfgym.render.surface import SurfaceRenderer
 
     tracer = SurfaceRenderer(surface)
@@ -299,6 +307,8 @@ def fit_colours(surface: SurfaceField, views, batch: int = 64) -> None:
     cell_seen = counts.sum(1)
     cell_mean = sums.sum(1) / np.maximum(cell_seen, 1e-9)[:, None]
     face = np.where(counts[..., None] > 0, sums / np.maximum(counts, 1e-9)[..., None], cell_mean[:, None, :])
+    if not per_face:
+        face[:] = cell_mean[:, None, :]
     fitted = np.rint(np.clip(face, 0, 255)).astype(np.uint8)
     surface.colours[cell_seen > 0] = fitted[cell_seen > 0]
     surface.config["surface"]["faces_seen"] = int((counts > 0).sum())

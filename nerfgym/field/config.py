@@ -8,7 +8,7 @@ from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
 VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
-              "solid_interiors", "roof_min_area", "threads")
+              "solid_interiors", "roof_min_area", "free_space", "threads")
 """Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
@@ -85,6 +85,10 @@ class FieldConfig:
     roof_min_area: float = 0.05
     """Smallest raised area [m^2] that solid_interiors fills: a floater or a tree's crown is smaller than a house's
     roof (on the built-in tenth-scale towns, roofs are 0.15 m^2 or more and crowns 0.03 or less). Voxel only."""
+    free_space: int = 0
+    """Free-space evidence: every 64 steps of the finest stage, the vertices that this many training rays crossed
+    unblocked (transmittance above 0.9 after them, on rays that end opaque) since the last time are emptied
+    (0: never). Voxel only."""
     road_height: float = 2.5
     """Distance above the road from which the prior rays start [m] (the drone's height)."""
     holdout_every: int = 10
@@ -122,6 +126,8 @@ class FieldConfig:
         if self.resolution >> self.coarse_stages < 8:
             raise ConfigError(f"FieldConfig: resolution {self.resolution} is too small for {self.coarse_stages} "
                               "coarse stages")
+        if self.free_space < 0:
+            raise ConfigError(f"FieldConfig.free_space must be >= 0, got {self.free_space}")
         for name in ("max_steps", "batch_rays", "eval_every", "occupancy_every", "holdout_every", "threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"FieldConfig.{name} must be >= 1, got {getattr(self, name)}")

@@ -45,6 +45,9 @@ class VoxelField:
         self.grads = np.zeros((self.config.threads, *self.grid.shape), np.float32)
         self.mark = np.zeros(shape, np.uint8)
         self.occ = np.ones(tuple((n - 2) // OCC_DIV + 1 for n in shape), np.bool_)  # all occupied at first
+        self._no_free = np.zeros((self.config.threads, 0, 0, 0), np.uint16)
+        final = self.config.free_space > 0 and shape == self._shape(self.config.resolution)
+        self.free = np.zeros((self.config.threads, *shape), np.uint16) if final else self._no_free
 
     @property
     def voxel_size(self) -> float:
@@ -103,6 +106,22 @@ class VoxelField:
         roofs = (size >= cfg.roof_min_area)[areas] & raised
         return sum(int(vk.fill_interiors(g, solid, ground, roofs)) for g in (self.grid, self.ema))
 
+    def carve_free_space(self) -> int:
+        """Empty (grid and EMA) the vertices that free_space or more training rays crossed unblocked since the last
+        carving (:func:`voxel_kernels._march` counts them), and restart the counts. Returns how many it emptied.
+
+        A ray that ends on a surface has crossed free space on its way there; a vertex many rays cross with their
+        transmittance still high holds haze or a floater that the views do not need.
+        """
+        carve = self.free.sum(0, dtype=np.int64) >= self.config.free_space
+        self.free[:] = 0
+        floor = np.float32(self.config.initial_density)
+        n = 0
+        for g in (self.grid, self.ema):
+            n += int((g[..., 0][carve] > floor).sum())
+            g[..., 0][carve] = np.minimum(g[..., 0][carve], floor)
+        return n
+
     def update_occupancy(self) -> None:
         occ = vk.occupancy(self.grid, OCC_DIV, raw_density(self.config.occupancy_threshold))
         # dilate by one cell so that surfaces can still grow into their neighbourhood
@@ -122,10 +141,12 @@ class VoxelField:
         n = len(origins)
         rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
+        counting = cfg.free_space > 0 and self.stage == cfg.coarse_stages
+        free = self.free if counting else self._no_free
         vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, cfg.sparsity, self.grid,
                       self.occ, OCC_DIV,
                       self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, ray_grads,
-                      rgb, depth, loss, g_o, g_d)
+                      rgb, depth, loss, g_o, g_d, free)
         touched = vk.take_marked(self.mark)
         lr = np.full(4, self.lr * lr_scale)
         tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
@@ -140,6 +161,8 @@ class VoxelField:
                 self.fill_interiors()
             if cfg.haze_threshold > 0:
                 self.clear_air()
+            if counting:
+                self.carve_free_space()
         if self.stage < cfg.coarse_stages and self.step >= cfg.upsample_steps[self.stage]:
             self.upsample()
         return rgb, loss, g_o, g_d
@@ -151,7 +174,7 @@ class VoxelField:
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
         vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 0.0, self.ema, self.occ, OCC_DIV,
                       self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, True,
-                      rgb, depth, loss, g_o, g_d)
+                      rgb, depth, loss, g_o, g_d, self._no_free)
         touched = vk.take_marked(self.mark)
         self.grads.reshape(self.grads.shape[0], -1, 4)[:, touched] = 0.0
         return g_o, g_d

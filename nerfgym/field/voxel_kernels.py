@@ -21,6 +21,7 @@ from numba import njit, prange
 from nerfgym.grid import DENSITY_SCALE, DENSITY_SHIFT, background, box_interval
 
 T_MIN = 1e-4
+FREE_T = 0.9  # a sample crossed with more transmittance left than this is free space (free-space evidence)
 
 
 @njit(inline="always")
@@ -44,12 +45,16 @@ def _cell(p, lo, scale, res, a):
 
 @njit(cache=True)
 def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, horizon, ground, rgb,
-           train, target_rgb, target_depth, w_rgb, w_depth, sparsity, g_grid, mark, g_o, g_d):
+           train, target_rgb, target_depth, w_rgb, w_depth, sparsity, g_grid, mark, g_o, g_d, free):
     """One ray: forward, and with ``train`` the loss and a second pass that accumulates gradients.
 
     The loss adds ``sparsity * log(1 + 2 sigma^2)`` per visited sample (Plenoxels' Cauchy prior),
     which empties faint fog that aerial views hardly notice but long street-level rays do.
     ``rgb`` (3,) receives the colour. Returns (depth [m along the ray], opacity, loss).
+
+    With a ``free`` count grid (nx, ny, nz) (else empty), a ray that ends opaque (> 0.5) counts, at the vertex
+    nearest each sample it crosses while still unblocked (transmittance after it above FREE_T), one crossing
+    of free space: the evidence that :meth:`VoxelField.carve_free_space` empties.
     """
     t0, t1 = box_interval(o[0], o[1], o[2], d[0], d[1], d[2], lo, hi)
     n_steps = int((t1 - t0) / step) + 1 if t1 > t0 else 0
@@ -108,6 +113,7 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
     loss += w_depth * ddiff * ddiff
     d_depth = w_depth * 2.0 * ddiff
     pose = g_o.shape[0] > 0
+    count_free = free.shape[0] > 0 and T < 0.5
     g_raw = np.empty(4)
     T, acc_d = 1.0, 0.0
     acc_c[:] = 0.0
@@ -118,6 +124,10 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
         sigma = _softplus(row[7] + DENSITY_SHIFT) * DENSITY_SCALE
         weight = T * (1.0 - math.exp(-sigma * step))
         T_next = T - weight
+        if count_free and T_next > FREE_T:
+            vi, vj, vm = i + int(fx >= 0.5), j + int(fy >= 0.5), m + int(fz >= 0.5)
+            if free[vi, vj, vm] < 65535:
+                free[vi, vj, vm] += 1
         for ch in range(3):
             acc_c[ch] += weight * row[8 + ch]
         acc_d += weight * t
@@ -161,11 +171,12 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
     dummy_g = np.zeros((1, 1, 1, 4), dtype=np.float32)
     dummy_m = np.zeros((1, 1, 1), dtype=np.uint8)
     none, no_target = np.zeros(0), np.zeros(3)
+    no_free = np.zeros((0, 0, 0), np.uint16)
     for r in prange(origins.shape[0]):
         rgb = np.empty(3)
         dep, acc, _ = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
                              zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, 0.0, dummy_g,
-                             dummy_m, none, none)
+                             dummy_m, none, none, no_free)
         out_rgb[r] = rgb
         out_depth[r] = dep
         out_acc[r] = acc
@@ -173,14 +184,16 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
 
 @njit(parallel=True, cache=True)
 def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, sparsity, grid, occ, occ_div, lo,
-               hi, step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss, out_go, out_gd):
+               hi, step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss, out_go, out_gd,
+               free):
     """Forward, loss and backward for a batch of rays.
 
     Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2 + the sparsity prior, D the expected
     ray distance [m].
     Gradients go to ``grads[chunk]`` (the rays split evenly into ``grads.shape[0]`` chunks, each
     run by one thread) and ``mark`` flags the touched vertices. With ``ray_grads``, dL/d(origin)
-    and dL/d(direction) land in out_go, out_gd (R, 3).
+    and dL/d(direction) land in out_go, out_gd (R, 3). With ``free`` (chunks, nx, ny, nz) uint16 (else
+    (chunks, 0, 0, 0)), each chunk counts its rays' free-space crossings (:func:`_march`).
     """
     res = np.array(grid.shape[:3])
     scale = (res - 1) / (hi - lo)
@@ -193,7 +206,7 @@ def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 
             gd = np.zeros(3 if ray_grads else 0)
             dep, _, loss = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
                                   zenith, horizon, ground, rgb, True, target_rgb[r], target_depth[r], w_rgb[r],
-                                  w_depth[r], sparsity, grads[c], mark, go, gd)
+                                  w_depth[r], sparsity, grads[c], mark, go, gd, free[c])
             out_rgb[r] = rgb
             out_depth[r] = dep
             out_loss[r] = loss

@@ -1,0 +1,170 @@
+"""Monte-Carlo localization on the aerial field: a particle filter whose map is the field's surface bake.
+
+Particles over (x, y, yaw) start anywhere on the drivable area (no known start), move with the IMU's yaw
+rate and the wheel speed, and are weighted by how well a small render of the field at each particle matches
+the car camera's image. The match is the normalised cross-correlation of gradient images, which survives
+the field-to-town gap better than raw colours (``benchmarks/bench_mcl.py`` measures it). Resampling injects
+a few random particles (a kidnapped car recovers), the particle count shrinks once the cloud has converged,
+and a final refinement searches a small grid of poses around the estimate. Only the field is used: never a
+reference view.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from nerfgym.errors import ConfigError
+from nerfgym.town.routes import wrap_angle
+
+
+@dataclass(frozen=True)
+class MCLConfig:
+    """The particle filter's settings. Lengths in metres, angles in radians."""
+
+    particles: int = 3000
+    """Particles while lost (at the start, and whenever the best match drops)."""
+    tracking_particles: int = 300
+    """Particles once the cloud has converged."""
+    size: int = 16
+    """Width and height [px] of the descriptor images (renders are taken at twice that and area-averaged)."""
+    motion_xy: float = 0.01
+    """Standard deviation of the position noise added per step [m], on top of 10% of the distance driven."""
+    motion_yaw: float = 0.01
+    """Standard deviation of the yaw noise added per step [rad]."""
+    temperature: float = 0.04
+    """Softness of the weights: w = exp((score - best) / temperature), score the correlation in [-1, 1]."""
+    inject: float = 0.02
+    """Share of particles redrawn anywhere on the drivable area at every resampling."""
+    converged: float = 0.15
+    """Spread [m] (RMS distance of particles from their mean) under which the cloud counts as converged."""
+    lost_score: float = 0.3
+    """A best correlation under this while converged means the car is lost: back to ``particles``."""
+    refine: bool = True
+    """Search a 3 x 3 x 3 grid (one refine_xy and refine_yaw step either way) around the estimate."""
+    refine_xy: float = 0.02
+    refine_yaw: float = 0.02
+    metric: str = "gradient"
+    """"gradient" (NCC of x and y gradients of grey images) or "colour" (NCC of the colour images)."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if min(self.particles, self.tracking_particles, self.size) < 1 or self.temperature <= 0:
+            raise ConfigError(f"MCLConfig: particles, tracking_particles and size >= 1, temperature > 0 expected, "
+                              f"got {self}")
+        if self.metric not in ("gradient", "colour") or not 0 <= self.inject < 1:
+            raise ConfigError(f"MCLConfig: metric 'gradient' or 'colour' and inject in [0, 1) expected, got {self}")
+
+
+def descriptors(images: np.ndarray, size: int, metric: str = "gradient") -> np.ndarray:
+    """(N, D) float32 zero-mean unit-norm descriptors of images (N, H, W, 3) uint8, area-averaged to size x size."""
+    small = np.stack([cv2.resize(im, (size, size), interpolation=cv2.INTER_AREA) for im in images])
+    small = small.astype(np.float32) / 255.0
+    if metric == "gradient":
+        grey = small @ np.array([0.299, 0.587, 0.114], np.float32)
+        feats = np.concatenate([np.diff(grey, axis=1).reshape(len(images), -1),
+                                np.diff(grey, axis=2).reshape(len(images), -1)], 1)
+    else:
+        feats = small.reshape(len(images), -1)
+    feats = feats - feats.mean(1, keepdims=True)
+    return feats / (np.linalg.norm(feats, axis=1, keepdims=True) + 1e-6)
+
+
+class MapLocalizer:
+    """A particle filter on a NerfCity env's field: ``reset()``, then ``step(image, rate, speed, dt)`` per frame.
+
+    ``city``: an unwrapped NerfCity env (``NerfCityEnv``) whose scene renders the field
+    (``city.views(poses, "field")``) and whose road graph bounds the drivable area; its camera is the car's.
+    """
+
+    def __init__(self, city, config: MCLConfig = MCLConfig()) -> None:
+        from nerfgym.agents.localize import drivable_poses
+
+        self.city, self.config = city, config
+        self.camera = city.config.car_camera.intrinsics(2 * config.size, 2 * config.size)
+        self._draw = lambda n: drivable_poses(city.scene.road, n, self.rng, heading_std=0.3)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the pose: particles anywhere on the drivable area."""
+        self.rng = np.random.default_rng(self.config.seed)
+        self.particles = self._draw(self.config.particles)
+        self.converged_once = False
+        self.best_score = -1.0
+
+    # -- the filter --------------------------------------------------------------------------------------
+    def predict(self, rate: float, speed: float, dt: float) -> None:
+        """Move every particle by the odometry, with noise."""
+        c, n = self.config, len(self.particles)
+        dist = speed * dt
+        yaw = self.particles[:, 2] + rate * dt + self.rng.normal(0.0, c.motion_yaw, n)
+        step = dist + self.rng.normal(0.0, c.motion_xy + 0.1 * abs(dist), n)
+        self.particles[:, 0] += step * np.cos(yaw)
+        self.particles[:, 1] += step * np.sin(yaw)
+        self.particles[:, 2] = wrap_angle(yaw)
+
+    def scores(self, target: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """(N,) correlation of the field's view at each pose (N, 3) with the target descriptor (D,)."""
+        c = self.config
+        rgb, _ = self.city.scene.renderer("field").render(self.city.camera_poses(poses), self.camera)
+        return descriptors(rgb, c.size, c.metric) @ target
+
+    def update(self, image: np.ndarray) -> np.ndarray:
+        """Weight the particles by the car camera's ``image`` (H, W, 3) uint8, resample; returns the estimate (3,)."""
+        c = self.config
+        target = descriptors(image[None], c.size, c.metric)[0]
+        score = self.scores(target, self.particles)
+        self.best_score = float(score.max())
+        w = np.exp((score - score.max()) / c.temperature)
+        w /= w.sum()
+        estimate = _mean_pose(self.particles, w)
+        spread = float(np.sqrt((w * ((self.particles[:, :2] - estimate[:2]) ** 2).sum(1)).sum()))
+        converged = spread < c.converged
+        if converged and self.best_score < c.lost_score and self.converged_once:
+            converged = False  # kidnapped, or lost: spread out again
+        self.converged_once |= converged
+        n = c.tracking_particles if converged else c.particles
+        keep = _systematic(w, n - int(c.inject * n), self.rng)
+        self.particles = np.concatenate([self.particles[keep], self._draw(n - len(keep))])
+        if c.refine and converged:
+            estimate = self.refine(target, estimate)
+        self.estimate, self.spread, self.converged = estimate, spread, converged
+        return estimate
+
+    def refine(self, target: np.ndarray, estimate: np.ndarray) -> np.ndarray:
+        """The best of a 3 x 3 x 3 grid of poses around ``estimate``, by correlation with ``target``."""
+        c = self.config
+        offsets = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
+        grid = estimate + offsets * np.array([c.refine_xy, c.refine_xy, c.refine_yaw])
+        return grid[int(np.argmax(self.scores(target, grid)))]
+
+    def step(self, image: np.ndarray, rate: float, speed: float, dt: float) -> np.ndarray:
+        """One frame: predict by the odometry since the last frame, then update by ``image``. Returns (3,)."""
+        self.predict(rate, speed, dt)
+        return self.update(image)
+
+
+def localize_drive(localizer: MapLocalizer, frames: np.ndarray, rate: np.ndarray, speed: np.ndarray,
+                   dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``localizer`` (reset first) over a drive's frames (T, H, W, 3) and odometry (T-1,) each. Returns the
+    estimates (T, 3) and whether the cloud had converged at each frame (T,)."""
+    localizer.reset()
+    out, conv = [localizer.update(frames[0])], [localizer.converged]
+    for k in range(1, len(frames)):
+        out.append(localizer.step(frames[k], rate[k - 1], speed[k - 1], dt))
+        conv.append(localizer.converged)
+    return np.array(out), np.array(conv)
+
+
+def _mean_pose(poses: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted mean pose (3,): the mean position and the circular mean yaw."""
+    yaw = np.arctan2((w * np.sin(poses[:, 2])).sum(), (w * np.cos(poses[:, 2])).sum())
+    return np.array([(w * poses[:, 0]).sum(), (w * poses[:, 1]).sum(), yaw])
+
+
+def _systematic(w: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of ``n`` particles drawn by systematic resampling of weights ``w`` (summing to 1)."""
+    positions = (rng.random() + np.arange(n)) / n
+    return np.minimum(np.searchsorted(np.cumsum(w), positions), len(w) - 1)
