@@ -93,6 +93,18 @@ def background(dz, zenith, horizon, ground):
     return ground[0], ground[1], ground[2]
 
 
+@njit(inline="always")
+def camera_ray(c2w, dirs_cam, n, q):
+    """Camera n's ray through pixel q: origin (ox, oy, oz), unit direction (dx, dy, dz) and the length ``norm`` of
+    the pixel's camera-frame direction (z = -1), so that camera depth = t / norm. c2w (N, 4, 4), dirs_cam (P, 3)."""
+    a0, a1, a2 = dirs_cam[q, 0], dirs_cam[q, 1], dirs_cam[q, 2]
+    dx = c2w[n, 0, 0] * a0 + c2w[n, 0, 1] * a1 + c2w[n, 0, 2] * a2
+    dy = c2w[n, 1, 0] * a0 + c2w[n, 1, 1] * a1 + c2w[n, 1, 2] * a2
+    dz = c2w[n, 2, 0] * a0 + c2w[n, 2, 1] * a1 + c2w[n, 2, 2] * a2
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return c2w[n, 0, 3], c2w[n, 1, 3], c2w[n, 2, 3], dx / norm, dy / norm, dz / norm, norm
+
+
 @njit(parallel=True, cache=True)
 def box_and_background(origins, dirs, lo, hi, zenith, horizon, ground):
     """:func:`box_interval` and :func:`background` of a batch: origins, dirs (R, 3) float64, unit dirs.
@@ -149,11 +161,7 @@ class BakedField:
     @classmethod
     def load(cls, path: str | os.PathLike) -> BakedField:
         path = Path(path)
-        header, data = read_npz_artifact(path, BAKED_FORMAT, BAKED_VERSION, "baked field",
-                                         hint="make one with `nerfgym bake RUN --out DIR`")
-        missing = {"grid", "empty", "dense"} - set(data)
-        if missing:
-            raise ArtifactError(f"{path}: array(s) {sorted(missing)} missing from the baked field")
+        header, data = _read_scene_file(path, BAKED_FORMAT, BAKED_VERSION, "baked field", ("grid", "empty", "dense"))
         planes, empty, dense = data["grid"], data["empty"], data["dense"]
         if planes.ndim != 4 or planes.shape[0] != 4:
             raise ArtifactError(f"{path}: array 'grid' has shape {planes.shape}, expected (4, nz, nx, ny)")
@@ -214,11 +222,8 @@ class SurfaceField:
     @classmethod
     def load(cls, path: str | os.PathLike) -> SurfaceField:
         path = Path(path)
-        header, data = read_npz_artifact(path, SURFACE_FORMAT, SURFACE_VERSION, "surface field",
-                                         hint="make one with `nerfgym bake RUN --out DIR`")
-        missing = {"solid", "colours", "ground"} - set(data)
-        if missing:
-            raise ArtifactError(f"{path}: array(s) {sorted(missing)} missing from the surface field")
+        header, data = _read_scene_file(path, SURFACE_FORMAT, SURFACE_VERSION, "surface field",
+                                        ("solid", "colours", "ground"))
         shape = tuple(int(n) for n in header["shape"])
         bits, colours = data["solid"], data["colours"]
         if len(shape) != 3 or bits.dtype != np.uint8 or bits.size != -(-math.prod(shape) // 8):
@@ -236,6 +241,15 @@ class SurfaceField:
         bg = tuple(np.asarray(c, np.float64) for c in header["background"])
         return cls(solid, np.ascontiguousarray(colours), np.ascontiguousarray(ground),
                    np.asarray(header["box"], np.float64), bg, header["config"])  # type: ignore[arg-type]
+
+
+def _read_scene_file(path: Path, fmt: str, version: int, what: str, names: tuple[str, ...]) -> tuple[dict, dict]:
+    """A bake's header and arrays, checked for format, version and the arrays ``names``."""
+    header, data = read_npz_artifact(path, fmt, version, what, hint="make one with `nerfgym bake RUN --out DIR`")
+    missing = set(names) - set(data)
+    if missing:
+        raise ArtifactError(f"{path}: array(s) {sorted(missing)} missing from the {what}")
+    return header, data
 
 
 def surface_cells(solid: np.ndarray) -> np.ndarray:

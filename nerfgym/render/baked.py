@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit, prange
 
 from nerfgym.cameras import Camera
-from nerfgym.grid import COLOUR_RANGE, BakedField, background, box_interval, density
+from nerfgym.grid import COLOUR_RANGE, BakedField, background, box_interval, camera_ray, density
 
 SPAN_ALPHA = 0.05  # a long sample through fog absorbs at most about this much
 T_MIN = 1e-3  # transmittance under which a ray stops: invisible in a uint8 image
@@ -87,13 +87,7 @@ def _render(c2w, dirs_cam, grid, empty, column, dense, lo, hi, step, max_span, o
     cell_xy, diag_xy = 1.0 / max(sx, sy), math.sqrt(1 / sx**2 + 1 / sy**2)
     for r in prange(n_cam * n_pix):
         n, q = r // n_pix, r % n_pix
-        a0, a1, a2 = dirs_cam[q, 0], dirs_cam[q, 1], dirs_cam[q, 2]
-        dx = c2w[n, 0, 0] * a0 + c2w[n, 0, 1] * a1 + c2w[n, 0, 2] * a2
-        dy = c2w[n, 1, 0] * a0 + c2w[n, 1, 1] * a1 + c2w[n, 1, 2] * a2
-        dz = c2w[n, 2, 0] * a0 + c2w[n, 2, 1] * a1 + c2w[n, 2, 2] * a2
-        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
-        dx, dy, dz = dx / norm, dy / norm, dz / norm
-        ox, oy, oz = c2w[n, 0, 3], c2w[n, 1, 3], c2w[n, 2, 3]
+        ox, oy, oz, dx, dy, dz, norm = camera_ray(c2w, dirs_cam, n, q)
         hxy = math.sqrt(dx * dx + dy * dy)
         t0, t1 = box_interval(ox, oy, oz, dx, dy, dz, lo, hi)
         T, acc_r, acc_g, acc_b, acc_d = 1.0, 0.0, 0.0, 0.0, 0.0

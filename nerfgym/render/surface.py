@@ -14,13 +14,11 @@ traversal in torch, the path for the batched env on a GPU.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
 from nerfgym.cameras import Camera
-from nerfgym.grid import SurfaceField, background, box_interval
+from nerfgym.grid import SurfaceField, background, box_interval, camera_ray
 
 MAX_LEAPS = 2048  # a ray that has not hit anything after this many leaps sees the background
 NUDGE = 1e-6  # [m] past a cube's face, so that the next leap starts in the next cell
@@ -115,14 +113,8 @@ def _render(c2w, dirs_cam, dist, index, colours, ground_colours, lo, hi, zenith,
     stats = out_hit.shape[0] > 0
     for r in prange(n_cam * n_pix):
         n, q = r // n_pix, r % n_pix
-        a0, a1, a2 = dirs_cam[q, 0], dirs_cam[q, 1], dirs_cam[q, 2]
-        dx = c2w[n, 0, 0] * a0 + c2w[n, 0, 1] * a1 + c2w[n, 0, 2] * a2
-        dy = c2w[n, 1, 0] * a0 + c2w[n, 1, 1] * a1 + c2w[n, 1, 2] * a2
-        dz = c2w[n, 2, 0] * a0 + c2w[n, 2, 1] * a1 + c2w[n, 2, 2] * a2
-        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
-        dx, dy, dz = dx / norm, dy / norm, dz / norm
-        t, what, i, j, m, axis, leaps = _trace_ray(c2w[n, 0, 3], c2w[n, 1, 3], c2w[n, 2, 3], dx, dy, dz, dist, lo, hi,
-                                                   sx, sy, sz)
+        ox, oy, oz, dx, dy, dz, norm = camera_ray(c2w, dirs_cam, n, q)
+        t, what, i, j, m, axis, leaps = _trace_ray(ox, oy, oz, dx, dy, dz, dist, lo, hi, sx, sy, sz)
         face = -1
         if what == 1:
             row = index[i, j, m]
