@@ -163,9 +163,8 @@ class SurfaceRenderer:
     def trace(self, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`render`, plus each pixel's face and leaps, (N, H, W). A face is surface row * 3 + entry axis for a
         solid cell, 3 S + i * (ny - 1) + j for the ground plane in column (i, j), and -1 for a miss."""
-        n = len(np.asarray(c2w).reshape(-1, 4, 4))
-        hit, leaps = np.empty((n, camera.width * camera.height), np.int64), np.empty((n, camera.width * camera.height),
-                                                                                      np.int32)
+        shape = (len(np.asarray(c2w).reshape(-1, 4, 4)), camera.width * camera.height)
+        hit, leaps = np.empty(shape, np.int64), np.empty(shape, np.int32)
         rgb, depth = self._run(c2w, camera, hit, leaps)
         return rgb, depth, hit.reshape(depth.shape), leaps.reshape(depth.shape)
 
