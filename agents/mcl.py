@@ -158,6 +158,14 @@ def localize_drive(localizer: MapLocalizer, frames: np.ndarray, rate: np.ndarray
     return np.array(out), np.array(conv)
 
 
+def converged_from(error: np.ndarray, locked: float = 0.3) -> int | None:
+    """The first frame from which a localizer's position ``error`` (T,) [m] stays under ``locked``, or None."""
+    bad = np.flatnonzero(error >= locked)
+    if len(bad) == 0:
+        return 0
+    return None if bad[-1] == len(error) - 1 else int(bad[-1] + 1)
+
+
 def _mean_pose(poses: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Weighted mean pose (3,): the mean position and the circular mean yaw."""
     yaw = np.arctan2((w * np.sin(poses[:, 2])).sum(), (w * np.cos(poses[:, 2])).sum())

@@ -23,11 +23,10 @@ import numpy as np
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.expert import rollout
 from nerfgym.agents.localize import ImuConfig, pose_rmse, simulate_imu
-from nerfgym.agents.mcl import MapLocalizer, MCLConfig, localize_drive
+from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
 from nerfgym.envs.city import NerfCityEnv
 
 COMMAND = "python benchmarks/bench_mcl.py"
-LOCKED = 0.3  # [m]: the error under which the localizer counts as having found the car
 
 
 def dead_reckoning(start: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float) -> np.ndarray:
@@ -38,14 +37,6 @@ def dead_reckoning(start: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: f
         yaw = yaw + w * dt
         out.append(np.array([x + v * dt * np.cos(yaw), y + v * dt * np.sin(yaw), yaw]))
     return np.array(out)
-
-
-def locked_from(error: np.ndarray) -> int | None:
-    """The first frame from which ``error`` (T,) stays under LOCKED, or None."""
-    bad = np.flatnonzero(error >= LOCKED)
-    if len(bad) == 0:
-        return 0
-    return None if bad[-1] == len(error) - 1 else int(bad[-1] + 1)
 
 
 def main() -> None:
@@ -72,7 +63,7 @@ def main() -> None:
         est, _ = localize_drive(loc, frames, rate, speed, dt)
         fps = len(frames) / (time.perf_counter() - t0)
         err = np.linalg.norm(est[:, :2] - truth[:, :2], axis=1)
-        k = locked_from(err)
+        k = converged_from(err)
         after = pose_rmse(est[k:], truth[k:]) if k is not None else {"position_rmse_m": np.nan, "yaw_rmse_deg": np.nan}
         when = "never" if k is None else f"{k * dt:.1f}"
         print(f"| {metric} | {when} | {after['position_rmse_m']:.3f} | {after['yaw_rmse_deg']:.1f} | {fps:.1f} |",
@@ -88,7 +79,7 @@ def main() -> None:
     loc = MapLocalizer(city, MCLConfig(seed=args.seed))
     est, _ = localize_drive(loc, k_frames, k_rate, k_speed, dt)
     err = np.linalg.norm(est[:, :2] - k_truth[:, :2], axis=1)
-    k = locked_from(err[half:])
+    k = converged_from(err[half:])
     moved = np.linalg.norm(truth[half - 1, :2] - truth[j0, :2])
     print(f"kidnapped at {half * dt:.1f} s (put down {moved:.1f} m away): "
           + ("not recovered" if k is None else f"recovered after {k * dt:.1f} s"))

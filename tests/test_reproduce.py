@@ -95,6 +95,7 @@ def test_own_capture_without_a_reference_town(tmp_path):
                  "--route", "0,0 1,0 1,1", "--out", str(out), "--quiet"]) == 0
     results = json.loads((out / "results.json").read_text())
     assert results["deployed_in"] == "field"
-    assert set(results["table_ii"]["1"]) == {"route", "Ours"} and set(results["table_i"]["1"]) == {"Ours", "Ours+IMU"}
+    assert set(results["table_ii"]["1"]) == {"route", "Ours"}
+    assert set(results["table_i"]["1"]) == {"Ours", "Ours+IMU", "Ours+IMU (map)"}
     assert results["sanity"]["0,0 1,0 1,1"]["expert"]["interventions"] == 0
     assert "no reference town" in (out / "report.md").read_text()

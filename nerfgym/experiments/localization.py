@@ -13,6 +13,7 @@ from nerfgym.experiments.driving import route_arg
 from nerfgym.experiments.protocol import LocalizationProtocol
 
 PAPER_METHODS = ("Baseline", "Ours")  # Ours+IMU comes with Ours
+MAP_ROW = "Ours+IMU (map)"  # nerfgym's map-based localizer, not the paper's method
 
 
 def localization_experiment(protocol: LocalizationProtocol, scene: Path | None = None, real: str = "reference",
@@ -21,7 +22,10 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     frame of the expert's drive of ``protocol.route`` in ``real`` of ``scene`` (None: the default town).
 
     Ours+IMU starts from the drive's known start pose (tracking, not global localization) and assumes the
-    network's error on held-out field views as its measurement noise. Networks are saved into
+    network's error on held-out field views as its measurement noise. With ``protocol.particles``, the row
+    ``Ours+IMU (map)`` is the map-based localizer (:mod:`nerfgym.agents.mcl`, not the paper's method), started
+    with no pose: its RMSE is over the frames after it converged (``converged_after_s``; the whole drive and
+    None if it never did). Networks are saved into
     ``networks`` when given. Returns ``table`` (a row per method: position and yaw RMSE), ``frames``,
     ``paths`` (the true path and each method's estimates, (T, 3) lists), ``ekf`` (its noise and counts)
     and ``deployed_in``.
@@ -58,4 +62,15 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
             fused, stats = ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
             table["Ours+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
             paths["Ours+IMU"], ekf = fused.tolist(), {"meas_std": meas_std.tolist(), **stats}
+    if p.particles > 0:  # the map-based localizer: the field as a map, started with no pose (not the paper's)
+        from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
+
+        rate, speed = simulate_imu(truth, dt, ImuConfig(seed=p.seed))
+        found, _ = localize_drive(MapLocalizer(city, MCLConfig(particles=p.particles, seed=p.seed)), frames, rate,
+                                  speed, dt)
+        k = converged_from(np.linalg.norm(found[:, :2] - truth[:, :2], axis=1))
+        after = 0 if k is None else k  # never converged: the whole drive
+        table[MAP_ROW] = {**pose_rmse(found[after:], truth[after:]),
+                          "converged_after_s": None if k is None else round(k * dt, 2)}
+        paths[MAP_ROW] = found.tolist()
     return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real}

@@ -61,10 +61,14 @@ class LocalizationProtocol:
     """Training epochs of each pose network."""
     lr_final: float | None = 1e-4
     """The learning rate decays (cosine) from 1e-2 to this; None: constant."""
+    particles: int = 3000
+    """Particles of the map-based localizer while lost (``MCLConfig.particles``; 0: no map-based row)."""
     seed: int = 0
     """Seed of the training poses, the networks' training, the expert's drive and the simulated IMU."""
 
     def __post_init__(self) -> None:
+        if self.particles < 0:
+            raise ConfigError(f"LocalizationProtocol: particles >= 0 expected, got {self.particles}")
         if self.views < 1 or self.epochs < 1:
             raise ConfigError(f"LocalizationProtocol: views >= 1 and epochs >= 1 expected, got {self}")
 
@@ -114,7 +118,7 @@ class Protocol:
                    fit=FieldConfig(backend="voxel", max_steps=40, resolution=64, coarse_stages=0, upsample_steps=(),
                                    batch_rays=1024, eval_every=1000),
                    driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=1, augment=AugmentConfig(views=64), epochs=2),
-                   localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2))
+                   localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2, particles=200))
 
     def with_seeds(self, world: int | None = None, experiments: int | None = None) -> Protocol:
         """The same protocol with the world's seed and/or the experiments' seed changed."""

@@ -11,6 +11,7 @@ import numpy as np
 
 from nerfgym.experiments.driving import PAPER_METHODS as METHODS
 from nerfgym.experiments.driving import route_arg
+from nerfgym.experiments.localization import MAP_ROW
 from nerfgym.io import atomic_write_bytes
 
 # the paper's Tables I and II (Murali et al.): (position RMSE [m], yaw RMSE [deg][, interventions])
@@ -127,7 +128,14 @@ def report_markdown(results: dict) -> str:
             ref, ref_yaw = (f" \\| {pi[0]:.2f}", f" \\| {pi[1]:.2f}") if pi else ("", "")
             lines.append(f"| {k} | {method} | {_cell(r['position_rmse_m'])}{ref} | "
                          f"{_cell(r['yaw_rmse_deg'])}{ref_yaw} |")
-    lines += ["", "## Table II: end-to-end driving (ours | paper)", "",
+    converged = [f"scenario {k}: " + ("never" if rows[MAP_ROW]["converged_after_s"] is None
+                                      else f"{rows[MAP_ROW]['converged_after_s']:.1f} s")
+                 for k, rows in results["table_i"].items() if MAP_ROW in rows]
+    lines += ["", "Baseline, Ours and Ours+IMU are the paper's methods (Ours+IMU starts from the known start pose)."
+              + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the aerial "
+                 f"field, started with no pose; its RMSE is after it converged ({', '.join(converged)})."
+                 if converged else ""),
+              "", "## Table II: end-to-end driving (ours | paper)", "",
               "| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |", "|---|---|---|---|---|"]
     for t, rows in results["table_ii"].items():
         route = rows["route"]
