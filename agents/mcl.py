@@ -75,8 +75,9 @@ def descriptors(images: np.ndarray, size: int, metric: str = "gradient") -> np.n
 class MapLocalizer:
     """A particle filter on a NerfCity env's field: ``reset()``, then ``step(image, rate, speed, dt)`` per frame.
 
-    ``city``: an unwrapped NerfCity env (``NerfCityEnv``) whose scene renders the field
-    (``city.views(poses, "field")``) and whose road graph bounds the drivable area; its camera is the car's.
+    ``city``: an unwrapped NerfCity env (``NerfCityEnv``) whose scene's ``"field"`` renderer is the map and whose
+    road graph bounds the drivable area; its car camera (at 2 ``size`` px square) takes the particles' views.
+    After each frame, ``estimate`` (3,), ``spread`` [m], ``converged`` and ``best_score`` describe the cloud.
     """
 
     def __init__(self, city, config: MCLConfig = MCLConfig()) -> None:
@@ -91,8 +92,9 @@ class MapLocalizer:
         """Forget the pose: particles anywhere on the drivable area."""
         self.rng = np.random.default_rng(self.config.seed)
         self.particles = self._draw(self.config.particles)
-        self.converged_once = False
-        self.best_score = -1.0
+        self.converged_once = self.converged = False
+        self.best_score, self.spread = -1.0, float("inf")
+        self.estimate = np.full(3, np.nan)
 
     # -- the filter --------------------------------------------------------------------------------------
     def predict(self, rate: float, speed: float, dt: float) -> None:
