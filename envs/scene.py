@@ -73,9 +73,9 @@ class Scene:
         if kind not in self._renderers:
             if kind == "field":
                 if not (self.path / "surface.npz").exists():
-                    raise ArtifactError(f"{self.path / 'surface.npz'}: not found; scenes baked before nerfgym 0.6 "
-                                        "hold only the volumetric bake: pass renderer='volumetric', or re-bake with "
-                                        "`nerfgym bake RUN --out SCENE`")
+                    raise ArtifactError(f"{self.path / 'surface.npz'}: not found; scenes baked before the surface "
+                                        "bake hold only the volumetric bake: pass renderer='volumetric', or re-bake "
+                                        "with `nerfgym bake RUN --out SCENE`")
                 from nerfgym.grid import SurfaceField
                 from nerfgym.render.surface import SurfaceRenderer
 

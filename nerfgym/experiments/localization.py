@@ -46,6 +46,8 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
                     seed=p.seed)
     frames, truth = np.stack(drive.observations), drive.poses()
     dt = city.config.dt
+    imu = ImuConfig(seed=p.seed)
+    rate, speed = simulate_imu(truth, dt, imu)  # the odometry both Ours+IMU and the map-based row integrate
     table, paths, ekf = {}, {"truth": truth.tolist()}, {}
     renders = {"Baseline": "reference", "Ours": "field"}
     for method in [m for m in methods if real == "reference" or renders[m] == "field"]:
@@ -56,8 +58,6 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         estimates = net.predict(frames)
         table[method], paths[method] = pose_rmse(estimates, truth), estimates.tolist()
         if method == "Ours":
-            imu = ImuConfig(seed=p.seed)
-            rate, speed = simulate_imu(truth, dt, imu)
             meas_std = net.error_std(city.views(val, "field"), val)
             fused, stats = ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
             table["Ours+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
@@ -65,7 +65,6 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     if p.particles > 0:  # the map-based localizer: the field as a map, started with no pose (not the paper's)
         from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
 
-        rate, speed = simulate_imu(truth, dt, ImuConfig(seed=p.seed))
         found, _ = localize_drive(MapLocalizer(city, MCLConfig(particles=p.particles, seed=p.seed)), frames, rate,
                                   speed, dt)
         k = converged_from(np.linalg.norm(found[:, :2] - truth[:, :2], axis=1))

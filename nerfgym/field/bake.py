@@ -200,12 +200,13 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
 
     box = np.asarray(box, np.float64)
     cell_raw = _cell_mean(np.asarray(raw, np.float32))  # (nx-1, ny-1, nz-1, 4)
-    solid = density(cell_raw[..., 0]) > options.threshold
+    sigma = density(cell_raw[..., 0])  # [1/m] per cell
+    solid = sigma > options.threshold
     cell = (box[1] - box[0]) / np.array(solid.shape)
     bottoms = box[0, 2] + np.arange(solid.shape[2]) * cell[2]  # each cell layer's lower face [m]
     ground = int(np.searchsorted(bottoms, 0.0, side="right") - 1)  # the layer holding z = 0
     if options.roof_opacity > 0:  # each column's top: the layer where a ray from above reaches that opacity
-        tau = np.cumsum((density(cell_raw[..., 0]) * cell[2])[:, :, ::-1], axis=2)[:, :, ::-1]
+        tau = np.cumsum((sigma * cell[2])[:, :, ::-1], axis=2)[:, :, ::-1]
         tops = (tau >= -np.log1p(-options.roof_opacity)).sum(2) - 1
     else:  # its topmost solid cell (-1: none)
         tops = np.where(solid.any(2), solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2), -1)

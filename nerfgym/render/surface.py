@@ -108,7 +108,7 @@ def _render(c2w, dirs_cam, dist, index, colours, ground_colours, lo, hi, zenith,
     each ray's face (:meth:`SurfaceRenderer.trace`) and its leaps."""
     n_cam, n_pix = out_depth.shape
     nx, ny, nz = dist.shape[0], dist.shape[1], dist.shape[2]
-    sx, sy, sz = nx / (hi[0] - lo[0]), ny / (hi[1] - lo[1]), nz / (hi[2] - lo[2])
+    sx, sy, sz = nx / (hi[0] - lo[0]), ny / (hi[1] - lo[1]), nz / (hi[2] - lo[2])  # cells per metre
     n_faces = colours.shape[0] * 3
     stats = out_hit.shape[0] > 0
     for r in prange(n_cam * n_pix):
