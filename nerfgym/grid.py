@@ -178,7 +178,7 @@ class BakedField:
 
 
 SURFACE_FORMAT = "nerfgym.surface_field"
-SURFACE_VERSION = 1
+SURFACE_VERSION = 2  # 2: the leap distances are stored
 
 
 @dataclass
@@ -193,7 +193,8 @@ class SurfaceField:
     **File.** ``surface.npz``: a JSON header (format, version, the producing config, box, background) and the
     arrays ``solid`` (the cells' occupancy, ``np.packbits`` of the C-order flat array), ``colours``
     (S, 3, 3) uint8, for each surface cell (a solid cell with an empty or outside 6-neighbour) in C order,
-    its colour per entry axis, and ``ground`` (nx-1, ny-1, 3) uint8.
+    its colour per entry axis, ``ground`` (nx-1, ny-1, 3) uint8, and ``leaps`` (:func:`leap_distances` of
+    ``solid``, stored because computing it takes longer than loading everything else).
     """
 
     solid: np.ndarray  # (nx-1, ny-1, nz-1) bool
@@ -202,6 +203,11 @@ class SurfaceField:
     box: np.ndarray  # (2, 3) float64 [m]
     background: tuple[np.ndarray, np.ndarray, np.ndarray]  # sky zenith, sky horizon, ground colours (3,) in [0, 1]
     config: dict  # what produced it: the field's config, the bake options, the town
+    leaps: np.ndarray = None  # type: ignore[assignment]  # (nx-1, ny-1, nz-1) uint8, leap_distances(solid) if None
+
+    def __post_init__(self) -> None:
+        if self.leaps is None:
+            self.leaps = leap_distances(self.solid)
 
     @property
     def surface(self) -> np.ndarray:
@@ -210,20 +216,20 @@ class SurfaceField:
 
     @property
     def nbytes(self) -> int:
-        return int(self.solid.size // 8 + self.colours.nbytes + self.ground.nbytes)
+        return int(self.solid.size // 8 + self.colours.nbytes + self.ground.nbytes + self.leaps.nbytes)
 
     def save(self, path: str | os.PathLike) -> None:
         header = {"format": SURFACE_FORMAT, "format_version": SURFACE_VERSION, "config": self.config,
                   "box": self.box.tolist(), "shape": list(self.solid.shape),
                   "background": [c.tolist() for c in self.background]}
         write_npz_artifact(path, header, {"solid": np.packbits(self.solid.ravel()), "colours": self.colours,
-                                          "ground": self.ground}, compress=True)
+                                          "ground": self.ground, "leaps": self.leaps}, compress=True)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> SurfaceField:
         path = Path(path)
         header, data = _read_scene_file(path, SURFACE_FORMAT, SURFACE_VERSION, "surface field",
-                                        ("solid", "colours", "ground"))
+                                        ("solid", "colours", "ground", "leaps"))
         shape = tuple(int(n) for n in header["shape"])
         bits, colours = data["solid"], data["colours"]
         if len(shape) != 3 or bits.dtype != np.uint8 or bits.size != -(-math.prod(shape) // 8):
@@ -238,9 +244,14 @@ class SurfaceField:
         if ground.dtype != np.uint8 or ground.shape != (*shape[:2], 3):
             raise ArtifactError(f"{path}: array 'ground' has shape {ground.shape} {ground.dtype}, expected "
                                 f"({shape[0]}, {shape[1]}, 3) uint8 (one colour per column)")
+        leaps = data["leaps"]
+        if leaps.dtype != np.uint8 or leaps.shape != shape or not np.array_equal(leaps == 0, solid):
+            raise ArtifactError(f"{path}: array 'leaps' ({leaps.shape} {leaps.dtype}) is not the solid cells' leap "
+                                f"distances (expected {shape} uint8, 0 exactly where a cell is solid)")
         bg = tuple(np.asarray(c, np.float64) for c in header["background"])
         return cls(solid, np.ascontiguousarray(colours), np.ascontiguousarray(ground),
-                   np.asarray(header["box"], np.float64), bg, header["config"])  # type: ignore[arg-type]
+                   np.asarray(header["box"], np.float64), bg, header["config"],  # type: ignore[arg-type]
+                   np.ascontiguousarray(leaps))
 
 
 def _read_scene_file(path: Path, fmt: str, version: int, what: str, names: tuple[str, ...]) -> tuple[dict, dict]:
@@ -250,6 +261,16 @@ def _read_scene_file(path: Path, fmt: str, version: int, what: str, names: tuple
     if missing:
         raise ArtifactError(f"{path}: array(s) {sorted(missing)} missing from the {what}")
     return header, data
+
+
+def leap_distances(solid: np.ndarray) -> np.ndarray:
+    """(nx, ny, nz) uint8: each cell's chessboard distance [cells] to the nearest solid cell of ``solid`` (0:
+    solid), capped at 255: the cube of cells closer than that is empty (:mod:`nerfgym.render.surface` leaps it)."""
+    from scipy import ndimage
+
+    if not solid.any():
+        return np.full(solid.shape, 255, np.uint8)
+    return np.minimum(ndimage.distance_transform_cdt(~solid, metric="chessboard"), 255).astype(np.uint8)
 
 
 def surface_cells(solid: np.ndarray) -> np.ndarray:

@@ -134,10 +134,15 @@ def test_surface_file_round_trip_and_bad_arrays(tmp_path):
     again = SurfaceField.load(tmp_path / SURFACE_FILE)
     assert np.array_equal(again.solid, surf.solid) and np.array_equal(again.colours, surf.colours)
     assert np.array_equal(again.ground, surf.ground) and again.config == json.loads(json.dumps(surf.config))
+    assert np.array_equal(again.leaps, surf.leaps) and again.leaps[9, 10, 3] == 0 and again.leaps[7, 10, 3] == 1
     bad = SurfaceField(surf.solid, surf.colours[:-1], surf.ground, BOX, SKY, {})
     bad.save(tmp_path / "bad.npz")
     with pytest.raises(ArtifactError, match=r"bad.npz: array 'colours' has shape .* \(one per surface cell\)"):
         SurfaceField.load(tmp_path / "bad.npz")
+    stale = SurfaceField(surf.solid, surf.colours, surf.ground, BOX, SKY, {}, np.full(surf.solid.shape, 3, np.uint8))
+    stale.save(tmp_path / "stale.npz")
+    with pytest.raises(ArtifactError, match=r"stale.npz: array 'leaps' .* 0 exactly where a cell is solid"):
+        SurfaceField.load(tmp_path / "stale.npz")
     data = (tmp_path / SURFACE_FILE).read_bytes()
     (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
     with pytest.raises(ArtifactError, match="truncated or corrupt"):

@@ -24,16 +24,6 @@ MAX_LEAPS = 2048  # a ray that has not hit anything after this many leaps sees t
 NUDGE = 1e-6  # [m] past a cube's face, so that the next leap starts in the next cell
 
 
-def leap_distances(solid: np.ndarray) -> np.ndarray:
-    """(nx, ny, nz) uint8: each cell's chessboard distance [cells] to the nearest solid cell (0: solid), capped
-    at 255."""
-    from scipy import ndimage
-
-    if not solid.any():
-        return np.full(solid.shape, 255, np.uint8)
-    return np.minimum(ndimage.distance_transform_cdt(~solid, metric="chessboard"), 255).astype(np.uint8)
-
-
 def surface_index(solid: np.ndarray, surface: np.ndarray) -> np.ndarray:
     """(nx, ny, nz) int32: each surface cell's row in the colour table (C order), -1 elsewhere."""
     index = np.full(solid.shape, -1, np.int32)
@@ -144,7 +134,7 @@ class SurfaceRenderer:
 
     def __init__(self, surface: SurfaceField) -> None:
         self.surface = surface
-        self.dist = leap_distances(surface.solid)
+        self.dist = surface.leaps
         self.index = surface_index(surface.solid, surface.surface)
         self._dirs: dict[Camera, np.ndarray] = {}
         self._none = (np.empty((0, 0), np.int64), np.empty((0, 0), np.int32))
