@@ -1,6 +1,6 @@
 import numpy as np
 
-from nerfgym.cameras import Camera, camera_rays, look_at, pose_from_xyyaw
+from nerfgym.cameras import Camera, camera_rays, look_at, pose_from_xyyaw, project
 from nerfgym.capture import CaptureConfig, aerial_poses
 from nerfgym.render.reference import ReferenceRenderer
 from nerfgym.town import Label
@@ -67,7 +67,23 @@ def test_every_aerial_view_sees_the_town(town, renderer):
     p = o + depth[..., None] * d
     x0, y0, x1, y1 = town.bounds
     inside = np.isfinite(depth) & (p[..., 0] >= x0) & (p[..., 0] <= x1) & (p[..., 1] >= y0) & (p[..., 1] <= y1)
-    assert inside.mean(axis=(1, 2)).min() >= 0.9
+    share = inside.mean(axis=(1, 2))
+    assert share.min() >= 0.5 and share.mean() >= 0.9  # the outer rows fly over the outer houses
+
+
+def test_the_lawnmower_sees_every_house_from_several_views(town):
+    """The outer ring of houses lies under the pass, not at its images' edges (as with the earlier inset)."""
+    roofs = np.array([[(h.x0 + h.x1) / 2, (h.y0 + h.y1) / 2, h.height] for h in town.houses])
+    seen = {}
+    for inset in (CaptureConfig().lawnmower_inset, 2.57):
+        cfg = CaptureConfig(lawnmower_inset=inset)
+        cam = Camera.from_fov(cfg.aerial_width, cfg.aerial_height, cfg.aerial_hfov)
+        seen[inset] = np.zeros(len(roofs), int)
+        for c2w in aerial_poses(town, cfg):
+            uv, depth = project(roofs, c2w, cam)
+            seen[inset] += (depth > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & \
+                (uv[:, 1] < cam.height)
+    assert seen[CaptureConfig().lawnmower_inset].min() >= 3 and seen[2.57].min() < 3
 
 
 def test_street_passes_look_at_the_walls(town, renderer):

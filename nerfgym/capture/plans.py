@@ -32,6 +32,11 @@ class CaptureConfig:
     """Drone altitude of the lawnmower pass [m]; the orbit flies 0.3 m higher."""
     pitch: float = 55.0
     """How far the lawnmower camera looks below the horizon [deg] (90 would be nadir)."""
+    lawnmower_inset: float = 1.0
+    """How far inside the town's bounds the lawnmower's outer rows and columns fly, and its cameras look at
+    most [m]. The built-in towns' bounds run 1 m past the outermost houses, so the default flies over them.
+    2.57 flies the earlier plan (a fifth of the default town's width), which left the outer ring of houses outside
+    the pass, seen only at the edges of its images."""
     street_views: int = 0
     """Views of the low oblique passes along the streets, added to the lawnmower and the orbit: the drone flies
     over every road's lanes and looks across at the facades (0: none)."""
@@ -63,7 +68,7 @@ class CaptureConfig:
         if self.lawnmower < 1 and self.orbit < 1 and self.street_views < 1:
             raise ConfigError("CaptureConfig: lawnmower, orbit and street_views are all 0: no aerial views")
         if min(self.pose_noise_m, self.pose_noise_deg, self.ground_images, self.orbit, self.lawnmower,
-               self.street_views) < 0:
+               self.street_views, self.lawnmower_inset) < 0:
             raise ConfigError("CaptureConfig: counts and noise levels must be >= 0")
         try:
             _ = self.car_camera
@@ -88,7 +93,7 @@ def aerial_poses(town: Town, cfg: CaptureConfig) -> np.ndarray:
     """
     xmin, ymin, xmax, ymax = town.bounds
     cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
-    inset = 0.22 * (xmax - xmin)
+    inset = cfg.lawnmower_inset
     ahead = cfg.altitude / np.tan(np.radians(cfg.pitch))
     poses = []
     xs = np.linspace(xmin + inset, xmax - inset, cfg.lawnmower)
