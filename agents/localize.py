@@ -119,31 +119,74 @@ def simulate_imu(poses: np.ndarray, dt: float, config: ImuConfig = ImuConfig()) 
     return rate, speed
 
 
+def dead_reckoning(start: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float) -> np.ndarray:
+    """Poses (T, 3) integrated from ``start`` (3,) by the odometry (T-1,) each, as :func:`ekf_track` predicts
+    when no estimate is used: odometry alone, the peer every fused track is judged against."""
+    out = [np.asarray(start, np.float64)]
+    for w, v in zip(rate, speed, strict=True):
+        x, y, yaw = out[-1]
+        out.append(np.array([x + v * np.cos(yaw) * dt, y + v * np.sin(yaw) * dt, wrap_angle(yaw + w * dt)]))
+    return np.array(out)
+
+
+def _carried(estimate: np.ndarray, then: np.ndarray, now: np.ndarray) -> np.ndarray:
+    """Where ``estimate`` (3,), a pose hypothesis at the time the filter stood at ``then``, puts the car now
+    that the filter has moved by odometry to ``now``: the same motion, in the car's frame, applied to it."""
+    c, s = np.cos(then[2]), np.sin(then[2])
+    dx, dy = now[0] - then[0], now[1] - then[1]
+    fwd, left = c * dx + s * dy, -s * dx + c * dy
+    c, s = np.cos(estimate[2]), np.sin(estimate[2])
+    return np.array([estimate[0] + c * fwd - s * left, estimate[1] + s * fwd + c * left,
+                     wrap_angle(estimate[2] + now[2] - then[2])])
+
+
 def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float, meas_std: np.ndarray,
               imu: ImuConfig = ImuConfig(), gate: float = 16.3, start: np.ndarray | None = None,
+              window: int = 20, trust: float = 0.5, max_std: float = 1.0,
               reinit_after: int | None = 5) -> tuple[np.ndarray, dict]:
     """Fuse per-frame pose estimates (T, 3) with the IMU's (T-1,) rates and speeds in an EKF.
 
     State: x, y, yaw, the gyro bias and the wheel speed's scale. Prediction integrates the scaled wheel
-    speed along the heading and the bias-corrected yaw rate; each frame's estimate updates it, unless its
-    Mahalanobis distance exceeds ``gate`` (chi-square, 3 dof, 99.9%: an estimate that far off is an
-    outlier). ``meas_std`` (3,) is the estimates' standard deviation [m, m, rad]. The filter starts at
-    ``start`` (3,), a known pose, or else at the first estimate; after ``reinit_after`` rejections in a
-    row (it started on an outlier, or lost track) it restarts at the current estimate (None: never).
-    Returns the filtered poses (T, 3) and counts of used and rejected estimates and restarts, and the
-    final bias and scale.
+    speed along the heading and the bias-corrected yaw rate. Each frame's estimate updates it when:
+
+    * its Mahalanobis distance, under ``meas_std``, is within ``gate`` (chi-square, 3 dof, 99.9%: farther off
+      is an outlier);
+    * and the network has earned trust: of the last ``window`` estimates (a quarter of them at least), a
+      share ``trust`` passed the gate (a network that fails in this place or domain, as one trained on field
+      views can in the real town, disagrees with the motion most of the time, and is then not used at all);
+    * and its measurement noise (below) is at most ``max_std`` [m] in x and y: a wider estimate says little
+      that the odometry does not, and what it does say may be biased (a network that learnt little answers
+      near the town's middle wherever the car is).
+
+    **Measurement noise.** ``meas_std`` (3,) [m, m, rad] is the network's error on held-out views of where it
+    was trained (the field). The gate keeps it; the update raises it, per axis, to what the gated innovations
+    of the last ``window`` frames show (covariance matching: their mean square less the prediction's variance),
+    which the car can measure where it drives, with no ground truth.
+
+    **Start and restarts.** The filter starts at ``start`` (3,), a known pose, or else at the first estimate.
+    After ``reinit_after`` rejections in a row (None: never) it restarts only if those rejected estimates
+    agree with each other once each is carried to now by the odometry since its frame (all within the gate
+    of their mean): a consistent story, not one outlier, is what it restarts onto.
+
+    Returns the filtered poses (T, 3) and counts of used, rejected and distrusted estimates and restarts,
+    and the final bias, scale and measurement noise. Never using an estimate gives :func:`dead_reckoning`.
     """
-    R = np.diag(np.asarray(meas_std, np.float64) ** 2)
+    floor = np.asarray(meas_std, np.float64) ** 2
+    R0 = R = np.diag(floor)
     x = np.array([*(measured[0] if start is None else start), 0.0, 1.0])
-    P = np.diag([*(np.diag(R) if start is None else np.full(3, 1e-6)), imu.gyro_bias**2 + 1e-6,
+    P = np.diag([*(floor if start is None else np.full(3, 1e-6)), imu.gyro_bias**2 + 1e-6,
                  imu.speed_scale**2 + 1e-6])
     H = np.eye(3, 5)
     Q = np.diag([imu.speed_noise**2, imu.gyro_noise**2])
-    out, used, rejected, streak, restarts = [x[:3].copy()], 0, 0, 0, 0
+    passed: list[bool] = []  # whether each of the last ``window`` estimates passed the gate
+    squares: list[np.ndarray] = []  # the gated innovations' squares less the prediction's variance
+    streak: list[tuple[np.ndarray, np.ndarray]] = []  # the rejected estimates in a row, with the filter's pose then
+    out, used, rejected, distrusted, restarts = [x[:3].copy()], 0, 0, 0, 0
     for k in range(len(rate)):
         c, s = np.cos(x[2]), np.sin(x[2])
         v, w = x[4] * speed[k], rate[k] - x[3]
         x = x + np.array([v * c * dt, v * s * dt, w * dt, 0.0, 0.0])
+        x[2] = wrap_angle(x[2])
         F = np.eye(5)
         F[0, 2], F[1, 2], F[2, 3] = -v * s * dt, v * c * dt, -dt
         F[0, 4], F[1, 4] = speed[k] * c * dt, speed[k] * s * dt
@@ -151,21 +194,38 @@ def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: flo
         P = F @ P @ F.T + G @ Q @ G.T
         innovation = measured[k + 1] - x[:3]
         innovation[2] = wrap_angle(innovation[2])
-        S = H @ P @ H.T + R
-        if innovation @ np.linalg.solve(S, innovation) <= gate:
-            K = P @ H.T @ np.linalg.inv(S)
-            x = x + K @ innovation
-            P = (np.eye(5) - K @ H) @ P
-            used, streak = used + 1, 0
+        ok = bool(innovation @ np.linalg.solve(H @ P @ H.T + R0, innovation) <= gate)
+        passed = (passed + [ok])[-window:]
+        if ok:
+            squares = (squares + [innovation**2 - np.diag(P)[:3]])[-window:]
+            R = np.diag(np.maximum(floor, np.mean(squares, axis=0)))
+            streak = []
+            informative = np.sqrt(max(R[0, 0], R[1, 1])) <= max_std
+            if informative and len(passed) >= max(1, window // 4) and np.mean(passed) >= trust:
+                K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+                x = x + K @ innovation
+                x[2] = wrap_angle(x[2])
+                P = (np.eye(5) - K @ H) @ P
+                used += 1
+            else:
+                distrusted += 1
         else:
-            rejected, streak = rejected + 1, streak + 1
-            if reinit_after is not None and streak >= reinit_after:
-                x[:3], P[:3, :], P[:, :3], streak, restarts = measured[k + 1], 0.0, 0.0, 0, restarts + 1
-                P[:3, :3] = R
-        x[2] = wrap_angle(x[2])
+            rejected += 1
+            streak = (streak + [(measured[k + 1].copy(), x[:3].copy())])[-(reinit_after or 1):]
+            if reinit_after is not None and len(streak) >= reinit_after:
+                story = np.array([_carried(e, then, x[:3]) for e, then in streak])
+                centre = np.array([*story[:, :2].mean(0), np.arctan2(np.sin(story[:, 2]).mean(),
+                                                                    np.cos(story[:, 2]).mean())])
+                gap = story - centre
+                gap[:, 2] = wrap_angle(gap[:, 2])
+                if np.all(np.einsum("ni,ij,nj->n", gap, np.linalg.inv(R0), gap) <= gate):
+                    x[:3], P[:3, :], P[:, :3], restarts = centre, 0.0, 0.0, restarts + 1
+                    P[:3, :3] = R0 / len(streak)
+                    passed, streak = [True] * len(streak), []  # the story agreed with the motion
         out.append(x[:3].copy())
-    return np.array(out), {"used": used, "rejected": rejected, "restarts": restarts,
-                           "gyro_bias_estimate": float(x[3]), "speed_scale_estimate": float(x[4])}
+    return np.array(out), {"used": used, "rejected": rejected, "distrusted": distrusted, "restarts": restarts,
+                           "gyro_bias_estimate": float(x[3]), "speed_scale_estimate": float(x[4]),
+                           "meas_std": np.sqrt(np.diag(R)).tolist()}
 
 
 def pose_rmse(estimate: np.ndarray, truth: np.ndarray) -> dict[str, float]:

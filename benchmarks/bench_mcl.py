@@ -22,21 +22,11 @@ import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.expert import rollout
-from nerfgym.agents.localize import ImuConfig, pose_rmse, simulate_imu
+from nerfgym.agents.localize import ImuConfig, dead_reckoning, pose_rmse, simulate_imu
 from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
 from nerfgym.envs.city import NerfCityEnv
 
 COMMAND = "python benchmarks/bench_mcl.py"
-
-
-def dead_reckoning(start: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float) -> np.ndarray:
-    """Poses (T, 3) integrated from ``start`` (3,) by the odometry (T-1,) each."""
-    out = [np.asarray(start, np.float64)]
-    for w, v in zip(rate, speed, strict=True):
-        x, y, yaw = out[-1]
-        yaw = yaw + w * dt
-        out.append(np.array([x + v * dt * np.cos(yaw), y + v * dt * np.sin(yaw), yaw]))
-    return np.array(out)
 
 
 def main() -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
-from nerfgym.agents.localize import ImuConfig, drivable_poses, ekf_track, pose_rmse, simulate_imu
+from nerfgym.agents.localize import ImuConfig, dead_reckoning, drivable_poses, ekf_track, pose_rmse, simulate_imu
 from nerfgym.envs.scene import load_scene
 from nerfgym.town.routes import Route, wrap_angle
 
@@ -124,6 +124,45 @@ def test_collect_cli_writes_demos_and_perturbations(tmp_path):
     assert (data["episodes"] == -1).sum() == 32 and (data["episodes"] == 0).sum() > 50
     assert header["config"]["augment"]["views"] == 32 and header["config"]["env"]["renderer"] == "flat"
     assert main(["collect", "--out", str(out), "--renderer", "flat", "--route", "nowhere"]) == 2
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+def test_ekf_given_a_network_that_outputs_noise_is_never_worse_than_odometry(seed):
+    truth, dt = _route_poses()
+    rng = np.random.default_rng(seed)
+    imu = ImuConfig(seed=seed)
+    rate, speed = simulate_imu(truth, dt, imu)
+    noise = drivable_poses(load_scene().road, len(truth), rng)  # somewhere on the roads, every frame anew
+    fused, stats = ekf_track(noise, rate, speed, dt, np.array([0.3, 0.3, 0.1]), imu, start=truth[0])
+    alone = pose_rmse(dead_reckoning(truth[0], rate, speed, dt), truth)
+    assert stats["restarts"] == 0 and stats["used"] == 0  # a few pass the gate by chance; none is trusted
+    assert pose_rmse(fused, truth)["position_rmse_m"] <= alone["position_rmse_m"] + 1e-9
+    assert pose_rmse(fused, truth)["yaw_rmse_deg"] <= alone["yaw_rmse_deg"] + 1e-9
+
+
+def test_ekf_does_not_use_a_network_that_learnt_only_the_middle_of_the_town():
+    truth, dt = _route_poses()
+    imu = ImuConfig(seed=2)
+    rate, speed = simulate_imu(truth, dt, imu)
+    middle = np.tile([4.0, 4.0, 0.0], (len(truth), 1))  # honest about it: 3 m off on held-out views
+    fused, stats = ekf_track(middle, rate, speed, dt, np.array([3.0, 3.0, 1.5]), imu, start=truth[0])
+    assert stats["used"] == 0
+    assert np.allclose(fused, dead_reckoning(truth[0], rate, speed, dt))
+
+
+def test_ekf_does_not_restart_onto_a_burst_of_outliers_and_widens_its_noise():
+    truth, dt = _route_poses()
+    rng = np.random.default_rng(5)
+    imu = ImuConfig(seed=5)
+    rate, speed = simulate_imu(truth, dt, imu)
+    claimed = np.array([0.05, 0.05, 0.03])  # what the network's held-out views showed; the truth is 3x worse
+    measured = truth + rng.normal(0, 1, truth.shape) * 3 * claimed
+    measured[200:230] = drivable_poses(load_scene().road, 30, rng)  # 3 s of nonsense: more than 5 in a row
+    fused, stats = ekf_track(measured, rate, speed, dt, claimed, imu, start=truth[0])
+    assert stats["restarts"] == 0 and stats["rejected"] >= 28
+    assert np.all(np.asarray(stats["meas_std"])[:2] > 1.4 * claimed[:2])  # learnt from the (gated) innovations
+    alone = pose_rmse(dead_reckoning(truth[0], rate, speed, dt), truth)["position_rmse_m"]
+    assert pose_rmse(fused, truth)["position_rmse_m"] < 0.5 * alone
 
 
 def test_ekf_from_a_known_start_rides_out_wrong_estimates():

@@ -34,7 +34,8 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
     for method in ("Baseline", "Ours", "Ours+IMU"):
         cell = results["table_i"]["1"][method]
         assert np.isfinite([cell["position_rmse_m"], cell["yaw_rmse_deg"]]).all()
-    assert results["table_i"]["1"]["Ours+IMU"]["estimates_used"] > 0
+    fused, alone = results["table_i"]["1"]["Ours+IMU"], results["table_i"]["1"]["IMU alone"]
+    assert fused["position_rmse_m"] <= alone["position_rmse_m"] + 0.02  # the camera never makes it worse
     report = (out / "report.md").read_text()
     assert "Table I" in report and "Table II" in report and "Ours+GV" in report and "nan" not in report
     fields = results["fields"]  # the aerial fields' street views, per class and by retrieval
@@ -96,6 +97,6 @@ def test_own_capture_without_a_reference_town(tmp_path):
     results = json.loads((out / "results.json").read_text())
     assert results["deployed_in"] == "field"
     assert set(results["table_ii"]["1"]) == {"route", "Ours"}
-    assert set(results["table_i"]["1"]) == {"Ours", "Ours+IMU", "Ours+IMU (map)"}
+    assert set(results["table_i"]["1"]) == {"Ours", "Ours+IMU", "IMU alone", "Ours+IMU (map)"}
     assert results["sanity"]["0,0 1,0 1,1"]["expert"]["interventions"] == 0
     assert "no reference town" in (out / "report.md").read_text()

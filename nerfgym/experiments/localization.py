@@ -14,6 +14,7 @@ from nerfgym.experiments.protocol import LocalizationProtocol
 
 PAPER_METHODS = ("Baseline", "Ours")  # Ours+IMU comes with Ours
 MAP_ROW = "Ours+IMU (map)"  # nerfgym's map-based localizer, not the paper's method
+ODOMETRY_ROW = "IMU alone"  # the peer of Ours+IMU: the same odometry from the same start, no camera
 
 
 def localization_experiment(protocol: LocalizationProtocol, scene: Path | None = None, real: str = "reference",
@@ -21,8 +22,10 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     """Train the pose network of each of ``methods`` (Baseline needs ``real="reference"``) and localize every
     frame of the expert's drive of ``protocol.route`` in ``real`` of ``scene`` (None: the default town).
 
-    Ours+IMU starts from the drive's known start pose (tracking, not global localization) and assumes the
-    network's error on held-out field views as its measurement noise. With ``protocol.particles``, the row
+    Ours+IMU starts from the drive's known start pose (tracking, not global localization); the network's error
+    on held-out field views is its measurement noise's floor, raised to what the drive's own innovations show,
+    and it uses the network only while the network agrees with the motion (:func:`ekf_track`). The row
+    ``IMU alone`` is its peer: the same odometry integrated from the same start. With ``protocol.particles``, the row
     ``Ours+IMU (map)`` is the map-based localizer (:mod:`nerfgym.agents.mcl`, not the paper's method), started
     with no pose: its RMSE is over the frames after it converged (``converged_after_s``; the whole drive and
     None if it never did). Networks are saved into
@@ -33,35 +36,37 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     import gymnasium as gym
 
     import nerfgym  # noqa: F401  (registers NerfCity-v0)
+    from nerfgym.agents import localize as loc
     from nerfgym.agents.bc import BCConfig
     from nerfgym.agents.expert import rollout
-    from nerfgym.agents.localize import ImuConfig, drivable_poses, ekf_track, pose_rmse, simulate_imu, train_pose
 
     p = protocol
     scene_arg = None if scene is None else str(scene)
     city = NerfCityEnv(scene=scene_arg)  # the field, the camera and the road graph
-    poses = drivable_poses(city.scene.road, p.views, np.random.default_rng(p.seed))
-    val = drivable_poses(city.scene.road, max(64, p.views // 8), np.random.default_rng(p.seed + 1))
+    poses = loc.drivable_poses(city.scene.road, p.views, np.random.default_rng(p.seed))
+    val = loc.drivable_poses(city.scene.road, max(64, p.views // 8), np.random.default_rng(p.seed + 1))
     drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0),
                     seed=p.seed)
     frames, truth = np.stack(drive.observations), drive.poses()
     dt = city.config.dt
-    imu = ImuConfig(seed=p.seed)
-    rate, speed = simulate_imu(truth, dt, imu)  # the odometry both Ours+IMU and the map-based row integrate
+    imu = loc.ImuConfig(seed=p.seed)
+    rate, speed = loc.simulate_imu(truth, dt, imu)  # the odometry both Ours+IMU and the map-based row integrate
     table, paths, ekf = {}, {"truth": truth.tolist()}, {}
     renders = {"Baseline": "reference", "Ours": "field"}
     for method in [m for m in methods if real == "reference" or renders[m] == "field"]:
         cfg = BCConfig(epochs=p.epochs, lr_final=p.lr_final, seed=p.seed)
-        net, _ = train_pose(city.views(poses, renders[method]), poses, city.scene.bounds, cfg, progress=False)
+        net, _ = loc.train_pose(city.views(poses, renders[method]), poses, city.scene.bounds, cfg, progress=False)
         if networks is not None:
             net.save(networks / f"pose_{'default' if scene is None else scene.name}_{method}.pt")
         estimates = net.predict(frames)
-        table[method], paths[method] = pose_rmse(estimates, truth), estimates.tolist()
+        table[method], paths[method] = loc.pose_rmse(estimates, truth), estimates.tolist()
         if method == "Ours":
             meas_std = net.error_std(city.views(val, "field"), val)
-            fused, stats = ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
-            table["Ours+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
-            paths["Ours+IMU"], ekf = fused.tolist(), {"meas_std": meas_std.tolist(), **stats}
+            fused, stats = loc.ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
+            table["Ours+IMU"] = {**loc.pose_rmse(fused, truth), "estimates_used": stats["used"]}
+            paths["Ours+IMU"], ekf = fused.tolist(), {"meas_std_floor": meas_std.tolist(), **stats}
+            alone = loc.dead_reckoning(truth[0], rate, speed, dt)
+            table[ODOMETRY_ROW], paths[ODOMETRY_ROW] = loc.pose_rmse(alone, truth), alone.tolist()
     if p.particles > 0:  # the map-based localizer: the field as a map, started with no pose (not the paper's)
         from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
 
@@ -69,7 +74,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
                                   speed, dt)
         k = converged_from(np.linalg.norm(found[:, :2] - truth[:, :2], axis=1))
         after = 0 if k is None else k  # never converged: the whole drive
-        table[MAP_ROW] = {**pose_rmse(found[after:], truth[after:]),
+        table[MAP_ROW] = {**loc.pose_rmse(found[after:], truth[after:]),
                           "converged_after_s": None if k is None else round(k * dt, 2)}
         paths[MAP_ROW] = found.tolist()
     return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real}

@@ -11,7 +11,7 @@ import numpy as np
 
 from nerfgym.experiments.driving import PAPER_METHODS as METHODS
 from nerfgym.experiments.driving import route_arg
-from nerfgym.experiments.localization import MAP_ROW
+from nerfgym.experiments.localization import MAP_ROW, ODOMETRY_ROW
 from nerfgym.io import atomic_write_bytes
 
 # the paper's Tables I and II (Murali et al.): (position RMSE [m], yaw RMSE [deg][, interventions])
@@ -131,7 +131,10 @@ def report_markdown(results: dict) -> str:
     converged = [f"scenario {k}: " + ("never" if rows[MAP_ROW]["converged_after_s"] is None
                                       else f"{rows[MAP_ROW]['converged_after_s']:.1f} s")
                  for k, rows in results["table_i"].items() if MAP_ROW in rows]
-    lines += ["", "Baseline, Ours and Ours+IMU are the paper's methods (Ours+IMU starts from the known start pose)."
+    lines += ["", "Baseline, Ours and Ours+IMU are the paper's methods (Ours+IMU starts from the known start pose). "
+              f"{ODOMETRY_ROW} is Ours+IMU's odometry from the same start, without the camera: Ours+IMU uses an "
+              "estimate only while the network agrees with the motion, so a network that fails in the town leaves "
+              f"it at {ODOMETRY_ROW}."
               + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the aerial "
                  f"field, started with no pose; its RMSE is after it converged ({', '.join(converged)})."
                  if converged else ""),
