@@ -35,6 +35,16 @@ def drivable_poses(road, n: int, rng: np.random.Generator, heading_std: float = 
     return np.concatenate([xy, wrap_angle(heading + rng.normal(0.0, heading_std, n))[:, None]], 1)
 
 
+def route_poses(route, n: int, rng: np.random.Generator, lane_width: float, heading_std: float = 0.15,
+                lateral_share: float = 0.9) -> np.ndarray:
+    """(n, 3) car poses [x, y, yaw] drawn uniformly along a :class:`~nerfgym.town.routes.Route`, spread across
+    the lane (``lane_width`` [m]) and in heading as :func:`drivable_poses` spreads them over every lane: the
+    poses a person driving the route records, as the paper's training data were."""
+    s = rng.uniform(0.0, route.length, n)
+    xy, heading = route.offset(s, rng.uniform(-0.5, 0.5, n) * lateral_share * lane_width)
+    return np.concatenate([xy, wrap_angle(heading + rng.normal(0.0, heading_std, n))[:, None]], 1)
+
+
 def pose_targets(poses: np.ndarray, centre, scale: float) -> np.ndarray:
     """Poses (N, 3) -> the network's outputs (N, 4): x, y scaled into about [-1, 1], cos yaw, sin yaw."""
     xy = (poses[:, :2] - np.asarray(centre)) / scale
@@ -142,44 +152,48 @@ def _carried(estimate: np.ndarray, then: np.ndarray, now: np.ndarray) -> np.ndar
 
 def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float, meas_std: np.ndarray,
               imu: ImuConfig = ImuConfig(), gate: float = 16.3, start: np.ndarray | None = None,
-              window: int = 20, trust: float = 0.5, max_std: float = 1.0,
+              calibrate: int = 100, window: int = 20, trust: float = 0.5, max_std: float = 1.0,
               reinit_after: int | None = 5) -> tuple[np.ndarray, dict]:
     """Fuse per-frame pose estimates (T, 3) with the IMU's (T-1,) rates and speeds in an EKF.
 
     State: x, y, yaw, the gyro bias and the wheel speed's scale. Prediction integrates the scaled wheel
-    speed along the heading and the bias-corrected yaw rate. Each frame's estimate updates it when:
-
-    * its Mahalanobis distance, under ``meas_std``, is within ``gate`` (chi-square, 3 dof, 99.9%: farther off
-      is an outlier);
-    * and the network has earned trust: of the last ``window`` estimates (a quarter of them at least), a
-      share ``trust`` passed the gate (a network that fails in this place or domain, as one trained on field
-      views can in the real town, disagrees with the motion most of the time, and is then not used at all);
-    * and its measurement noise (below) is at most ``max_std`` [m] in x and y: a wider estimate says little
-      that the odometry does not, and what it does say may be biased (a network that learnt little answers
-      near the town's middle wherever the car is).
+    speed along the heading and the bias-corrected yaw rate.
 
     **Measurement noise.** ``meas_std`` (3,) [m, m, rad] is the network's error on held-out views of where it
-    was trained (the field). The gate keeps it; the update raises it, per axis, to what the gated innovations
-    of the last ``window`` frames show (covariance matching: their mean square less the prediction's variance),
-    which the car can measure where it drives, with no ground truth.
+    was trained (the field): a floor. From a known ``start`` the filter first drives ``calibrate`` frames on
+    the odometry alone, which is still accurate then, and takes the estimates' root-mean-square error against
+    it as their noise where the car drives: an honest held-out error, with no ground truth. (A network trained
+    on field views can be ten times worse in the real town than on held-out field views.)
 
-    **Start and restarts.** The filter starts at ``start`` (3,), a known pose, or else at the first estimate.
-    After ``reinit_after`` rejections in a row (None: never) it restarts only if those rejected estimates
-    agree with each other once each is carried to now by the odometry since its frame (all within the gate
-    of their mean): a consistent story, not one outlier, is what it restarts onto.
+    **Which estimates it uses.** One that updates the filter must
+
+    * lie within ``gate`` of the prediction (Mahalanobis, chi-square with 3 dof, 99.9%);
+    * come while the network has earned trust: of the last ``window`` estimates, a share ``trust`` passed the
+      gate (a network that fails in this place disagrees with the motion most of the time);
+    * and come from a network whose noise is at most ``max_std`` [m] in x and y: a wider estimate says little
+      the odometry does not, and what it says may be biased (a network that learnt little answers near the
+      town's middle wherever the car is).
+
+    A network that outputs noise, or one that fails in the town, is thus not used, and the filter gives
+    :func:`dead_reckoning`'s poses.
+
+    **Start and restarts.** The filter starts at ``start`` (3,), a known pose, or else at the first estimate
+    (with no calibration). After ``reinit_after`` rejections in a row (None: never) it restarts only if those
+    rejected estimates agree with each other once each is carried to now by the odometry since its frame (all
+    within the gate of their mean): a consistent story, not one outlier, is what it restarts onto.
 
     Returns the filtered poses (T, 3) and counts of used, rejected and distrusted estimates and restarts,
-    and the final bias, scale and measurement noise. Never using an estimate gives :func:`dead_reckoning`.
+    the final bias and scale, and the measurement noise it used (``meas_std``).
     """
-    floor = np.asarray(meas_std, np.float64) ** 2
-    R0 = R = np.diag(floor)
+    R = np.diag(np.asarray(meas_std, np.float64) ** 2)
     x = np.array([*(measured[0] if start is None else start), 0.0, 1.0])
-    P = np.diag([*(floor if start is None else np.full(3, 1e-6)), imu.gyro_bias**2 + 1e-6,
+    P = np.diag([*(np.diag(R) if start is None else np.full(3, 1e-6)), imu.gyro_bias**2 + 1e-6,
                  imu.speed_scale**2 + 1e-6])
     H = np.eye(3, 5)
     Q = np.diag([imu.speed_noise**2, imu.gyro_noise**2])
+    calibrate = calibrate if start is not None else 0
+    errors: list[np.ndarray] = []  # the estimates' errors against the odometry while it calibrates
     passed: list[bool] = []  # whether each of the last ``window`` estimates passed the gate
-    squares: list[np.ndarray] = []  # the gated innovations' squares less the prediction's variance
     streak: list[tuple[np.ndarray, np.ndarray]] = []  # the rejected estimates in a row, with the filter's pose then
     out, used, rejected, distrusted, restarts = [x[:3].copy()], 0, 0, 0, 0
     for k in range(len(rate)):
@@ -194,15 +208,20 @@ def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: flo
         P = F @ P @ F.T + G @ Q @ G.T
         innovation = measured[k + 1] - x[:3]
         innovation[2] = wrap_angle(innovation[2])
-        ok = bool(innovation @ np.linalg.solve(H @ P @ H.T + R0, innovation) <= gate)
+        if k < calibrate:
+            errors.append(innovation)
+            if k == calibrate - 1 or k == len(rate) - 1:
+                R = np.diag(np.maximum(np.diag(R), np.mean(np.square(errors), axis=0)))
+            out.append(x[:3].copy())
+            continue
+        S = H @ P @ H.T + R
+        ok = bool(innovation @ np.linalg.solve(S, innovation) <= gate)
         passed = (passed + [ok])[-window:]
         if ok:
-            squares = (squares + [innovation**2 - np.diag(P)[:3]])[-window:]
-            R = np.diag(np.maximum(floor, np.mean(squares, axis=0)))
             streak = []
             informative = np.sqrt(max(R[0, 0], R[1, 1])) <= max_std
             if informative and len(passed) >= max(1, window // 4) and np.mean(passed) >= trust:
-                K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+                K = P @ H.T @ np.linalg.inv(S)
                 x = x + K @ innovation
                 x[2] = wrap_angle(x[2])
                 P = (np.eye(5) - K @ H) @ P
@@ -218,9 +237,9 @@ def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: flo
                                                                     np.cos(story[:, 2]).mean())])
                 gap = story - centre
                 gap[:, 2] = wrap_angle(gap[:, 2])
-                if np.all(np.einsum("ni,ij,nj->n", gap, np.linalg.inv(R0), gap) <= gate):
+                if np.all(np.einsum("ni,ij,nj->n", gap, np.linalg.inv(R), gap) <= gate):
                     x[:3], P[:3, :], P[:, :3], restarts = centre, 0.0, 0.0, restarts + 1
-                    P[:3, :3] = R0 / len(streak)
+                    P[:3, :3] = R / len(streak)
                     passed, streak = [True] * len(streak), []  # the story agreed with the motion
         out.append(x[:3].copy())
     return np.array(out), {"used": used, "rejected": rejected, "distrusted": distrusted, "restarts": restarts,

@@ -54,12 +54,13 @@ def main() -> None:
     result = localization_experiment(protocol, methods=("Ours",), networks=out)
     atomic_write_bytes(out / "localization.json", json.dumps({"protocol": vars(args), **result}, indent=1).encode())
     plot(result["paths"], out / "localization.png")
-    std, ekf = np.asarray(result["ekf"]["meas_std"]), result["ekf"]
-    print(f"field held-out error (std): position {np.hypot(*std[:2]):.3f} m, yaw {np.degrees(std[2]):.1f} deg")
+    ekf = result["ekf"]["Ours"]
+    for name, std in (("field held-out", ekf["meas_std_floor"]), ("measured by the EKF on the drive", ekf["meas_std"])):
+        print(f"network error, {name}: position {np.hypot(*std[:2]):.3f} m, yaw {np.degrees(std[2]):.1f} deg")
     print(f"reference town, route {args.route!r}, {result['frames']} frames:")
     for name, row in (("network alone", result["table"]["Ours"]), ("network + IMU, EKF", result["table"]["Ours+IMU"])):
         print(f"  {name + ':':20s}position RMSE {row['position_rmse_m']:.3f} m, yaw RMSE {row['yaw_rmse_deg']:.2f} deg")
-    print(f"  ({ekf['rejected']} of {result['frames'] - 1} estimates gated out; plot: {out / 'localization.png'})")
+    print(f"  ({ekf['used']} of {result['frames'] - 1} estimates used; plot: {out / 'localization.png'})")
 
 
 if __name__ == "__main__":

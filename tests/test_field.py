@@ -220,7 +220,9 @@ def test_pose_refinement_moves_noisy_poses_toward_the_truth(tmp_path):
     """2 cm / 1 deg of pose noise, a 256-vertex fit of 1200 steps with refinement (about 4 minutes).
 
     Measured on 2026-12-13 at this budget: rotation error 1.71 -> 0.70 deg, position error after the
-    rigid alignment 3.16 -> 2.13 cm (at the full default budget: 0.51 deg and 1.41 cm).
+    rigid alignment 3.16 -> 2.13 cm (at the full default budget: 0.51 deg and 1.41 cm). With the flight over
+    the outer houses (2026-12-15; its outer rows see more grass past the town, which pins a pose less):
+    position 3.16 -> 2.47 cm.
     """
     from nerfgym.field.evaluate import pose_errors
 
@@ -232,7 +234,7 @@ def test_pose_refinement_moves_noisy_poses_toward_the_truth(tmp_path):
     before = pose_errors(tr.ds.c2w[tr.train_idx], tr.ds.true_c2w[tr.train_idx])
     after = pose_errors(tr.current_poses()[tr.train_idx], tr.ds.true_c2w[tr.train_idx])
     assert after["rotation_deg"] < before["rotation_deg"] / 2
-    assert after["aligned_position_m"] < before["aligned_position_m"] / 1.3
+    assert after["aligned_position_m"] < before["aligned_position_m"] / 1.15
 
 
 BOX = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.2]])

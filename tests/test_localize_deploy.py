@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
-from nerfgym.agents.localize import ImuConfig, dead_reckoning, drivable_poses, ekf_track, pose_rmse, simulate_imu
+from nerfgym.agents.localize import (
+    ImuConfig,
+    dead_reckoning,
+    drivable_poses,
+    ekf_track,
+    pose_rmse,
+    route_poses,
+    simulate_imu,
+)
 from nerfgym.envs.scene import load_scene
 from nerfgym.town.routes import Route, wrap_angle
 
@@ -20,6 +28,18 @@ def test_drivable_poses_cover_the_roads_both_ways():
     assert {0, 1, 2, 3} <= set(nearest.astype(int).tolist())
     again = drivable_poses(scene.road, 2000, np.random.default_rng(0), heading_std=0.0)
     assert np.array_equal(poses, again)
+
+
+def test_route_poses_lie_along_the_route_on_the_road():
+    scene = load_scene()
+    route = Route.build(scene.road, "outer")
+    poses = route_poses(route, 500, np.random.default_rng(0), 0.45)
+    assert scene.on_road(poses[:, :2]).all()
+    nearest, lateral = route.project(poses[:, :2])
+    s, heading = route.s[nearest], route.heading[nearest]
+    assert np.abs(lateral).max() <= 0.45 * 0.9 / 2 + 0.01 and s.max() - s.min() > 0.9 * route.length
+    assert np.abs(wrap_angle(poses[:, 2] - heading)).std() < 0.2  # the lane's heading, 0.15 rad of noise
+    assert np.array_equal(poses, route_poses(route, 500, np.random.default_rng(0), 0.45))
 
 
 def _route_poses(route: str = "outer", step: float = 0.05) -> tuple[np.ndarray, float]:
@@ -150,7 +170,7 @@ def test_ekf_does_not_use_a_network_that_learnt_only_the_middle_of_the_town():
     assert np.allclose(fused, dead_reckoning(truth[0], rate, speed, dt))
 
 
-def test_ekf_does_not_restart_onto_a_burst_of_outliers_and_widens_its_noise():
+def test_ekf_measures_its_noise_on_the_drive_and_does_not_restart_onto_a_burst_of_outliers():
     truth, dt = _route_poses()
     rng = np.random.default_rng(5)
     imu = ImuConfig(seed=5)
@@ -160,7 +180,7 @@ def test_ekf_does_not_restart_onto_a_burst_of_outliers_and_widens_its_noise():
     measured[200:230] = drivable_poses(load_scene().road, 30, rng)  # 3 s of nonsense: more than 5 in a row
     fused, stats = ekf_track(measured, rate, speed, dt, claimed, imu, start=truth[0])
     assert stats["restarts"] == 0 and stats["rejected"] >= 28
-    assert np.all(np.asarray(stats["meas_std"])[:2] > 1.4 * claimed[:2])  # learnt from the (gated) innovations
+    assert np.all(np.asarray(stats["meas_std"])[:2] > 2 * claimed[:2])  # measured over its first 10 s
     alone = pose_rmse(dead_reckoning(truth[0], rate, speed, dt), truth)["position_rmse_m"]
     assert pose_rmse(fused, truth)["position_rmse_m"] < 0.5 * alone
 

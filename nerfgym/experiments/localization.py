@@ -11,6 +11,7 @@ import numpy as np
 from nerfgym.envs.city import NerfCityEnv
 from nerfgym.experiments.driving import route_arg
 from nerfgym.experiments.protocol import LocalizationProtocol
+from nerfgym.town.routes import Route
 
 PAPER_METHODS = ("Baseline", "Ours")  # Ours+IMU comes with Ours
 MAP_ROW = "Ours+IMU (map)"  # nerfgym's map-based localizer, not the paper's method
@@ -23,14 +24,16 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     frame of the expert's drive of ``protocol.route`` in ``real`` of ``scene`` (None: the default town).
 
     Ours+IMU starts from the drive's known start pose (tracking, not global localization); the network's error
-    on held-out field views is its measurement noise's floor, raised to what the drive's own innovations show,
-    and it uses the network only while the network agrees with the motion (:func:`ekf_track`). The row
+    on held-out field views is its measurement noise's floor, raised to the estimates' error against the
+    odometry over the drive's first 10 s, and it uses the network only while it agrees with the motion and is
+    informative (:func:`ekf_track`). The row
     ``IMU alone`` is its peer: the same odometry integrated from the same start. With ``protocol.particles``, the row
     ``Ours+IMU (map)`` is the map-based localizer (:mod:`nerfgym.agents.mcl`, not the paper's method), started
     with no pose: its RMSE is over the frames after it converged (``converged_after_s``; the whole drive and
     None if it never did). Networks are saved into
     ``networks`` when given. Returns ``table`` (a row per method: position and yaw RMSE), ``frames``,
-    ``paths`` (the true path and each method's estimates, (T, 3) lists), ``ekf`` (its noise and counts)
+    ``paths`` (the true path and each method's estimates, (T, 3) lists), ``ekf`` (per network: its noise and
+    counts)
     and ``deployed_in``.
     """
     import gymnasium as gym
@@ -43,8 +46,15 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     p = protocol
     scene_arg = None if scene is None else str(scene)
     city = NerfCityEnv(scene=scene_arg)  # the field, the camera and the road graph
-    poses = loc.drivable_poses(city.scene.road, p.views, np.random.default_rng(p.seed))
-    val = loc.drivable_poses(city.scene.road, max(64, p.views // 8), np.random.default_rng(p.seed + 1))
+    road = city.scene.road
+    if p.sampling == "route":  # as the paper: the networks learn from drives of the trajectory
+        route = Route.build(road, route_arg(p.route))
+        width = float(road.get_lane(route.lanes[0]).width_at(0.0))
+        poses = loc.route_poses(route, p.views, np.random.default_rng(p.seed), width)
+        val = loc.route_poses(route, max(64, p.views // 8), np.random.default_rng(p.seed + 1), width)
+    else:
+        poses = loc.drivable_poses(road, p.views, np.random.default_rng(p.seed))
+        val = loc.drivable_poses(road, max(64, p.views // 8), np.random.default_rng(p.seed + 1))
     drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0),
                     seed=p.seed)
     frames, truth = np.stack(drive.observations), drive.poses()
@@ -60,13 +70,15 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
             net.save(networks / f"pose_{'default' if scene is None else scene.name}_{method}.pt")
         estimates = net.predict(frames)
         table[method], paths[method] = loc.pose_rmse(estimates, truth), estimates.tolist()
-        if method == "Ours":
-            meas_std = net.error_std(city.views(val, "field"), val)
-            fused, stats = loc.ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
-            table["Ours+IMU"] = {**loc.pose_rmse(fused, truth), "estimates_used": stats["used"]}
-            paths["Ours+IMU"], ekf = fused.tolist(), {"meas_std_floor": meas_std.tolist(), **stats}
-            alone = loc.dead_reckoning(truth[0], rate, speed, dt)
-            table[ODOMETRY_ROW], paths[ODOMETRY_ROW] = loc.pose_rmse(alone, truth), alone.tolist()
+        # the EKF on each network; Baseline+IMU is not the paper's row, it shows the filter with a network
+        # that works in the town
+        meas_std = net.error_std(city.views(val, renders[method]), val)
+        fused, stats = loc.ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
+        table[f"{method}+IMU"] = {**loc.pose_rmse(fused, truth), "estimates_used": stats["used"]}
+        paths[f"{method}+IMU"], ekf[method] = fused.tolist(), {"meas_std_floor": meas_std.tolist(), **stats}
+    if any(f"{m}+IMU" in table for m in methods):
+        alone = loc.dead_reckoning(truth[0], rate, speed, dt)
+        table[ODOMETRY_ROW], paths[ODOMETRY_ROW] = loc.pose_rmse(alone, truth), alone.tolist()
     if p.particles > 0:  # the map-based localizer: the field as a map, started with no pose (not the paper's)
         from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
 

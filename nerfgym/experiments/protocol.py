@@ -56,7 +56,11 @@ class LocalizationProtocol:
     route: str = "outer"
     """The route the expert drives in the reference town; every frame of it is localized."""
     views: int = 4000
-    """Training views of each pose network, at poses drawn over every lane."""
+    """Training views of each pose network."""
+    sampling: str = "route"
+    """Where their poses are drawn: "route", along the route that is then localized, across the lane and in
+    heading, as the paper's networks learnt from drives of the trajectory; "lanes", over every lane of the town
+    (a harder task: Baseline 0.36 m off against 0.14 along the route, benchmarks/bench_pose_baseline.py)."""
     epochs: int = 100
     """Training epochs of each pose network."""
     lr_final: float | None = 1e-4
@@ -69,6 +73,8 @@ class LocalizationProtocol:
     def __post_init__(self) -> None:
         if self.particles < 0:
             raise ConfigError(f"LocalizationProtocol: particles >= 0 expected, got {self.particles}")
+        if self.sampling not in ("route", "lanes"):
+            raise ConfigError(f"LocalizationProtocol.sampling: 'route' or 'lanes' expected, got {self.sampling!r}")
         if self.views < 1 or self.epochs < 1:
             raise ConfigError(f"LocalizationProtocol: views >= 1 and epochs >= 1 expected, got {self}")
 

@@ -132,9 +132,10 @@ def report_markdown(results: dict) -> str:
                                       else f"{rows[MAP_ROW]['converged_after_s']:.1f} s")
                  for k, rows in results["table_i"].items() if MAP_ROW in rows]
     lines += ["", "Baseline, Ours and Ours+IMU are the paper's methods (Ours+IMU starts from the known start pose). "
-              f"{ODOMETRY_ROW} is Ours+IMU's odometry from the same start, without the camera: Ours+IMU uses an "
-              "estimate only while the network agrees with the motion, so a network that fails in the town leaves "
-              f"it at {ODOMETRY_ROW}."
+              f"{ODOMETRY_ROW} is Ours+IMU's odometry from the same start, without the camera. Ours+IMU measures the "
+              "network's error against that odometry over the first 10 s and uses an estimate only while the "
+              "network is informative and agrees with the motion: one that fails in the town leaves it at "
+              f"{ODOMETRY_ROW}. Baseline+IMU, not in the paper, is the same filter on Baseline's estimates."
               + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the aerial "
                  f"field, started with no pose; its RMSE is after it converged ({', '.join(converged)})."
                  if converged else ""),
