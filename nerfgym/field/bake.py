@@ -52,15 +52,6 @@ class SurfaceBakeConfig:
     best); 0: its topmost solid cell."""
     roof_min_area: float = 0.05
     """Smallest raised area [m^2] that is filled: a floater or a tree's crown is smaller than a roof."""
-    footprint_share: float = 0.5
-    """Each roof is squared to an axis-aligned rectangle, its footprint: the rows and columns of cells where at
-    least half of the roof's widest extent is opaque (footprint_opacity) this share of its median height up or
-    higher. The fuzz at a wall, thinner than the roof, falls outside and goes (0: the raised area as fitted)."""
-    footprint_opacity: float = 0.9
-    """The opacity a vertical ray from above reaches in a footprint's column (see footprint_share)."""
-    roof_shapes: bool = True
-    """Each footprint's roof is fitted as flat or gabled (ridge along either axis) to its columns' tops, and
-    filled to that shape; False: each column to its own top."""
     ground_tolerance: float = 0.03
     """The fitted ground is replaced by the plane z = 0 (the world frame's ground): solid cells lower than this
     go, but for those under a roof. The default suits the built-in tenth-scale towns."""
@@ -214,13 +205,9 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
     cell = (box[1] - box[0]) / np.array(solid.shape)
     bottoms = box[0, 2] + np.arange(solid.shape[2]) * cell[2]  # each cell layer's lower face [m]
     ground = int(np.searchsorted(bottoms, 0.0, side="right") - 1)  # the layer holding z = 0
-    tau = np.cumsum((sigma * cell[2])[:, :, ::-1], axis=2)[:, :, ::-1]  # optical depth from above
-
-    def reached(opacity: float) -> np.ndarray:  # each column's layer where a ray from above reaches that opacity
-        return (tau >= -np.log1p(-opacity)).sum(2) - 1
-
-    if options.roof_opacity > 0:
-        tops = reached(options.roof_opacity)
+    if options.roof_opacity > 0:  # each column's top: the layer where a ray from above reaches that opacity
+        tau = np.cumsum((sigma * cell[2])[:, :, ::-1], axis=2)[:, :, ::-1]
+        tops = (tau >= -np.log1p(-options.roof_opacity)).sum(2) - 1
     else:  # its topmost solid cell (-1: none)
         tops = np.where(solid.any(2), solid.shape[2] - 1 - np.argmax(solid[:, :, ::-1], axis=2), -1)
     roofs = np.zeros(solid.shape[:2], bool)
@@ -229,10 +216,6 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
         areas, n = ndimage.label(raised, np.ones((3, 3), bool))
         size = np.bincount(areas.ravel(), minlength=n + 1) * cell[0] * cell[1]
         roofs = (size >= options.roof_min_area)[areas] & raised
-        if options.footprint_share > 0:
-            roofs, tops, fuzz = _footprints(roofs, tops, reached(options.footprint_opacity), bottoms - bottoms[ground],
-                                            options.footprint_share, options.roof_shapes)
-            solid[fuzz[..., None] & (bottoms >= options.ground_tolerance)] = False
     if road is not None:  # the drivable surface is free space: nothing solid stands on it
         free = _columns_on(road, box, solid.shape[:2])
         roofs &= ~free
@@ -265,60 +248,6 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
     if views:
         fit_colours(baked, itertools.chain(*views), options.per_face)
     return baked
-
-
-def _footprints(roofs: np.ndarray, tops: np.ndarray, opaque: np.ndarray, heights: np.ndarray,
-                share: float, shapes: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Square each connected roof of ``roofs`` (nx, ny) bool to its footprint rectangle (see
-    :attr:`SurfaceBakeConfig.footprint_share`); ``tops`` (nx, ny) are the columns' top layers, ``opaque`` the
-    layers where they are opaque, and ``heights`` each layer's height above the ground. Returns the new roofs,
-    their tops (a column the roof did not cover takes the roof's median top) and the columns the roofs gave
-    up."""
-    from scipy import ndimage
-
-    new, tops, fuzz = np.zeros_like(roofs), tops.copy(), np.zeros_like(roofs)
-    labels, _ = ndimage.label(roofs, np.ones((3, 3), bool))
-    for k, window in enumerate(ndimage.find_objects(labels), start=1):
-        mine = labels[window] == k
-        median = np.median(heights[tops[window]][mine])
-        core = mine & (heights[opaque[window]] >= share * median)
-        rows, cols = core.sum(1), core.sum(0)
-        i = np.flatnonzero(rows >= rows.max() / 2)
-        j = np.flatnonzero(cols >= cols.max() / 2)
-        rect = np.zeros_like(mine)
-        rect[i[0]:i[-1] + 1, j[0]:j[-1] + 1] = True
-        top = tops[window]
-        if shapes:
-            r = (slice(i[0], i[-1] + 1), slice(j[0], j[-1] + 1))
-            fitted = _roof_shape(heights[top[r]], core[r])
-            top[r] = np.clip(np.searchsorted(heights, fitted, side="right") - 1, 0, len(heights) - 1)
-        else:
-            top[rect & ~mine] = int(np.median(top[mine]))
-        new[window] |= rect
-        fuzz[window] |= mine & ~rect
-    return new, tops, fuzz & ~new
-
-
-def _roof_shape(height: np.ndarray, seen: np.ndarray) -> np.ndarray:
-    """The roof over a footprint (a, b) whose columns stand ``height`` [m] high (where ``seen``): flat, or a
-    gable with its ridge along either axis, whichever fits best by least absolute deviation (a gable must
-    fit a quarter better than flat)."""
-    u = np.abs(np.linspace(-1, 1, height.shape[0]))[:, None] * np.ones(height.shape)
-    v = np.abs(np.linspace(-1, 1, height.shape[1]))[None, :] * np.ones(height.shape)
-    h = height[seen]
-    flat = np.full(height.shape, np.median(h))
-    best, error = flat, np.abs(h - flat[seen]).mean()
-    for across in (u, v):  # a ridge along the other axis: height falls linearly to the eaves across it
-        design = np.stack([np.ones(seen.sum()), 1 - across[seen]], 1)
-        coef = np.linalg.lstsq(design, h, rcond=None)[0]
-        for _ in range(3):  # iteratively reweighted least squares towards the least absolute deviation
-            w = 1 / np.maximum(np.abs(h - design @ coef), 1e-3)
-            coef = np.linalg.lstsq(design * w[:, None], h * w, rcond=None)[0]
-        gable = coef[0] + coef[1] * (1 - across)
-        e = np.abs(h - gable[seen]).mean()
-        if coef[1] > 0 and e < 0.75 * error:
-            best, error = gable, e
-    return best
 
 
 def _columns_on(road: RoadNetwork, box: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
