@@ -2,6 +2,8 @@
 fit, the bake of a synthetic and of a fitted field, and the env on it."""
 
 import json
+from dataclasses import replace
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -195,6 +197,28 @@ def test_bake_fills_roofs_drops_floaters_and_puts_the_ground_on_the_plane():
     rgb, depth = SurfaceRenderer(surf).render(look_at(np.array([0.2, 0.7, 0.3]), np.array([1.0, 0.7, 0.3]))[None],
                                               cam)
     assert depth[0, 4, 4] == pytest.approx(0.2, abs=0.03) and rgb[0, 4, 4, 0] > 200  # the house's red wall
+
+
+def test_aerial_views_carve_a_veil_that_the_field_sees_through():
+    from nerfgym.data.transforms import Dataset
+    from nerfgym.field.bake import bake
+    from nerfgym.grid import raw_density
+    from nerfgym.render.baked import BakedRenderer
+
+    raw, box = _raw()
+    raw[8:20, 8:20, 4:8, 0] = 6.0  # the house stands on the ground (the volumetric bake drops a floating roof)
+    raw[22:24, 8:20, 4:12, 0] = raw_density(12.0)  # a veil on the ground: solid (> 10 /m), but 55% transparent
+    camera = Camera.from_fov(32, 32, 40)
+    c2w = np.stack([look_at(np.array([1.9, y, 0.8]), np.array([0.7, 0.7, 0.3])) for y in (0.5, 0.7, 0.9)])
+    aerial = Dataset(Path("aerial/transforms.json"), np.zeros((3, 32, 32, 3), np.uint8),
+                     np.repeat(camera.K[None], 3, 0), c2w)
+    volumetric = BakedRenderer(bake(raw, box, 0.025, SKY, {}))
+    options = SurfaceBakeConfig(ground_tolerance=0.2, aerial_weight=0.0, carve_margin=0.1)  # 2 cells, as by default
+    kept = bake_surface(raw, box, SKY, {}, volumetric, None, aerial, replace(options, carve=0))
+    carved = bake_surface(raw, box, SKY, {}, volumetric, None, aerial, options)
+    assert kept.solid[22, 10:18, 6:10].all()  # without carving the veil stands (from z = 0.2, ground_tolerance)
+    assert not carved.solid[22, 10:18, 6:10].any() and carved.config["surface"]["cells_carved"] > 20
+    assert carved.solid[10, 10, 2:12].all()  # the house behind it stays
 
 
 def test_surface_bake_of_a_fit_is_no_worse_than_the_volumetric_against_the_town(tiny_run, tiny_aerial, tmp_path):

@@ -62,6 +62,12 @@ class SurfaceBakeConfig:
     per_face: bool = True
     """A colour per surface cell and entry axis (a roof's edge shows the roof from above and the wall from the
     side); False: one per cell."""
+    carve: int = 2
+    """Passes of carving by the aerial views: a surface cell that an aerial training ray hits in front of where
+    the field (its volumetric bake) says that ray ends, by carve_margin or more, more often than at it, goes
+    (0: none)."""
+    carve_margin: float = 0.05
+    """[m] along the camera's axis (see carve)."""
     aerial_weight: float = 5.0
     """Weight of an aerial training image's pixel in the colour fit, against a street render's (0: street
     renders alone)."""
@@ -232,11 +238,15 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
     solid = kept
     solid[:, :, bottoms < options.ground_tolerance] &= roofs[..., None]
     solid[:, :, :ground] = False
+    carved = 0
+    if aerial is not None and volumetric is not None and options.carve > 0:
+        solid, carved = _carve(solid, box, background, aerial, volumetric, options)
     surface = surface_cells(solid)
     colours = np.repeat(_colour_codes(cell_raw[surface][:, 1:])[:, None, :], 3, axis=1)  # the field's colour there
     terrain = np.clip(tops, 0, ground + 1)  # the ground's colour: the field's at its fitted top (or at z = 0)
     ground_colours = _colour_codes(np.take_along_axis(cell_raw[..., 1:], terrain[..., None, None], axis=2)[:, :, 0])
-    opts = {**asdict(options), "floaters_removed": floaters, "cells_filled": filled, "solid_cells": int(solid.sum()),
+    opts = {**asdict(options), "cells_carved": carved,
+            "floaters_removed": floaters, "cells_filled": filled, "solid_cells": int(solid.sum()),
             "surface_cells": int(surface.sum())}
     baked = SurfaceField(solid, colours, ground_colours, box, tuple(np.asarray(c, np.float64) for c in background),  # type: ignore[arg-type]
                          {**config, "surface": opts})
@@ -248,6 +258,36 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
     if views:
         fit_colours(baked, itertools.chain(*views), options.per_face)
     return baked
+
+
+def _carve(solid: np.ndarray, box: np.ndarray, background, aerial: Dataset, volumetric: BakedRenderer,
+           options: SurfaceBakeConfig, batch: int = 16) -> tuple[np.ndarray, int]:
+    """``solid`` less the surface cells the aerial views see through (see :attr:`SurfaceBakeConfig.carve`), and
+    how many went."""
+    from nerfgym.render.surface import SurfaceRenderer
+
+    camera = aerial.camera(0)
+    field_depth = np.concatenate([volumetric.render(aerial.c2w[k:k + batch], camera)[1]
+                                  for k in range(0, len(aerial.c2w), batch)])
+    solid, carved = solid.copy(), 0
+    for _ in range(options.carve):
+        probe = SurfaceField(solid, np.zeros((int(surface_cells(solid).sum()), 3, 3), np.uint8),
+                             np.zeros((*solid.shape[:2], 3), np.uint8), box, background, {})
+        cells = np.argwhere(probe.surface)
+        tracer = SurfaceRenderer(probe)
+        ahead, at = np.zeros(len(cells)), np.zeros(len(cells))
+        for k in range(0, len(aerial.c2w), batch):
+            _, depth, hit, _ = tracer.trace(aerial.c2w[k:k + batch], camera)
+            mine = (hit >= 0) & (hit < 3 * len(cells))
+            cell, gap = hit[mine] // 3, field_depth[k:k + batch][mine] - depth[mine]
+            ahead += np.bincount(cell, gap >= options.carve_margin, minlength=len(cells))
+            at += np.bincount(cell, np.abs(gap) < options.carve_margin, minlength=len(cells))
+        gone = cells[(ahead > at) & (ahead >= 2)]
+        if not len(gone):
+            break
+        solid[tuple(gone.T)] = False
+        carved += len(gone)
+    return solid, carved
 
 
 def _columns_on(road: RoadNetwork, box: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
