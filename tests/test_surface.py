@@ -219,6 +219,8 @@ def test_aerial_views_carve_a_veil_that_the_field_sees_through():
     assert kept.solid[22, 10:18, 6:10].all()  # without carving the veil stands (from z = 0.2, ground_tolerance)
     assert not carved.solid[22, 10:18, 6:10].any() and carved.config["surface"]["cells_carved"] > 20
     assert carved.solid[10, 10, 2:12].all()  # the house behind it stays
+    with pytest.raises(ConfigError, match="carve_margin > 0"):
+        SurfaceBakeConfig(carve_margin=0.0)
 
 
 def test_surface_bake_of_a_fit_is_no_worse_than_the_volumetric_against_the_town(tiny_run, tiny_aerial, tmp_path):

@@ -23,18 +23,17 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     """Train the pose network of each of ``methods`` (Baseline needs ``real="reference"``) and localize every
     frame of the expert's drive of ``protocol.route`` in ``real`` of ``scene`` (None: the default town).
 
-    Ours+IMU starts from the drive's known start pose (tracking, not global localization); the network's error
-    on held-out field views is its measurement noise's floor, raised to the estimates' error against the
-    odometry over the drive's first 10 s, and it uses the network only while it agrees with the motion and is
-    informative (:func:`ekf_track`). The row
-    ``IMU alone`` is its peer: the same odometry integrated from the same start. With ``protocol.particles``, the row
+    Each network's estimates are also fused with the IMU from the drive's known start pose (tracking, not global
+    localization) by :func:`~nerfgym.agents.localize.ekf_track`: the network's error on held-out views where it
+    was trained is the noise's floor, raised to the estimates' error against the odometry over the drive's
+    first 10 s, and the network is used only while it agrees with the motion and is informative. Ours+IMU is
+    the paper's row; Baseline+IMU is not, it shows the filter with a network that works in the town; ``IMU
+    alone`` is their peer, the same odometry from the same start. With ``protocol.particles``, the row
     ``Ours+IMU (map)`` is the map-based localizer (:mod:`nerfgym.agents.mcl`, not the paper's method), started
     with no pose: its RMSE is over the frames after it converged (``converged_after_s``; the whole drive and
-    None if it never did). Networks are saved into
-    ``networks`` when given. Returns ``table`` (a row per method: position and yaw RMSE), ``frames``,
-    ``paths`` (the true path and each method's estimates, (T, 3) lists), ``ekf`` (per network: its noise and
-    counts)
-    and ``deployed_in``.
+    None if it never did). Networks are saved into ``networks`` when given. Returns ``table`` (a row per
+    method: position and yaw RMSE), ``frames``, ``paths`` (the true path and each method's estimates, (T, 3)
+    lists), ``ekf`` (per network: its noise and counts) and ``deployed_in``.
     """
     import gymnasium as gym
 
@@ -70,8 +69,6 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
             net.save(networks / f"pose_{'default' if scene is None else scene.name}_{method}.pt")
         estimates = net.predict(frames)
         table[method], paths[method] = loc.pose_rmse(estimates, truth), estimates.tolist()
-        # the EKF on each network; Baseline+IMU is not the paper's row, it shows the filter with a network
-        # that works in the town
         meas_std = net.error_std(city.views(val, renders[method]), val)
         fused, stats = loc.ekf_track(estimates, rate, speed, dt, meas_std, imu, start=truth[0], reinit_after=None)
         table[f"{method}+IMU"] = {**loc.pose_rmse(fused, truth), "estimates_used": stats["used"]}

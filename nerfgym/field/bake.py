@@ -78,6 +78,9 @@ class SurfaceBakeConfig:
         if self.threshold <= 0 or self.fill_height < 0 or self.roof_min_area < 0 or self.street_views < 0:
             raise ConfigError(f"SurfaceBakeConfig: threshold > 0, fill_height, roof_min_area and street_views >= 0 "
                               f"expected, got {self}")
+        if self.carve < 0 or self.carve_margin <= 0:
+            raise ConfigError(f"SurfaceBakeConfig: carve >= 0 and carve_margin > 0 expected, got carve={self.carve}, "
+                              f"carve_margin={self.carve_margin}")
 
 
 def bake_run(run: str | os.PathLike, out: str | os.PathLike,
@@ -199,7 +202,8 @@ def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, vol
                  road: RoadNetwork | None, aerial: Dataset | None = None,
                  options: SurfaceBakeConfig = SurfaceBakeConfig()) -> SurfaceField:
     """Opaque surfaces of a raw grid (nx, ny, nz, 4) float32 over the ground plane z = 0: solid cells, roofs
-    filled down to the ground, floaters dropped, nothing on ``road``'s drivable surface, and the colours of each
+    filled down to the ground, floaters dropped, nothing on ``road``'s drivable surface, what ``aerial``'s views
+    see through carved (by ``volumetric``'s depth), and the colours of each
     surface cell's faces and of the ground fitted by least squares to ``volumetric``'s renders at street-level
     poses on ``road`` and to ``aerial``'s images (the field's colour where neither sees it)."""
     from scipy import ndimage
