@@ -129,6 +129,14 @@ def simulate_imu(poses: np.ndarray, dt: float, config: ImuConfig = ImuConfig()) 
     return rate, speed
 
 
+def mean_pose(poses: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
+    """Weighted mean pose (3,) of poses (N, 3), by weights ``w`` (N,) summing to 1 (None: equal): the mean
+    position and the circular mean yaw."""
+    w = np.full(len(poses), 1.0 / len(poses)) if w is None else w
+    yaw = np.arctan2((w * np.sin(poses[:, 2])).sum(), (w * np.cos(poses[:, 2])).sum())
+    return np.array([(w * poses[:, 0]).sum(), (w * poses[:, 1]).sum(), yaw])
+
+
 def dead_reckoning(start: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float) -> np.ndarray:
     """Poses (T, 3) integrated from ``start`` (3,) by the odometry (T-1,) each, as :func:`ekf_track` predicts
     when no estimate is used: odometry alone, the peer every fused track is judged against."""
@@ -168,8 +176,9 @@ def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: flo
     **Which estimates it uses.** One that updates the filter must
 
     * lie within ``gate`` of the prediction (Mahalanobis, chi-square with 3 dof, 99.9%);
-    * come while the network has earned trust: of the last ``window`` estimates, a share ``trust`` passed the
-      gate (a network that fails in this place disagrees with the motion most of the time);
+    * come while the network has earned trust: of the last ``window`` estimates (a quarter of them at least),
+      a share ``trust`` passed the gate (a network that fails in this place disagrees with the motion most of
+      the time);
     * and come from a network whose noise is at most ``max_std`` [m] in x and y: a wider estimate says little
       the odometry does not, and what it says may be biased (a network that learnt little answers near the
       town's middle wherever the car is).
@@ -233,8 +242,7 @@ def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: flo
             streak = (streak + [(measured[k + 1].copy(), x[:3].copy())])[-(reinit_after or 1):]
             if reinit_after is not None and len(streak) >= reinit_after:
                 story = np.array([_carried(e, then, x[:3]) for e, then in streak])
-                centre = np.array([*story[:, :2].mean(0), np.arctan2(np.sin(story[:, 2]).mean(),
-                                                                    np.cos(story[:, 2]).mean())])
+                centre = mean_pose(story)
                 gap = story - centre
                 gap[:, 2] = wrap_angle(gap[:, 2])
                 if np.all(np.einsum("ni,ij,nj->n", gap, np.linalg.inv(R), gap) <= gate):

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from nerfgym.agents.localize import drivable_poses, mean_pose
 from nerfgym.errors import ConfigError
 from nerfgym.town.routes import wrap_angle
 
@@ -81,8 +82,6 @@ class MapLocalizer:
     """
 
     def __init__(self, city, config: MCLConfig = MCLConfig()) -> None:
-        from nerfgym.agents.localize import drivable_poses
-
         self.city, self.config = city, config
         self.camera = city.config.car_camera.intrinsics(2 * config.size, 2 * config.size)
         self._draw = lambda n: drivable_poses(city.scene.road, n, self.rng, heading_std=0.3)
@@ -121,7 +120,7 @@ class MapLocalizer:
         self.best_score = float(score.max())
         w = np.exp((score - score.max()) / c.temperature)
         w /= w.sum()
-        estimate = _mean_pose(self.particles, w)
+        estimate = mean_pose(self.particles, w)
         spread = float(np.sqrt((w * ((self.particles[:, :2] - estimate[:2]) ** 2).sum(1)).sum()))
         converged = spread < c.converged
         if converged and self.best_score < c.lost_score and self.converged_once:
@@ -166,12 +165,6 @@ def converged_from(error: np.ndarray, locked: float = 0.3) -> int | None:
     if len(bad) == 0:
         return 0
     return None if bad[-1] == len(error) - 1 else int(bad[-1] + 1)
-
-
-def _mean_pose(poses: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Weighted mean pose (3,): the mean position and the circular mean yaw."""
-    yaw = np.arctan2((w * np.sin(poses[:, 2])).sum(), (w * np.cos(poses[:, 2])).sum())
-    return np.array([(w * poses[:, 0]).sum(), (w * poses[:, 1]).sum(), yaw])
 
 
 def _systematic(w: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -275,9 +275,10 @@ def _carve(solid: np.ndarray, box: np.ndarray, background, aerial: Dataset, volu
                                   for k in range(0, len(aerial.c2w), batch)])
     solid, carved = solid.copy(), 0
     for _ in range(options.carve):
-        probe = SurfaceField(solid, np.zeros((int(surface_cells(solid).sum()), 3, 3), np.uint8),
+        surface = surface_cells(solid)
+        probe = SurfaceField(solid, np.zeros((int(surface.sum()), 3, 3), np.uint8),
                              np.zeros((*solid.shape[:2], 3), np.uint8), box, background, {})
-        cells = np.argwhere(probe.surface)
+        cells = np.argwhere(surface)
         tracer = SurfaceRenderer(probe)
         ahead, at = np.zeros(len(cells)), np.zeros(len(cells))
         for k in range(0, len(aerial.c2w), batch):
