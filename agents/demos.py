@@ -23,16 +23,27 @@ DEMO_FORMAT, DEMO_VERSION = "nerfgym.demos", 1
 ARRAYS = ("images", "actions", "poses", "episodes")
 
 
-def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, max_steps: int = 1000,
-                  progress: bool = False) -> dict:
+def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, wander: float = 0.0,
+                  wander_time: float = 3.0, max_steps: int = 1000, progress: bool = False) -> dict:
     """Drive ``episodes`` episodes of ``env`` (a single NerfCity env) with the expert.
 
-    ``noise``: standard deviation of Gaussian noise added to the executed steering (a human driver
-    wobbling); the recorded label is always the expert's clean action. Episode k resets with seed + k.
+    ``wander``: a human driver's natural wander, the standard deviation [m] of a slow lateral drift (an
+    Ornstein-Uhlenbeck offset with time constant ``wander_time`` [s]) that the driver keeps correcting: the
+    executed steering follows the route shifted by it. ``noise``: standard deviation of Gaussian noise added to
+    the executed steering at every step (an injected perturbation, as DART). The recorded label is always the
+    expert's clean action. Episode k resets with seed + k.
     """
+    from nerfgym.agents.expert import PurePursuitExpert
+
     rng = np.random.default_rng(seed)
+    human = PurePursuitExpert(env) if wander else None
+    keep = np.exp(-env.unwrapped.config.dt / wander_time)
 
     def wobble(obs, label: np.ndarray, start: bool) -> np.ndarray:
+        if human is not None:  # the driver's line drifts (from the centre line at the start), and is followed
+            drift = 0.0 if start else keep * float(human.lateral)
+            human.lateral = drift + np.sqrt(1.0 - keep**2) * wander * rng.standard_normal()
+            label = human.predict(obs, episode_start=np.array([start]))[0]
         return np.clip(label + rng.normal(0.0, noise, label.shape), -1, 1).astype(np.float32)
 
     out: dict[str, list] = {k: [] for k in ARRAYS}

@@ -17,8 +17,11 @@ class PurePursuitExpert:
 
     It reads the true pose of the env's car(s) (privileged), so it takes the env: a ``NerfCityEnv``
     (through any wrappers) or a ``NerfCityVectorEnv``. ``smoothing`` is the filter's time constant [s]
-    (0: the raw pure-pursuit command, as ``info["expert_action"]`` reports it).
+    (0: the raw pure-pursuit command, as ``info["expert_action"]`` reports it). ``lateral`` [m] (a float or
+    (N,)) shifts the line it follows to the left of the route's centre line (a human driver's wander).
     """
+
+    lateral: float | np.ndarray = 0.0
 
     def __init__(self, env, lookahead: float | None = None, smoothing: float = 0.1) -> None:
         from gymnasium.vector import VectorEnv
@@ -35,8 +38,11 @@ class PurePursuitExpert:
         cfg, car = self.env.config, self.env.car_state()
         if episode_start is not None:
             self.steer[np.asarray(episode_start, bool).reshape(-1)] = 0.0
-        raw = pure_pursuit(self.env.route, car.distance, np.stack([car.x, car.y], -1), car.yaw, self.lookahead,
-                           cfg.wheelbase)
+        xy = np.stack([car.x, car.y], -1)
+        if np.any(self.lateral):  # follow the line `lateral` to the left: move the car as far to the right
+            _, h = self.env.route.at(car.distance)
+            xy = xy - np.asarray(self.lateral)[..., None] * np.stack([-np.sin(h), np.cos(h)], -1)
+        raw = pure_pursuit(self.env.route, car.distance, xy, car.yaw, self.lookahead, cfg.wheelbase)
         self.steer += self.gain * (raw - self.steer)
         out = encode_action(cfg, self.steer)
         return (out if self.batched else out[0]), None

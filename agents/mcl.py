@@ -26,7 +26,7 @@ class MCLConfig:
     """The particle filter's settings. Lengths in metres, angles in radians."""
 
     particles: int = 3000
-    """Particles while lost (at the start, and whenever the best match drops)."""
+    """Particles while lost (at the start, and whenever the cloud spreads out)."""
     tracking_particles: int = 300
     """Particles once the cloud has converged."""
     size: int = 16
@@ -39,10 +39,13 @@ class MCLConfig:
     """Softness of the weights: w = exp((score - best) / temperature), score the correlation in [-1, 1]."""
     inject: float = 0.02
     """Share of particles redrawn anywhere on the drivable area at every resampling."""
+    relocalize: float = 0.5
+    """Share of the ``particles`` redrawn anywhere on the drivable area when a cloud that had converged has stayed
+    spread out for ``patience`` frames: resampling a lost cloud alone keeps it where the car no longer is."""
+    patience: int = 10
+    """Frames a converged cloud may stay unconverged (a turn, a poor view) before it counts as lost."""
     converged: float = 0.15
     """Spread [m] (RMS distance of particles from their mean) under which the cloud counts as converged."""
-    lost_score: float = 0.3
-    """A best correlation under this while converged means the car is lost: back to ``particles``."""
     refine: bool = True
     """Search a 3 x 3 x 3 grid (one refine_xy and refine_yaw step either way) around the estimate."""
     refine_xy: float = 0.02
@@ -55,8 +58,9 @@ class MCLConfig:
         if min(self.particles, self.tracking_particles, self.size) < 1 or self.temperature <= 0:
             raise ConfigError(f"MCLConfig: particles, tracking_particles and size >= 1, temperature > 0 expected, "
                               f"got {self}")
-        if self.metric not in ("gradient", "colour") or not 0 <= self.inject < 1:
-            raise ConfigError(f"MCLConfig: metric 'gradient' or 'colour' and inject in [0, 1) expected, got {self}")
+        if self.metric not in ("gradient", "colour") or not 0 <= self.inject < 1 or not 0 <= self.relocalize <= 1:
+            raise ConfigError(f"MCLConfig: metric 'gradient' or 'colour', inject in [0, 1) and relocalize in [0, 1] "
+                              f"expected, got {self}")
 
 
 def descriptors(images: np.ndarray, size: int, metric: str = "gradient") -> np.ndarray:
@@ -92,6 +96,7 @@ class MapLocalizer:
         self.rng = np.random.default_rng(self.config.seed)
         self.particles = self._draw(self.config.particles)
         self.converged_once = self.converged = False
+        self.unconverged = 0
         self.best_score, self.spread = -1.0, float("inf")
         self.estimate = np.full(3, np.nan)
 
@@ -123,11 +128,13 @@ class MapLocalizer:
         estimate = mean_pose(self.particles, w)
         spread = float(np.sqrt((w * ((self.particles[:, :2] - estimate[:2]) ** 2).sum(1)).sum()))
         converged = spread < c.converged
-        if converged and self.best_score < c.lost_score and self.converged_once:
-            converged = False  # kidnapped, or lost: spread out again
+        self.unconverged = 0 if converged else self.unconverged + 1
+        lost = self.converged_once and self.unconverged == c.patience
+        if lost:
+            self.unconverged = 0  # and again after as many frames if it is still lost
         self.converged_once |= converged
         n = c.tracking_particles if converged else c.particles
-        keep = _systematic(w, n - int(c.inject * n), self.rng)
+        keep = _systematic(w, n - int((c.relocalize if lost else c.inject) * n), self.rng)
         self.particles = np.concatenate([self.particles[keep], self._draw(n - len(keep))])
         if c.refine and converged:
             estimate = self.refine(target, estimate)

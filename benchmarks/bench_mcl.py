@@ -8,7 +8,7 @@ kidnapped car (halfway, the car is put down a quarter of the drive back, unannou
 error is back under 0.3 m for good) and the frames per second of the filter on this machine. The peer is
 odometry alone from the true start (dead reckoning), in the same run.
 
-Run: python benchmarks/bench_mcl.py [--route outer] [--scene SCENE] [--seed 0]
+Run: python benchmarks/bench_mcl.py [--route outer] [--scene SCENE] [--seed 0] [--set FIELD=VALUE ...]
 """
 
 from __future__ import annotations
@@ -34,7 +34,11 @@ def main() -> None:
     parser.add_argument("--route", default="outer")
     parser.add_argument("--scene", default=None)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="an MCLConfig field to change, e.g. --set temperature=0.1 (repeatable)")
+    parser.add_argument("--metrics", default="gradient,colour", help="descriptor metrics to compare")
     args = parser.parse_args()
+    options = {k: _value(getattr(MCLConfig, k), v) for k, v in (s.split("=", 1) for s in args.set)}
 
     city = NerfCityEnv(scene=args.scene)
     drive = rollout(gym.make("NerfCity-v0", scene=args.scene, route=args.route, renderer="reference", start=0.0),
@@ -47,8 +51,8 @@ def main() -> None:
     print(f"peer, odometry alone from the true start: {odo['position_rmse_m']:.3f} m, {odo['yaw_rmse_deg']:.1f} deg")
     print("| metric | converged after [s] | position RMSE after [m] | yaw RMSE after [deg] | frames/s |")
     print("|---|---|---|---|---|")
-    for metric in ("gradient", "colour"):
-        loc = MapLocalizer(city, MCLConfig(metric=metric, seed=args.seed))
+    for metric in args.metrics.split(","):
+        loc = MapLocalizer(city, MCLConfig(**{**options, "metric": metric, "seed": args.seed}))
         t0 = time.perf_counter()
         est, _ = localize_drive(loc, frames, rate, speed, dt)
         fps = len(frames) / (time.perf_counter() - t0)
@@ -66,15 +70,20 @@ def main() -> None:
     k_frames, k_truth = np.concatenate([frames[:half], frames[second]]), np.concatenate([truth[:half], truth[second]])
     k_rate = np.concatenate([rate[:half], rate[second[:-1]]])
     k_speed = np.concatenate([speed[:half], speed[second[:-1]]])
-    loc = MapLocalizer(city, MCLConfig(seed=args.seed))
+    loc = MapLocalizer(city, MCLConfig(**{**options, "seed": args.seed}))
     est, _ = localize_drive(loc, k_frames, k_rate, k_speed, dt)
     err = np.linalg.norm(est[:, :2] - k_truth[:, :2], axis=1)
     k = converged_from(err[half:])
     moved = np.linalg.norm(truth[half - 1, :2] - truth[j0, :2])
     print(f"kidnapped at {half * dt:.1f} s (put down {moved:.1f} m away): "
           + ("not recovered" if k is None else f"recovered after {k * dt:.1f} s"))
-    print(f"reproduce: {COMMAND} --route {args.route} --seed {args.seed}" + (f" --scene {args.scene}" if args.scene
-                                                                            else ""))
+    print(f"reproduce: {COMMAND} --route {args.route} --seed {args.seed} --metrics {args.metrics}"
+          + (f" --scene {args.scene}" if args.scene else "") + "".join(f" --set {s}" for s in args.set))
+
+
+def _value(default, text: str):
+    """``text`` as the type of an MCLConfig field's ``default``."""
+    return text.lower() in ("1", "true", "yes") if isinstance(default, bool) else type(default)(text)
 
 
 if __name__ == "__main__":

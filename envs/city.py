@@ -45,6 +45,11 @@ class Fleet:
         z = np.zeros(n)
         self.x, self.y, self.yaw, self.speed, self.steer, self.s, self.lateral = (z.copy() for _ in range(7))
         self.idx = np.zeros(n, np.int64)
+        # the real car's imperfections (CityConfig.latency ... motion_blur): each car's generator, its commands
+        # not yet executed, its camera's log gain and its yaw rate
+        self.rngs = [np.random.default_rng(0) for _ in range(n)]
+        self.pending = np.zeros((n, round(config.latency / config.dt), self.action_space().shape[0]))
+        self.gain, self.yaw_rate = z.copy(), z.copy()
 
     # -- spaces ------------------------------------------------------------------------------------------
     def action_space(self) -> spaces.Box:
@@ -73,6 +78,8 @@ class Fleet:
             raise ConfigError(f"NerfCity reset: unknown option(s) {sorted(unknown)}; "
                               "expected 'start', 'offset', 'pose'")
         self.speed[i], self.steer[i] = c.speed if c.control == "steer" else 0.5 * (c.min_speed + c.max_speed), 0.0
+        self.rngs[i], self.pending[i], self.yaw_rate[i] = rng, 0.0, 0.0  # pending: straight on, mid speed
+        self.gain[i] = rng.normal(0.0, c.exposure) if c.exposure else 0.0
         if "pose" in options:
             x, y, yaw = (float(v) for v in options["pose"])
             self.x[i], self.y[i], self.yaw[i] = x, y, yaw
@@ -105,12 +112,22 @@ class Fleet:
                              f" per env (control={c.control!r})")
         if not np.isfinite(a).all():
             raise ValueError(f"NerfCity step: action {np.asarray(action).tolist()} contains NaN or infinity")
-        target, speed = decode_action(c, np.clip(a, -1.0, 1.0))  # out-of-range actions are clipped
+        a = np.clip(a, -1.0, 1.0)  # out-of-range actions are clipped
+        if self.pending.shape[1]:  # latency: this step executes the command given that many steps ago
+            a, self.pending = self.pending[:, 0], np.concatenate([self.pending[:, 1:], a[:, None]], 1)
+        target, speed = decode_action(c, a)
+        if c.steer_bias or c.steer_noise:
+            target = target + c.steer_bias + c.steer_noise * self._normal()
         limit = c.steer_rate * c.dt
         steer = np.where(active, self.steer + np.clip(target - self.steer, -limit, limit), self.steer)
         if speed is not None:
             self.speed = np.where(active, speed, self.speed)
-        x, y, yaw = bicycle_step(self.x, self.y, self.yaw, np.where(active, self.speed, 0.0), steer, c.dt, c.wheelbase)
+        driven = self.speed * (1.0 + c.speed_noise * self._normal()) if c.speed_noise else self.speed
+        x, y, yaw = bicycle_step(self.x, self.y, self.yaw, np.where(active, driven, 0.0), steer, c.dt, c.wheelbase)
+        self.yaw_rate = wrap_angle(yaw - self.yaw) / c.dt
+        if c.exposure:  # auto-exposure: an AR(1) log gain, 2 s time constant, stationary std c.exposure
+            keep = np.exp(-c.dt / 2.0)
+            self.gain = keep * self.gain + np.sqrt(1.0 - keep**2) * c.exposure * self._normal()
         self.x, self.y, self.yaw, self.steer = x, y, yaw, steer
         old_s = self.s
         self.idx, self.lateral = self.route.project(np.stack([x, y], -1), self.idx)
@@ -162,6 +179,8 @@ class Fleet:
         """Every car's observation, rendered in one call: (N, H, W, 3) uint8, or a dict of (N, ...) arrays."""
         c = self.config
         rgb, depth = self.renderer.render(self.camera_poses(), self.camera)
+        if c.camera_noise or c.exposure or c.motion_blur:
+            rgb = self._camera_effects(rgb)
         if not (c.depth or c.state):
             return rgb
         obs = {"rgb": rgb}
@@ -170,6 +189,28 @@ class Fleet:
         if c.state:
             obs["state"] = np.stack([self.speed, self.steer], -1).astype(np.float32)
         return obs
+
+
+    def _normal(self) -> np.ndarray:
+        """(N,) one standard normal draw per car, each from its own generator."""
+        return np.array([r.standard_normal() for r in self.rngs])
+
+    def _camera_effects(self, rgb: np.ndarray) -> np.ndarray:
+        """The real camera's images (N, H, W, 3) uint8 from the renders ``rgb``: motion blur by the yaw rate,
+        the auto-exposure's gain, sensor noise."""
+        import cv2
+
+        c, out = self.config, np.empty_like(rgb)
+        for i, image in enumerate(rgb):
+            im = image.astype(np.float32)
+            smear = round(abs(self.yaw_rate[i]) * c.motion_blur * self.camera.fx)  # [px] the image moves
+            if smear >= 1:
+                im = cv2.blur(im, (smear + 1, 1))
+            im = im * np.exp(self.gain[i])
+            if c.camera_noise:
+                im = im + self.rngs[i].normal(0.0, c.camera_noise, im.shape)
+            out[i] = np.clip(im + 0.5, 0, 255).astype(np.uint8)
+        return out
 
 
 def depth_image(depth: np.ndarray, max_depth: float) -> np.ndarray:

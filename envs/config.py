@@ -63,6 +63,21 @@ class CityConfig:
     """Steering angle at action +-1 [rad]."""
     steer_rate: float = 4.0
     """Largest steering change [rad/s]."""
+    latency: float = 0.0
+    """Actuation latency [s]: a command takes effect this long after it is given (rounded to whole steps)."""
+    steer_bias: float = 0.0
+    """Constant steering error [rad] (a servo's trim), added to every command."""
+    steer_noise: float = 0.0
+    """Standard deviation of the steering command's error per step [rad]."""
+    speed_noise: float = 0.0
+    """Standard deviation of the speed's relative error per step (0.05: 5%)."""
+    camera_noise: float = 0.0
+    """Standard deviation of the camera's per-pixel noise [grey levels of 255]."""
+    exposure: float = 0.0
+    """Standard deviation of the image's log brightness gain (auto-exposure hunting), which drifts with a 2 s time
+    constant."""
+    motion_blur: float = 0.0
+    """The camera's exposure time [s]: each image is smeared sideways by the yaw rate times it."""
     lateral_weight: float = 0.5
     """Reward penalty per (lateral error / lane width)^2."""
     heading_weight: float = 0.5
@@ -98,6 +113,9 @@ class CityConfig:
         for name in ("width", "height"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected a positive int")
+        for name in ("latency", "steer_noise", "speed_noise", "camera_noise", "exposure", "motion_blur"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected >= 0")
         for name in ("speed", "min_speed", "max_speed", "dt", "wheelbase", "car_length", "car_width", "max_steer",
                      "steer_rate", "max_depth", "lookahead", "max_lateral"):
             if not getattr(self, name) > 0:
@@ -106,6 +124,11 @@ class CityConfig:
             raise ConfigError(f"NerfCity: min_speed={self.min_speed} > max_speed={self.max_speed}")
         if not (self.start == "random" or isinstance(self.start, (int, float))):
             raise ConfigError(f"NerfCity: start={self.start!r}, expected 'random' or a distance along the route [m]")
+
+    @property
+    def imperfect(self) -> bool:
+        """Whether any of the real car's imperfections (``RealCar``'s options) is on."""
+        return any(getattr(self, f.name) != 0 for f in fields(RealCar))
 
     @property
     def car_camera(self) -> CarCamera:
@@ -123,4 +146,32 @@ class CityConfig:
         return cls(**kwargs)
 
     def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class RealCar:
+    """The imperfections of a real 1/10-scale car and its camera, as NerfCity-v0 options (``gym.make("NerfCity-v0",
+    **RealCar().options())``); ``nerfgym reproduce`` deploys in the reference town with them.
+
+    The defaults are those of an F1TENTH / MIT RACECAR-class car (a hobby servo and ESC, a USB camera), the
+    paper's kind of platform, as rounded figures: about 0.1 s from a command to the wheels (the perception
+    and actuation delays such cars report), a servo trim left 1 degree off after calibration and half a
+    degree of jitter, 5% speed error of an ESC at walking pace, 2 grey levels of sensor noise, 10% auto-exposure
+    hunting and a 1/50 s indoor exposure. ``RealCar.ideal()`` is the simulator's perfect car.
+    """
+
+    latency: float = 0.1
+    steer_bias: float = 0.017
+    steer_noise: float = 0.009
+    speed_noise: float = 0.05
+    camera_noise: float = 2.0
+    exposure: float = 0.1
+    motion_blur: float = 0.02
+
+    @classmethod
+    def ideal(cls) -> RealCar:
+        return cls(**{f.name: 0.0 for f in fields(cls)})
+
+    def options(self) -> dict:
         return asdict(self)

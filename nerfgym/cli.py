@@ -138,14 +138,20 @@ def _collect(args: argparse.Namespace) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> None:
+    import dataclasses
     import json
 
+    from nerfgym.envs.config import RealCar
     from nerfgym.experiments import Protocol, reproduce
 
     protocol = {"quick": Protocol.quick, "full": Protocol.full, "tiny": Protocol.tiny}[args.mode]()
     protocol = protocol.with_seeds(world=args.world_seed, experiments=args.seed)
     if args.route:
         protocol = protocol.with_routes(tuple(args.route))
+    if args.seeds is not None:
+        protocol = dataclasses.replace(protocol, seeds=args.seeds)
+    if args.ideal_car:
+        protocol = dataclasses.replace(protocol, driving=dataclasses.replace(protocol.driving, car=RealCar.ideal()))
     command = "nerfgym " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else "nerfgym reproduce"
     results = reproduce(args.out, protocol, quiet=args.quiet, command=command, aerial=args.aerial, roads=args.roads,
                         only=args.only)
@@ -241,12 +247,18 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", required=True, help="report folder")
     mode = rep.add_mutually_exclusive_group()
     mode.add_argument("--quick", dest="mode", action="store_const", const="quick",
-                      help="small budgets (about 20 minutes on 2 cores)")
+                      help="small budgets (about 15 minutes on 2 cores)")
     mode.add_argument("--tiny", dest="mode", action="store_const", const="tiny",
                       help="a toy configuration of the whole protocol (tests; minutes)")
     rep.set_defaults(mode="full")
     rep.add_argument("--seed", type=int, default=0,
                      help="seed of the experiments: demos, perturbation views, training, deployment (default: 0)")
+    rep.add_argument("--seeds", type=int, default=None,
+                     help="runs of every experiment, with seeds SEED, SEED + 1, ... (default: 3, 2 with --quick, 1 "
+                          "with --tiny)")
+    rep.add_argument("--ideal-car", action="store_true", dest="ideal_car",
+                     help="deploy the simulator's perfect car, without the real car's latency, steering and speed "
+                          "errors and camera effects (nerfgym.envs.config.RealCar)")
     rep.add_argument("--world-seed", type=int, default=0, dest="world_seed",
                      help="seed of the world: the towns' layouts and the fields' fits (default: 0)")
     rep.add_argument("--only", choices=("town", "field", "driving", "localization"), default=None,

@@ -10,9 +10,9 @@ from nerfgym.cli import main
 
 @pytest.fixture(scope="module")
 def tiny_report(tmp_path_factory):
-    """One ``nerfgym reproduce --tiny`` run: (its folder, results.json)."""
+    """One ``nerfgym reproduce --tiny --seeds 2`` run: (its folder, results.json)."""
     out = tmp_path_factory.mktemp("tiny") / "report"
-    assert main(["reproduce", "--tiny", "--out", str(out), "--quiet"]) == 0
+    assert main(["reproduce", "--tiny", "--seeds", "2", "--out", str(out), "--quiet"]) == 0
     return out, json.loads((out / "results.json").read_text())
 
 
@@ -44,8 +44,15 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
     assert fields["aerial1"]["retrieval"]["queries"] == 12 and "retrieval median" in report
     for name in ("trajectories.png", "street_views.png", "best_method.gif"):
         assert (out / name).stat().st_size > 1000
+    # two seeds: each run's tables are kept, the tables are their means with the spread, the report shows it
+    assert results["seeds"] == [0, 1] and set(results["runs"]) == {"0", "1"}
+    runs = [results["runs"][k]["table_ii"]["1"]["Ours+GV"]["position_rmse_m"] for k in ("0", "1")]
+    cell = results["table_ii"]["1"]["Ours+GV"]
+    assert runs[0] != runs[1] and cell["runs"]["position_rmse_m"] == runs
+    assert cell["position_rmse_m"] == pytest.approx(np.mean(runs)) and cell["std"]["position_rmse_m"] > 0
+    assert " ± " in report and "The paper's order of methods" in report and '"wander"' in report
     # a rerun finds every stage cached and gives the same tables
-    assert main(["reproduce", "--tiny", "--out", str(out), "--quiet"]) == 0
+    assert main(["reproduce", "--tiny", "--seeds", "2", "--out", str(out), "--quiet"]) == 0
     again = json.loads((out / "results.json").read_text())
     assert again["table_i"] == results["table_i"] and again["table_ii"] == results["table_ii"]
     assert "cached" in (out / "reproduce.log").read_text()
@@ -65,20 +72,20 @@ def test_one_stage_with_another_seed(tiny_report, capsys):
     loop = json.loads((out / "stages" / "driving_loop_seed1.json").read_text())["result"]["table"]
     assert set(loop) == {"Imit", "Imit+GV", "Ours", "Ours+GV"} and "Ours+GV" in capsys.readouterr().out
     # the tiny route with seed 1: other demos and views than seed 0's; forced again, the same rows
-    tiny = results["table_ii"]["1"]
+    tiny = results["runs"]["0"]["table_ii"]["1"]
     for _ in range(2):
         assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--only", "driving", "--seed", "1"]) == 0
         name = f"driving_{tiny['route'].replace(' ', '_').replace(',', '-')}_seed1.json"
         seed1 = json.loads((out / "stages" / name).read_text())["result"]["table"]
         assert seed1 != {m: r for m, r in tiny.items() if m != "route"}
-    assert log.read_text().count(f"{name[:-5]}: running") == 2
+    assert log.read_text().count(f"{name[:-5]}: running") == 3  # the fixture's second seed, then forced twice
 
 
 @pytest.mark.slow
 def test_the_same_seed_from_scratch_gives_the_same_tables(tiny_report, tmp_path):
     """Elsewhere, from nothing: the same numbers (fits stop at a step count, not a time)."""
     _, results = tiny_report
-    assert main(["reproduce", "--tiny", "--out", str(tmp_path / "again"), "--quiet"]) == 0
+    assert main(["reproduce", "--tiny", "--seeds", "2", "--out", str(tmp_path / "again"), "--quiet"]) == 0
     other = json.loads((tmp_path / "again" / "results.json").read_text())
     assert other["table_i"] == results["table_i"] and other["table_ii"] == results["table_ii"]
 

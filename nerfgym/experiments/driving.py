@@ -1,10 +1,11 @@
 """Table II, end-to-end driving: each method's data, the same network and budget for all, and each policy
 deployed with a safety driver (:func:`nerfgym.agents.deploy.deploy`).
 
-Methods and their data (``DATA``): Imit, expert demos driven in the reference town; Imit+GV, plus
-perturbation views rendered from a field fitted to the ground images; Ours, demos and perturbation
-views from the aerial field; Ours+GV, all of it. ``Ours-demos`` (the aerial field's demos alone) is an
-ablation outside the paper's table.
+Methods and their data (``DATA``, described by ``DATA_TEXT``): Imit, demos driven in the reference town as a
+person drives (with a slow wander the driver corrects); Imit+GV, plus perturbation views rendered from a field
+fitted to the ground images; Ours, the expert's demos and perturbation views in the aerial field; Ours+GV, all of
+it. ``Ours-demos`` (the aerial field's demos alone) is an ablation outside the paper's table. Every policy is
+deployed on the protocol's real car (``DrivingProtocol.car``) in the reference town.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nerfgym.envs.config import RealCar
 from nerfgym.experiments.protocol import DrivingProtocol
 
 PAPER_METHODS = ("Imit", "Imit+GV", "Ours", "Ours+GV")
@@ -21,6 +23,12 @@ DATA = {"Imit": ("reference_demos",), "Imit+GV": ("reference_demos", "gv_perturb
         "Ours": ("field_demos", "field_perturbations"),
         "Ours+GV": ("reference_demos", "gv_perturbations", "field_demos", "field_perturbations"),
         "Ours-demos": ("field_demos",)}
+
+DATA_TEXT = {"reference_demos": "human-like demos in the reference town",
+             "gv_perturbations": "perturbation views of the ground-view field",
+             "field_demos": "the expert's demos in the aerial field",
+             "field_perturbations": "perturbation views of the aerial field"}
+
 
 
 def route_arg(spec: str) -> str | list[str]:
@@ -44,12 +52,14 @@ class RandomPolicy:
         return self.rng.uniform(-1, 1, 1).astype(np.float32), None
 
 
-def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int) -> dict:
-    """Deploy ``policy`` (None: the expert) along ``route`` in ``real`` ("reference" or "field") of ``scene``:
-    interventions, position and yaw RMSE, steps and the driven path (T, 3) as a list."""
+def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car: RealCar | None = None) -> dict:
+    """Deploy ``policy`` (None: the expert) along ``route`` in ``real`` ("reference" or "field") of ``scene``, on
+    ``car`` (None: the ideal car): interventions, position and yaw RMSE, steps and the driven path (T, 3) as a
+    list."""
     from nerfgym.agents.deploy import deploy
 
-    r = deploy(policy, route_arg(route), real, seed=seed, scene=None if scene is None else str(scene))
+    r = deploy(policy, route_arg(route), real, seed=seed, scene=None if scene is None else str(scene),
+               **(car or RealCar.ideal()).options())
     return {"position_rmse_m": r["position_rmse_m"], "yaw_rmse_deg": r["yaw_rmse_deg"],
             "body_yaw_rmse_deg": r["body_yaw_rmse_deg"], "interventions": r["interventions"], "steps": r["steps"],
             "path": r["path"].tolist()}
@@ -93,11 +103,13 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     if "field_perturbations" in needed:
         data["field_perturbations"] = augmentation_views(aerial, replace(p.augment, seed=p.seed))
     if "reference_demos" in needed:
-        data["reference_demos"] = collect_demos(env(scene_arg, "reference"), p.demos, seed=p.seed, noise=p.noise)
+        data["reference_demos"] = collect_demos(env(scene_arg, "reference"), p.demos, seed=p.seed, noise=p.noise,
+                                                wander=p.wander)
     if "gv_perturbations" in needed:
         data["gv_perturbations"] = augmentation_views(env(str(gv_scene), p.renderer),
                                                       replace(p.augment, seed=p.seed + 1))
 
+    car = p.car if real == "reference" else RealCar.ideal()  # the real car drives in the real town
     table, paths = {}, {}
     for method in chosen:
         images = np.concatenate([data[part]["images"] for part in DATA[method]])
@@ -105,11 +117,11 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
         policy, _ = train_bc(images, actions, BCConfig(epochs=p.epochs, seed=p.seed), progress=False)
         if policies is not None:
             policy.save(policies / f"{route_tag(route)}_{method}.pt")
-        row = deploy_row(policy, route, real, scene, p.seed)
+        row = deploy_row(policy, route, real, scene, p.seed, car)
         paths[method] = row.pop("path")
         table[method] = {**row, "samples": len(images)}
-    expert = deploy_row(None, route, real, scene, p.seed)
-    rand = deploy_row(RandomPolicy(p.seed), route, real, scene, p.seed)
+    expert = deploy_row(None, route, real, scene, p.seed, car)
+    rand = deploy_row(RandomPolicy(p.seed), route, real, scene, p.seed, car)
     paths["expert"] = expert["path"]
     sanity = {name: {"interventions": r["interventions"], "position_rmse_m": r["position_rmse_m"]}
               for name, r in (("expert", expert), ("random", rand))}

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, replace
 
 from nerfgym.agents.augment import AugmentConfig
 from nerfgym.capture import CaptureConfig
+from nerfgym.envs.config import RealCar
 from nerfgym.errors import ConfigError
 from nerfgym.field.config import FieldConfig
 
@@ -27,13 +28,21 @@ class DrivingProtocol:
     """Table II's trajectories 1-3, in order: named routes, or intersections separated by spaces."""
     demos: int = 3
     """Expert episodes per route (in the reference town for Imit, in the field for Ours)."""
-    noise: float = 0.1
-    """Steering noise executed during the demos (the label stays the expert's)."""
+    wander: float = 0.05
+    """The reference town's demos are driven as a person drives: a slow lateral drift of this standard deviation
+    [m] (3 s time constant) that the driver corrects (``collect_demos(wander=...)``); the field's demos are the
+    expert's own drive, and the perturbation views are Ours' recovery data."""
+    noise: float = 0.0
+    """Steering noise injected at every step of every demo, as DART (the label stays the expert's); the
+    protocol before the human-like demos used 0.1 and no wander."""
     augment: AugmentConfig = AugmentConfig(views=2000)
     """Perturbation views per route and field (its seed comes from ``seed``: seed for the aerial field's
     views, seed + 1 for the ground-view field's)."""
     epochs: int = 100
     """Training epochs of every steering network."""
+    car: RealCar = RealCar()
+    """The deployed car's imperfections (latency, steering and speed errors, camera noise, exposure, motion blur),
+    in the reference town only; ``RealCar.ideal()`` (``--ideal-car``): the simulator's perfect car."""
     renderer: str = "field"
     """Which bake of a field the field-trained methods learn from: "field" (the surface bake) or "volumetric"."""
     seed: int = 0
@@ -45,8 +54,9 @@ class DrivingProtocol:
         if self.augment.seed != 0:
             raise ConfigError(f"DrivingProtocol: augment.seed={self.augment.seed}; set DrivingProtocol.seed instead "
                               "(the perturbation views' seeds derive from it)")
-        if not self.routes or self.demos < 1 or self.epochs < 1 or self.noise < 0:
-            raise ConfigError(f"DrivingProtocol: routes, demos >= 1, epochs >= 1 and noise >= 0 expected, got {self}")
+        if not self.routes or self.demos < 1 or self.epochs < 1 or self.noise < 0 or self.wander < 0:
+            raise ConfigError(f"DrivingProtocol: routes, demos >= 1, epochs >= 1, noise >= 0 and wander >= 0 "
+                              f"expected, got {self}")
 
 
 @dataclass(frozen=True)
@@ -85,6 +95,9 @@ class Protocol:
 
     seed: int = 0
     """Seed of the world: the towns' layouts and the fields' fits."""
+    seeds: int = 3
+    """Runs of every experiment (driving and localization), with experiment seeds ``driving.seed``,
+    ``driving.seed + 1``, ...; the towns and fields are shared. The report gives their mean and spread."""
     scenarios: tuple[int, ...] = (1, 2, 3)
     """Table I's scenarios (house arrangements on the same roads); Table II drives the first."""
     capture: CaptureConfig = CaptureConfig()
@@ -103,6 +116,8 @@ class Protocol:
                               "the world's (use Protocol.with_seeds)")
         if not self.scenarios:
             raise ConfigError("Protocol: no scenarios")
+        if self.seeds < 1:
+            raise ConfigError(f"Protocol: seeds={self.seeds}, expected >= 1")
 
     @classmethod
     def full(cls) -> Protocol:
@@ -110,7 +125,9 @@ class Protocol:
 
     @classmethod
     def quick(cls) -> Protocol:
-        return cls(capture=CaptureConfig(lawnmower=6, orbit=24, ground_images=100),
+        # the full flight (100 aerial views): a fit's cost is its steps, not its images, and the map-based
+        # localizer needs the views (on 60 it does not converge, benchmarks/RESULTS.md)
+        return cls(seeds=2, capture=CaptureConfig(ground_images=100),
                    fit=FieldConfig(backend="voxel", max_steps=900, max_minutes=10.0, resolution=256, coarse_stages=1,
                                    upsample_steps=(150,)),
                    driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15),
@@ -118,7 +135,7 @@ class Protocol:
 
     @classmethod
     def tiny(cls) -> Protocol:
-        return cls(scenarios=(1,),
+        return cls(seeds=1, scenarios=(1,),
                    capture=CaptureConfig(aerial_width=48, aerial_height=36, lawnmower=3, orbit=6, ground_images=12,
                                          ground_width=32, ground_height=24),
                    fit=FieldConfig(backend="voxel", max_steps=40, resolution=64, coarse_stages=0, upsample_steps=(),
@@ -135,6 +152,10 @@ class Protocol:
             p = replace(p, driving=replace(p.driving, seed=experiments),
                         localization=replace(p.localization, seed=experiments))
         return p
+
+    def experiment_seeds(self) -> list[int]:
+        """The experiments' seeds, one per run: ``driving.seed``, ``driving.seed + 1``, ..."""
+        return [self.driving.seed + k for k in range(self.seeds)]
 
     def with_routes(self, routes: tuple[str, ...]) -> Protocol:
         """The same protocol on other trajectories: Table II drives ``routes``, Table I localizes along the first."""

@@ -3,6 +3,7 @@ the figures (driven paths, street views) and a GIF of the best drive."""
 
 from __future__ import annotations
 
+import json
 import platform
 import sys
 from pathlib import Path
@@ -38,6 +39,59 @@ def versions() -> dict:
     return {"nerfgym": getattr(nerfgym, "__version__", "0.1.0"), "python": sys.version.split()[0],
             "numpy": np.__version__, "torch": torch.__version__, "gymnasium": gymnasium.__version__,
             "numba": numba.__version__, "machine": f"{platform.machine()}, {platform.processor() or platform.system()}"}
+
+
+def aggregate(tables: list[dict]) -> dict:
+    """One table from runs' tables of the same layout (row -> method -> metric): each metric the mean over the
+    runs that have it (None where any run has None), with ``std`` (sample standard deviation, 0 for one run)
+    and ``runs`` (every run's value) per metric beside it; non-numeric entries (a route's name) are the first's."""
+    first = tables[0]
+    if not isinstance(first, dict):
+        return first
+    if not any(isinstance(v, dict) for v in first.values()):  # a cell: metric -> value
+        out: dict = {}
+        std: dict = {}
+        runs: dict = {}
+        for k, v in first.items():
+            values = [t.get(k) for t in tables]
+            if isinstance(v, (int, float)) and not isinstance(v, bool) or v is None:
+                runs[k] = values
+                done = None in values
+                x = np.array([np.nan if v is None else v for v in values], float)
+                out[k] = None if done else float(x.mean())
+                std[k] = None if done else (float(x.std(ddof=1)) if len(x) > 1 else 0.0)
+            else:
+                out[k] = v
+        return {**out, "std": std, "runs": runs}
+    return {k: aggregate([t[k] for t in tables]) if isinstance(v, dict) else v for k, v in first.items()}
+
+
+def versus(cell: dict, metric: str, paper: float) -> str:
+    """" (better)" when every run's ``metric`` is under the paper's figure, " (worse)" when every run's is over it,
+    "" when the runs fall on both sides (the spread does not tell them apart)."""
+    values = cell.get("runs", {}).get(metric, [cell.get(metric)])
+    if any(v is None for v in values):
+        return ""
+    if all(v < paper for v in values):
+        return " (better)"
+    if all(v > paper for v in values):
+        return " (worse)"
+    return ""
+
+
+RANK = (("Ours+GV",), ("Imit+GV", "Ours"), ("Imit",))  # the paper's order on every trajectory, best first
+
+
+def rank_check(row: dict) -> tuple[bool, list[str]]:
+    """Whether the paper's order of methods (``RANK``) holds on a Table II row (means), by interventions, then
+    position RMSE; and the methods from best to worst."""
+    key = {m: (row[m]["interventions"], row[m]["position_rmse_m"]) for m in METHODS if m in row}
+    order = sorted(key, key=lambda m: key[m])
+    if set(key) != set(METHODS):
+        return False, order
+    holds = all(max(key[m] for m in better) < min(key[m] for m in worse)
+                for i, better in enumerate(RANK) for worse in RANK[i + 1:])
+    return holds, order
 
 
 def trajectories_figure(target: Path, scene: Path, driving: dict, routes: tuple[str, ...]) -> None:
@@ -106,30 +160,44 @@ def drive_gif(target: Path, scene: Path, path: list, route: str, renderer: str, 
     atomic_write_bytes(target, buf.getvalue())
 
 
-def _cell(v: float, digits: int = 2) -> str:
-    return f"{v:.{digits}f}" if np.isfinite(v) else "n/a"
+def _cell(v: float | None, digits: int = 2) -> str:
+    return f"{v:.{digits}f}" if v is not None and np.isfinite(v) else "n/a"
+
+
+def _spread(cell: dict, metric: str, digits: int = 2) -> str:
+    """A cell's mean, with its spread over the seeds when there are several: "0.12 ± 0.03"."""
+    runs = cell.get("runs", {}).get(metric, [])
+    sd = cell.get("std", {}).get(metric)
+    text = _cell(cell.get(metric), digits)
+    return text + (f" ± {sd:.{digits}f}" if len(runs) > 1 and sd is not None else "")
 
 
 def report_markdown(results: dict) -> str:
     """``report.md`` from ``results.json``'s content."""
+    seeds = results["seeds"]
     lines = ["# nerfgym reproduce: report", "", f"Command: `{results['command']}`  ",
-             f"Seeds: world {results['world_seed']}, experiments {results['seed']}  ",
+             f"Seeds: world {results['world_seed']}, experiments {', '.join(map(str, seeds))} ({len(seeds)} runs of "
+             "every experiment on the same towns and fields)  ",
              "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items()), "",
              f"Wall time: {results['wall_seconds'] / 60:.1f} min this run; the stages took "
              f"{sum(results['stage_seconds'].values()) / 60:.1f} min when they ran ("
              + ", ".join(f"{k} {v:.0f} s" for k, v in results["stage_seconds"].items()) + ")", "",
              "Deployed in: " + ("the reference town." if results["deployed_in"] == "reference"
                                 else "the field (no reference town beside the capture)."), "",
+             "Cells: ours, the mean over the seeds ± the standard deviation, then the paper's figure; (better) or "
+             "(worse) when every seed's figure is under or over the paper's, no mark when the seeds fall on both "
+             "sides.", "",
              "## Table I: localization (ours | paper)", "",
              "| scenario | method | position RMSE [m] | yaw RMSE [deg] |", "|---|---|---|---|"]
     for k, rows in results["table_i"].items():
         for method, r in rows.items():
             pi = PAPER_TABLE_I.get(int(k), {}).get(method)
-            ref, ref_yaw = (f" \\| {pi[0]:.2f}", f" \\| {pi[1]:.2f}") if pi else ("", "")
-            lines.append(f"| {k} | {method} | {_cell(r['position_rmse_m'])}{ref} | "
-                         f"{_cell(r['yaw_rmse_deg'])}{ref_yaw} |")
-    converged = [f"scenario {k}: " + ("never" if rows[MAP_ROW]["converged_after_s"] is None
-                                      else f"{rows[MAP_ROW]['converged_after_s']:.1f} s")
+            ref = [f" \\| {pi[j]:.2f}{versus(r, m, pi[j])}" if pi else ""
+                   for j, m in enumerate(("position_rmse_m", "yaw_rmse_deg"))]
+            lines.append(f"| {k} | {method} | {_spread(r, 'position_rmse_m')}{ref[0]} | "
+                         f"{_spread(r, 'yaw_rmse_deg')}{ref[1]} |")
+    converged = [f"scenario {k}: " + ", ".join("never" if v is None else f"{v:.1f} s"
+                                                 for v in rows[MAP_ROW]["runs"]["converged_after_s"])
                  for k, rows in results["table_i"].items() if MAP_ROW in rows]
     lines += ["", "Baseline, Ours and Ours+IMU are the paper's methods (Ours+IMU starts from the known start pose). "
               f"{ODOMETRY_ROW} is Ours+IMU's odometry from the same start, without the camera. Ours+IMU measures the "
@@ -137,30 +205,61 @@ def report_markdown(results: dict) -> str:
               "network is informative and agrees with the motion: one that fails in the town leaves it at "
               f"{ODOMETRY_ROW}. Baseline+IMU, not in the paper, is the same filter on Baseline's estimates."
               + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the aerial "
-                 f"field, started with no pose; its RMSE is after it converged ({', '.join(converged)})."
+                 f"field, started with no pose; its RMSE is after it converged (per seed: {'; '.join(converged)})."
                  if converged else ""),
               "", "## Table II: end-to-end driving (ours | paper)", "",
               "| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |", "|---|---|---|---|---|"]
+    ranks = []
     for t, rows in results["table_ii"].items():
         route = rows["route"]
         for method in [m for m in METHODS if m in rows]:
             r = rows[method]
             pii = PAPER_TABLE_II.get(int(t), {}).get(method)
-            pr = (f" \\| {pii[0]:.2f}", f" \\| {pii[1]:.2f}", f" \\| {pii[2]}") if pii else ("", "", "")
-            lines.append(f"| {t} ({route}) | {method} | {_cell(r['position_rmse_m'])}{pr[0]} | "
-                         f"{_cell(r['yaw_rmse_deg'])}{pr[1]} | {r['interventions']}{pr[2]} |")
+            pr = [f" \\| {pii[j]:.{d}f}{versus(r, m, pii[j])}" if pii else ""
+                  for j, (m, d) in enumerate((("position_rmse_m", 2), ("yaw_rmse_deg", 2), ("interventions", 0)))]
+            lines.append(f"| {t} ({route}) | {method} | {_spread(r, 'position_rmse_m')}{pr[0]} | "
+                         f"{_spread(r, 'yaw_rmse_deg')}{pr[1]} | {_spread(r, 'interventions', 1)}{pr[2]} |")
+        holds, order = rank_check(rows)
+        ranks.append(f"- trajectory {t} ({route}): {'holds' if holds else 'does not hold'} ({' < '.join(order)})")
+    first = results["runs"][str(seeds[0])]
     lines += ["", "Yaw RMSE in Table II: the car's direction of travel against the route's tangent (the body's yaw "
-              "differs by the slip angle in curves; `body_yaw_rmse_deg` in results.json).",
-              "Sanity: " + "; ".join(f"{route}: expert {s['expert']['interventions']} interventions, random "
-                                         f"{s['random']['interventions']}" for route, s in results["sanity"].items()),
-              f"Best drive: trajectory {results['best']['trajectory']} ({results['best']['route']}), "
-              f"{results['best']['method']}: `best_method.gif`.", "",
+              "differs by the slip angle in curves; `body_yaw_rmse_deg` in results.json).", "",
+              "The paper's order of methods (Ours+GV best, then Imit+GV and Ours, Imit worst), by the mean "
+              "interventions, then the mean position RMSE:", *ranks, "",
+              "Sanity, per seed: " + "; ".join(
+                  f"{route}: expert " + "/".join(str(r["sanity"][route]["expert"]["interventions"])
+                                                 for r in results["runs"].values())
+                  + " interventions, random " + "/".join(str(r["sanity"][route]["random"]["interventions"])
+                                                        for r in results["runs"].values())
+                  for route in first["sanity"]),
+              f"Best drive (seed {results['best']['seed']}): trajectory {results['best']['trajectory']} "
+              f"({results['best']['route']}), {results['best']['method']}: `best_method.gif`.", "",
               "![trajectories](trajectories.png)", ""]
+    lines += data_table(results)
     lines += street_table(results.get("fields", {}))
     if results["street_views"]:
         lines += ["Street views along trajectory 1: the aerial field with the road prior | without it | the reference.",
                   "", "![street views](street_views.png)", ""]
+    lines += ["## The protocol", "", "Every parameter of this run (`Protocol`, nerfgym.experiments.protocol):", "",
+              "```json", json.dumps(results["protocol"], indent=1), "```", ""]
     return "\n".join(lines)
+
+
+def data_table(results: dict) -> list[str]:
+    """The report's lines on what data each method of Table II learnt from, and how much of it."""
+    from nerfgym.experiments.driving import DATA, DATA_TEXT
+
+    first = next(iter(results["table_ii"].values()))
+    p = results["protocol"]["driving"]
+    lines = ["## What each driving method learnt from", "",
+             "| method | data | samples (trajectory 1) |", "|---|---|---|"]
+    for m in [m for m in METHODS if m in first]:
+        lines.append(f"| {m} | {'; '.join(DATA_TEXT[d] for d in DATA[m])} | {_cell(first[m]['samples'], 0)} |")
+    car = ", ".join(f"{k} {v}" for k, v in p["car"].items())
+    return lines + ["", f"{p['demos']} demos per route and source; the human-like demos wander {p['wander']} m "
+                        f"(standard deviation of the lateral drift), injected steering noise {p['noise']}; "
+                        f"{p['augment']['views']} perturbation views per field. Deployed on the real car ({car}; "
+                        "nerfgym.envs.config.RealCar, zeros with --ideal-car).", ""]
 
 
 STREET_CLASSES = ("sky", "road", "sidewalk", "vegetation", "house")

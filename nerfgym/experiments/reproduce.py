@@ -8,7 +8,10 @@ Stages, each cached in ``OUT/stages/NAME.json`` with the key it was computed for
    to scenario 1's ground images (the GV baselines), baked into ``OUT/scenes/ground1``.
 3. ``driving_{route}_seed{s}`` (Table II, scenario 1): :func:`.driving.driving_experiment` per route.
 4. ``localization{k}_seed{s}`` (Table I): :func:`.localization.localization_experiment` per scenario.
-5. The report: ``report.md``, figures, a GIF and ``results.json`` with every number (:mod:`.report`).
+   Stages 3 and 4 run once per experiment seed s (``Protocol.seeds`` of them, from ``driving.seed``).
+5. The report: ``report.md`` (each cell's mean and spread over the seeds), figures, a GIF and ``results.json``
+   with every number: ``table_i`` and ``table_ii`` the means (with ``std`` and ``runs``), ``runs`` each seed's
+   tables (:mod:`.report`).
 
 ``only`` reruns one kind of stage ("town", "field", "driving" or "localization") even if it is cached
 (fields are fitted afresh), runs what it needs as usual (cached stages are read), and skips the rest and
@@ -34,7 +37,7 @@ from nerfgym.experiments.world import fit_and_bake, make_town
 from nerfgym.io import atomic_write_bytes
 
 ONLY = ("town", "field", "driving", "localization")
-RESULTS_FORMAT, RESULTS_VERSION = "nerfgym.reproduce_results", 2
+RESULTS_FORMAT, RESULTS_VERSION = "nerfgym.reproduce_results", 3  # 3: seeds, runs, tables of means
 
 
 def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command: str = "",
@@ -101,42 +104,55 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
     if only == "field":
         return {"stages": stages.ran}
 
-    drive, loc = protocol.driving, protocol.localization
     base = {**world, **source}
-    drive_key = {k: v for k, v in p["driving"].items() if k != "routes"}  # each route is a stage of its own
-    driving, localization = {}, {}
-    if only in (None, "driving"):
-        for route in drive.routes:
-            driving[route] = stages.run(
-                f"driving_{route_tag(route)}_seed{drive.seed}", {**base, "driving": drive_key, "route": route},
-                partial(driving_experiment, drive, route, scenes[first], gv_scene, real, policies=out / "policies"),
-                rerun=only == "driving")
-    if only in (None, "localization"):
-        for k in scenarios:
-            localization[k] = stages.run(
-                f"localization{k}_seed{loc.seed}", {**base, "localization": p["localization"], "scenario": k},
-                partial(localization_experiment, loc, scenes[k], real, networks=out / "policies"),
-                rerun=only == "localization")
+    seeds = protocol.experiment_seeds()
+    runs: dict[int, dict] = {}
+    for seed in seeds:  # the experiments, once per seed, on the shared towns and fields
+        ps = protocol.with_seeds(experiments=seed)
+        drive, loc, pd = ps.driving, ps.localization, ps.to_dict()
+        drive_key = {k: v for k, v in pd["driving"].items() if k != "routes"}  # each route is a stage of its own
+        driving, localization = {}, {}
+        if only in (None, "driving"):
+            for route in drive.routes:
+                driving[route] = stages.run(
+                    f"driving_{route_tag(route)}_seed{seed}", {**base, "driving": drive_key, "route": route},
+                    partial(driving_experiment, drive, route, scenes[first], gv_scene, real, policies=out / "policies"),
+                    rerun=only == "driving")
+        if only in (None, "localization"):
+            for k in scenarios:
+                localization[k] = stages.run(
+                    f"localization{k}_seed{seed}", {**base, "localization": pd["localization"], "scenario": k},
+                    partial(localization_experiment, loc, scenes[k], real, networks=out / "policies"),
+                    rerun=only == "localization")
+        runs[seed] = {"driving": driving, "localization": localization}
     if only is not None:
         return {"stages": stages.ran}
 
+    routes = protocol.driving.routes
+    per_seed = {str(seed): {"table_i": {str(k): v["table"] for k, v in r["localization"].items()},
+                            "table_ii": {str(t): {"route": route, **r["driving"][route]["table"]}
+                                         for t, route in enumerate(routes, 1)},
+                            "sanity": {route: r["driving"][route]["sanity"] for route in routes}}
+                for seed, r in runs.items()}
     results: dict[str, Any] = {
         "format": RESULTS_FORMAT, "format_version": RESULTS_VERSION, "command": command, "protocol": p,
-        "source": source, "deployed_in": real, "seed": drive.seed, "world_seed": protocol.seed,
+        "source": source, "deployed_in": real, "seeds": seeds, "world_seed": protocol.seed,
         "versions": report.versions(),
-        "table_i": {str(k): v["table"] for k, v in localization.items()},
-        "table_ii": {str(t): {"route": r, **driving[r]["table"]} for t, r in enumerate(drive.routes, 1)},
-        "sanity": {r: driving[r]["sanity"] for r in drive.routes},
+        "table_i": report.aggregate([r["table_i"] for r in per_seed.values()]),
+        "table_ii": report.aggregate([r["table_ii"] for r in per_seed.values()]),
+        "sanity": report.aggregate([r["sanity"] for r in per_seed.values()]),
+        "runs": per_seed,
         "fields": {name: {"aerial_psnr": r["metrics"]["aerial_holdout"]["psnr"], **r["metrics"].get("street", {})}
                    for name, r in fields.items()},
         "stage_seconds": dict(stages.seconds), "wall_seconds": time.perf_counter() - t_start}
-    report.trajectories_figure(out / "trajectories.png", scenes[first], driving, drive.routes)
+    driving = runs[seeds[0]]["driving"]  # the figures show the first seed's drives
+    report.trajectories_figure(out / "trajectories.png", scenes[first], driving, routes)
     results["street_views"] = noprior_scene is not None and real == "reference"
     if noprior_scene is not None and real == "reference":
-        report.street_views(out / "street_views.png", scenes[first], noprior_scene, drive.routes[0])
-    best = report.best_drive(results["table_ii"])
+        report.street_views(out / "street_views.png", scenes[first], noprior_scene, routes[0])
+    best = report.best_drive(per_seed[str(seeds[0])]["table_ii"])
     report.drive_gif(out / "best_method.gif", scenes[first], driving[best[1]]["paths"][best[2]], best[1], real)
-    results["best"] = {"trajectory": best[0], "route": best[1], "method": best[2]}
+    results["best"] = {"trajectory": best[0], "route": best[1], "method": best[2], "seed": seeds[0]}
     atomic_write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
     atomic_write_bytes(out / "report.md", report.report_markdown(results).encode())
     stages.log(f"report: {out / 'report.md'}")
