@@ -154,7 +154,7 @@ def _reproduce(args: argparse.Namespace) -> None:
         protocol = dataclasses.replace(protocol, driving=dataclasses.replace(protocol.driving, car=RealCar.ideal()))
     command = "nerfgym " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else "nerfgym reproduce"
     results = reproduce(args.out, protocol, quiet=args.quiet, command=command, aerial=args.aerial, roads=args.roads,
-                        only=args.only)
+                        only=args.only, workers=args.workers)
     if args.only:
         for name, result in results["stages"].items():  # a table's rows, a field's metrics, a town's timings
             print(f"{name}: " + json.dumps(result.get("table", result.get("metrics", result.get("seconds")))))
@@ -256,6 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--seeds", type=int, default=None,
                      help="runs of every experiment, with seeds SEED, SEED + 1, ... (default: 3, 2 with --quick, 1 "
                           "with --tiny)")
+    rep.add_argument("--workers", type=int, default=None,
+                     help="processes the experiments run in, one thread each (default: one per core); the numbers "
+                          "do not depend on it")
     rep.add_argument("--ideal-car", action="store_true", dest="ideal_car",
                      help="deploy the simulator's perfect car, without the real car's latency, steering and speed "
                           "errors and camera effects (nerfgym.envs.config.RealCar)")

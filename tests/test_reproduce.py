@@ -81,11 +81,12 @@ def test_one_stage_with_another_seed(tiny_report, capsys):
     assert log.read_text().count(f"{name[:-5]}: running") == 3  # the fixture's second seed, then forced twice
 
 
-@pytest.mark.slow
 def test_the_same_seed_from_scratch_gives_the_same_tables(tiny_report, tmp_path):
-    """Elsewhere, from nothing: the same numbers (fits stop at a step count, not a time)."""
+    """Elsewhere, from nothing, with another number of worker processes: the same numbers (fits stop at a step
+    count, not a time; every experiment runs on one thread)."""
     _, results = tiny_report
-    assert main(["reproduce", "--tiny", "--seeds", "2", "--out", str(tmp_path / "again"), "--quiet"]) == 0
+    assert main(["reproduce", "--tiny", "--seeds", "2", "--workers", "1", "--out", str(tmp_path / "again"),
+                 "--quiet"]) == 0
     other = json.loads((tmp_path / "again" / "results.json").read_text())
     assert other["table_i"] == results["table_i"] and other["table_ii"] == results["table_ii"]
 

@@ -41,7 +41,8 @@ RESULTS_FORMAT, RESULTS_VERSION = "nerfgym.reproduce_results", 3  # 3: seeds, ru
 
 
 def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command: str = "",
-              aerial: str | Path | None = None, roads: str | Path | None = None, only: str | None = None) -> dict:
+              aerial: str | Path | None = None, roads: str | Path | None = None, only: str | None = None,
+              workers: int | None = None) -> dict:
     """Run every stage of ``protocol`` into folder ``out``; returns results.json's content (with ``only``:
     ``{"stages": {name: result}}`` of the stages it ran, and no report).
 
@@ -51,6 +52,9 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
     no reference town sits beside the dataset (``scene.json``), there is no ground truth to deploy in:
     the field-trained methods are driven in the field and those that need the reference town or its
     ground images (Imit, Imit+GV, Ours+GV, Baseline) are left out.
+
+    The experiments (every seed's driving and localization stages) run in ``workers`` processes (default: one
+    per core), each on one thread, so that a seed's numbers do not depend on the machine's core count.
     """
     if only is not None and only not in ONLY:
         raise ConfigError(f"reproduce: only={only!r}, expected one of {ONLY}")
@@ -106,25 +110,28 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
 
     base = {**world, **source}
     seeds = protocol.experiment_seeds()
-    runs: dict[int, dict] = {}
-    for seed in seeds:  # the experiments, once per seed, on the shared towns and fields
+    # the experiments, once per seed, on the shared towns and fields: (seed, table, row, stage job)
+    jobs: list[tuple[int, str, Any, tuple]] = []
+    for seed in seeds:
         ps = protocol.with_seeds(experiments=seed)
-        drive, loc, pd = ps.driving, ps.localization, ps.to_dict()
+        pd = ps.to_dict()
         drive_key = {k: v for k, v in pd["driving"].items() if k != "routes"}  # each route is a stage of its own
-        driving, localization = {}, {}
         if only in (None, "driving"):
-            for route in drive.routes:
-                driving[route] = stages.run(
-                    f"driving_{route_tag(route)}_seed{seed}", {**base, "driving": drive_key, "route": route},
-                    partial(driving_experiment, drive, route, scenes[first], gv_scene, real, policies=out / "policies"),
-                    rerun=only == "driving")
+            jobs += [(seed, "driving", route, (f"driving_{route_tag(route)}_seed{seed}",
+                                               {**base, "driving": drive_key, "route": route},
+                                               partial(driving_experiment, ps.driving, route, scenes[first], gv_scene,
+                                                       real, policies=out / "policies" / f"seed{seed}")))
+                     for route in ps.driving.routes]
         if only in (None, "localization"):
-            for k in scenarios:
-                localization[k] = stages.run(
-                    f"localization{k}_seed{seed}", {**base, "localization": pd["localization"], "scenario": k},
-                    partial(localization_experiment, loc, scenes[k], real, networks=out / "policies"),
-                    rerun=only == "localization")
-        runs[seed] = {"driving": driving, "localization": localization}
+            jobs += [(seed, "localization", k, (f"localization{k}_seed{seed}",
+                                                {**base, "localization": pd["localization"], "scenario": k},
+                                                partial(localization_experiment, ps.localization, scenes[k], real,
+                                                        networks=out / "policies" / f"seed{seed}")))
+                     for k in scenarios]
+    done = stages.run_many([job for *_, job in jobs], rerun=only is not None, workers=workers)
+    runs: dict[int, dict] = {seed: {"driving": {}, "localization": {}} for seed in seeds}
+    for seed, table, row, (name, *_) in jobs:
+        runs[seed][table][row] = done[name]
     if only is not None:
         return {"stages": stages.ran}
 

@@ -5,6 +5,7 @@ a resume after a kill, skips every stage whose key is unchanged."""
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,10 +36,39 @@ class Stages:
     def run(self, name: str, key: dict, fn: Callable[[], dict], rerun: bool = False) -> dict:
         """``fn()``'s result, from the cache when ``name`` ran before with the same ``key`` (JSON-able) and
         ``rerun`` is false."""
-        import nerfgym
+        cached = self._cached(name, key, rerun)
+        if cached is not None:
+            return cached
+        self.log(f"{name}: running")
+        t0 = time.perf_counter()
+        return self._record(name, key, fn(), time.perf_counter() - t0)
 
+    def run_many(self, jobs: list[tuple[str, dict, Callable[[], dict]]], rerun: bool = False,
+                 workers: int | None = None) -> dict[str, dict]:
+        """Each job's (name, key, fn) result, as :meth:`run`; those not cached run in ``workers`` processes (default:
+        one per core, at most one per job), each with one torch and one numba thread, so that the numbers do
+        not depend on how many run at once. Returns name -> result."""
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        results = {name: self._cached(name, key, rerun) for name, key, _ in jobs}
+        todo = [(name, key, fn) for name, key, fn in jobs if results[name] is None]
+        if todo:
+            n = max(1, min(len(todo), workers or os.cpu_count() or 1))
+            with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"),
+                                     initializer=_one_thread) as pool:
+                for name, _, _ in todo:
+                    self.log(f"{name}: running")
+                futures = {pool.submit(_timed, fn): (name, key) for name, key, fn in todo}
+                for done in as_completed(futures):  # each is recorded as it finishes
+                    name, key = futures[done]
+                    results[name] = self._record(name, key, *done.result())
+        return {name: r for name, r in results.items() if r is not None}
+
+    def _cached(self, name: str, key: dict, rerun: bool) -> dict | None:
+        """The cached result of stage ``name`` if it ran with ``key`` and ``rerun`` is false, else None."""
         path = self.out / "stages" / f"{name}.json"
-        key = json.loads(json.dumps({**key, "nerfgym": nerfgym.__version__}))
+        key = self._key(key)
         if path.exists() and not rerun:
             try:
                 record = json.loads(path.read_text())
@@ -49,13 +79,36 @@ class Stages:
             except (json.JSONDecodeError, KeyError):
                 pass
             self.log(f"{name}: cached result is stale or unreadable, running again")
-        self.log(f"{name}: running")
-        t0 = time.perf_counter()
-        result = fn()
-        self.seconds[name] = time.perf_counter() - t0
+        return None
+
+    @staticmethod
+    def _key(key: dict) -> dict:
+        import nerfgym
+
+        return json.loads(json.dumps({**key, "nerfgym": nerfgym.__version__}))
+
+    def _record(self, name: str, key: dict, result: dict, seconds: float) -> dict:
+        """Keep stage ``name``'s fresh ``result`` (and write its record) and return it."""
+        path = self.out / "stages" / f"{name}.json"
+        key = self._key(key)
+        self.seconds[name] = seconds
         self.ran[name] = result
         record = {"format": STAGE_FORMAT, "format_version": STAGE_VERSION, "config": key, "result": result,
                   "seconds": self.seconds[name]}
         atomic_write_bytes(path, json.dumps(record, indent=1).encode())
         self.log(f"{name}: done in {self.seconds[name]:.0f} s")
         return result
+
+
+def _one_thread() -> None:
+    """A stage worker's set-up: one torch and one numba thread, whatever the machine."""
+    import numba
+    import torch
+
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
+
+
+def _timed(fn: Callable[[], dict]) -> tuple[dict, float]:
+    t0 = time.perf_counter()
+    return fn(), time.perf_counter() - t0
