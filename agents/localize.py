@@ -160,7 +160,7 @@ def _carried(estimate: np.ndarray, then: np.ndarray, now: np.ndarray) -> np.ndar
 
 def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float, meas_std: np.ndarray,
               imu: ImuConfig = ImuConfig(), gate: float = 16.3, start: np.ndarray | None = None,
-              calibrate: int = 100, window: int = 20, trust: float = 0.5, max_std: float = 1.0,
+              calibrate: int = 100, window: int = 20, trust: float = 0.5, max_std: float = 0.7,
               reinit_after: int | None = 5) -> tuple[np.ndarray, dict]:
     """Fuse per-frame pose estimates (T, 3) with the IMU's (T-1,) rates and speeds in an EKF.
 
@@ -180,8 +180,9 @@ def ekf_track(measured: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: flo
       a share ``trust`` passed the gate (a network that fails in this place disagrees with the motion most of
       the time);
     * and come from a network whose noise is at most ``max_std`` [m] in x and y: a wider estimate says little
-      the odometry does not, and what it says may be biased (a network that learnt little answers near the
-      town's middle wherever the car is).
+      the odometry does not (it drifts 0.6-0.9 m RMSE over a 44 s drive), and what it says may be biased (a
+      network that learnt little answers near the town's middle wherever the car is). At 1.0, a network 0.95 m
+      off made the filter 0.05 m worse than the odometry in one of six `--quick` runs (benchmarks/RESULTS.md).
 
     A network that outputs noise, or one that fails in the town, is thus not used, and the filter gives
     :func:`dead_reckoning`'s poses.

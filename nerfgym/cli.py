@@ -121,7 +121,8 @@ def _collect(args: argparse.Namespace) -> None:
     from nerfgym.agents.demos import collect_demos, save_dataset
 
     env = gym.make("NerfCity-v0", scene=args.scene, route=args.route, renderer=args.renderer)
-    data = collect_demos(env, args.episodes, seed=args.seed, noise=args.noise, progress=not args.quiet)
+    data = collect_demos(env, args.episodes, seed=args.seed, noise=args.noise, wander=args.wander,
+                         progress=not args.quiet)
     augment = None
     if args.perturbations:
         augment = AugmentConfig(**{f.name: getattr(args, f.name) for f in fields(AugmentConfig)
@@ -130,8 +131,8 @@ def _collect(args: argparse.Namespace) -> None:
         aug["episodes"] = np.full(len(aug["images"]), -1)  # -1: a perturbation view, not from an episode
         data = {k: np.concatenate([data[k], aug[k]]) for k in data}
     env_config = env.unwrapped.config.to_dict()  # type: ignore[attr-defined]
-    config = {"env": env_config, "episodes": args.episodes, "noise": args.noise, "seed": args.seed,
-              "augment": augment.to_dict() if augment else None}
+    config = {"env": env_config, "episodes": args.episodes, "noise": args.noise, "wander": args.wander,
+              "seed": args.seed, "augment": augment.to_dict() if augment else None}
     save_dataset(args.out, data, config)
     print(f"wrote {args.out}: {len(data['images'])} images ({int((data['episodes'] >= 0).sum())} from "
           f"{args.episodes} expert episodes, {int((data['episodes'] < 0).sum())} perturbation views)")
@@ -233,6 +234,10 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--episodes", type=int, default=3, help="expert episodes (default: 3)")
     collect.add_argument("--noise", type=float, default=0.1,
                          help="std of the steering noise executed while the clean label is recorded (default: 0.1)")
+    collect.add_argument("--wander", type=float, default=0.0,
+                         help="std [m] of a human driver's slow lateral drift, which the driver corrects; the label "
+                              "stays the expert's (default: 0; nerfgym reproduce's human-like demos use 0.05 and "
+                              "--noise 0)")
     collect.add_argument("--perturbations", type=int, default=0, help="perturbation views to add (default: 0)")
     _add_dataclass_args(collect, AugmentConfig, skip=("views", "seed"))
     collect.add_argument("--seed", type=int, default=0)

@@ -58,7 +58,7 @@ class Stages:
             with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"),
                                      initializer=_one_thread) as pool:
                 for name, _, _ in todo:
-                    self.log(f"{name}: running")
+                    self.log(f"{name}: running ({n} at a time, in the order listed)")
                 futures = {pool.submit(_timed, fn): (name, key) for name, key, fn in todo}
                 for done in as_completed(futures):  # each is recorded as it finishes
                     name, key = futures[done]
