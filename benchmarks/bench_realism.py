@@ -7,7 +7,8 @@ folder's scenes):
   ideal car;
 - ``human demos, real car``: the same, deployed on ``RealCar()`` (the protocol now).
 The peer of each row is the row before it, in the same run. Printed: each method's interventions and position
-RMSE, mean ± standard deviation over the seeds, per trajectory.
+RMSE, mean ± standard deviation over the seeds, per trajectory. The runs go side by side, one per core, each on
+one thread, as in ``nerfgym reproduce`` (cached in OUT/realism/stages).
 
 Run: python benchmarks/bench_realism.py --run OUT [--quick | --full] [--seeds 2]
 (OUT: a ``nerfgym reproduce --quick --out OUT`` folder, whose scenes/aerial1 and scenes/ground1 it drives.)
@@ -16,7 +17,8 @@ Run: python benchmarks/bench_realism.py --run OUT [--quick | --full] [--seeds 2]
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
+from dataclasses import asdict, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +26,13 @@ import numpy as np
 from nerfgym.envs.config import RealCar
 from nerfgym.experiments import Protocol
 from nerfgym.experiments.driving import PAPER_METHODS, driving_experiment
+from nerfgym.experiments.stages import Stages
 
 COMMAND = "python benchmarks/bench_realism.py"
+
+
+def tag(setting: str) -> str:
+    return setting.replace(" ", "_").replace(",", "")
 
 
 def main() -> None:
@@ -40,11 +47,16 @@ def main() -> None:
     settings = {"before": replace(protocol, noise=0.1, wander=0.0, car=RealCar.ideal()),
                 "human demos": replace(protocol, car=RealCar.ideal()),
                 "human demos, real car": protocol}
+    jobs = [(f"{tag(name)}_{route}_seed{seed}", {"driving": asdict(replace(p, seed=seed)), "route": route,
+                                                  "scene": str(scene)},
+             partial(driving_experiment, replace(p, seed=seed), route, scene, gv))
+            for name, p in settings.items() for route in protocol.routes for seed in range(args.seeds)]
+    done = Stages(Path(args.run) / "realism", quiet=True).run_many(jobs)  # one process per core, cached in OUT
     print("| trajectory | setting | " + " | ".join(PAPER_METHODS) + " |")
     print("|---|---|" + "---|" * len(PAPER_METHODS))
     for t, route in enumerate(protocol.routes, 1):
-        for name, p in settings.items():
-            runs = [driving_experiment(replace(p, seed=s), route, scene, gv)["table"] for s in range(args.seeds)]
+        for name in settings:
+            runs = [done[f"{tag(name)}_{route}_seed{seed}"]["table"] for seed in range(args.seeds)]
             cells = []
             for m in PAPER_METHODS:
                 n = np.array([r[m]["interventions"] for r in runs], float)

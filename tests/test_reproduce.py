@@ -108,3 +108,23 @@ def test_own_capture_without_a_reference_town(tmp_path):
     assert set(results["table_i"]["1"]) == {"Ours", "Ours+IMU", "IMU alone", "Ours+IMU (map)"}
     assert results["sanity"]["0,0 1,0 1,1"]["expert"]["interventions"] == 0
     assert "no reference town" in (out / "report.md").read_text()
+
+
+def test_seeds_spread_marks_and_rank():
+    """The report's arithmetic: means with spread, marks only where every seed agrees, the paper's order."""
+    from nerfgym.experiments.report import aggregate, rank_check, versus
+
+    def row(imit, imit_gv, ours, ours_gv):
+        return {"route": "loop", **{m: {"interventions": n, "position_rmse_m": 0.1, "converged_after_s": None}
+                                    for m, n in zip(("Imit", "Imit+GV", "Ours", "Ours+GV"), (imit, imit_gv, ours,
+                                                                                           ours_gv), strict=True)}}
+
+    mean = aggregate([{"1": row(9, 3, 4, 1)}, {"1": row(7, 2, 5, 0)}])["1"]
+    assert mean["route"] == "loop" and mean["Imit"]["interventions"] == 8.0
+    assert mean["Imit"]["std"]["interventions"] == pytest.approx(np.sqrt(2.0))
+    assert mean["Imit"]["runs"]["interventions"] == [9, 7] and mean["Imit"]["converged_after_s"] is None
+    assert versus(mean["Imit"], "interventions", 10) == " (better)"  # 9 and 7 are both under 10
+    assert versus(mean["Imit"], "interventions", 8) == ""  # one seed either side
+    assert versus(mean["Ours+GV"], "interventions", 0.0) == ""  # 1 and 0: not every seed is over 0
+    assert rank_check(mean) == (True, ["Ours+GV", "Imit+GV", "Ours", "Imit"])
+    assert rank_check(aggregate([row(1, 3, 4, 2)]))[0] is False  # Imit best: the order does not hold

@@ -1,9 +1,10 @@
 """The protocol of ``nerfgym reproduce``: the sizes and seeds of every stage, as typed dataclasses.
 
-``Protocol.full()`` is the paper's protocol at our scale, ``Protocol.quick()`` a smaller one (about 20
-minutes on 2 cores), ``Protocol.tiny()`` a toy one for tests. Seeds: ``Protocol.seed`` lays out the
-towns and seeds their fits (the world); ``DrivingProtocol.seed`` and ``LocalizationProtocol.seed``
-seed the experiments run in that world (demos, perturbation views, network training, deployment).
+``Protocol.full()`` is the paper's protocol at our scale, ``Protocol.quick()`` a smaller one (about 15
+minutes on 2 cores with its 2 seeds), ``Protocol.tiny()`` a toy one for tests. Seeds: ``Protocol.seed`` lays
+out the towns and seeds their fits (the world); ``DrivingProtocol.seed`` and ``LocalizationProtocol.seed``
+seed the experiments run in that world (demos, perturbation views, network training, deployment), once per
+seed of ``Protocol.experiment_seeds()``.
 """
 
 from __future__ import annotations
