@@ -190,7 +190,6 @@ class Fleet:
             obs["state"] = np.stack([self.speed, self.steer], -1).astype(np.float32)
         return obs
 
-
     def _normal(self) -> np.ndarray:
         """(N,) one standard normal draw per car, each from its own generator."""
         return np.array([r.standard_normal() for r in self.rngs])
