@@ -2,9 +2,10 @@
 (image, expert action) pairs, and store them as a versioned dataset file.
 
 File: an .npz of ``images`` (N, H, W, 3) uint8, ``actions`` (N, A) float32 (the expert's clean
-command, also where noise was executed), ``poses`` (N, 3) [x, y, yaw], ``episodes`` (N,) int and a
-JSON ``header`` (format, version, the producing config). Minari would be the standard container, but
-it adds a dependency for what five arrays hold; the loader validates every array.
+command, also where noise was executed), ``poses`` (N, 3) [x, y, yaw], ``episodes`` (N,) int (-1: a
+perturbation view) and a JSON ``header`` (format, version, the producing config). The same data can go to
+a Minari dataset instead (:mod:`nerfgym.agents.minari_io`, the optional ``minari`` extra); the loader reads
+either and validates every array.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from nerfgym.agents.expert import rollout
+from nerfgym.agents.expert import Rollout, rollout
 from nerfgym.errors import ArtifactError
 from nerfgym.io import read_npz_artifact, write_npz_artifact
 
@@ -25,6 +26,12 @@ ARRAYS = ("images", "actions", "poses", "episodes")
 
 def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, wander: float = 0.0,
                   wander_time: float = 3.0, max_steps: int = 1000, progress: bool = False) -> dict:
+    """The arrays of a demo dataset (see the module's docstring) from :func:`collect_rollouts`' drives."""
+    return demo_arrays(collect_rollouts(env, episodes, seed, noise, wander, wander_time, max_steps, progress))
+
+
+def collect_rollouts(env, episodes: int, seed: int = 0, noise: float = 0.0, wander: float = 0.0,
+                     wander_time: float = 3.0, max_steps: int = 1000, progress: bool = False) -> list[Rollout]:
     """Drive ``episodes`` episodes of ``env`` (a single NerfCity env) with the expert.
 
     ``wander``: a human driver's natural wander, the standard deviation [m] of a slow lateral drift (an
@@ -46,9 +53,14 @@ def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, wander:
             label = human.predict(obs, episode_start=np.array([start]))[0]
         return np.clip(label + rng.normal(0.0, noise, label.shape), -1, 1).astype(np.float32)
 
+    return [rollout(env, wobble, seed=seed + k, max_steps=max_steps)
+            for k in tqdm(range(episodes), desc="demos", unit="episode", disable=not progress)]
+
+
+def demo_arrays(rollouts: list[Rollout]) -> dict:
+    """images, actions (the expert's labels), poses and episodes (the rollout's index) of every step."""
     out: dict[str, list] = {k: [] for k in ARRAYS}
-    for k in tqdm(range(episodes), desc="demos", unit="episode", disable=not progress):
-        r = rollout(env, wobble, seed=seed + k, max_steps=max_steps)
+    for k, r in enumerate(rollouts):
         out["images"] += r.observations[:-1]
         out["actions"] += r.labels
         out["poses"] += [i["pose"] for i in r.infos[:-1]]
@@ -63,10 +75,17 @@ def save_dataset(path: str | os.PathLike, data: dict, config: dict) -> None:
     write_npz_artifact(path, header, {k: np.asarray(data[k]) for k in ARRAYS if k in data}, compress=True)
 
 
-def load_dataset(path: str | os.PathLike) -> tuple[dict, dict]:
-    """(arrays, header) of a dataset written by :func:`save_dataset`; ArtifactError on anything amiss."""
-    path = Path(path)
-    header, data = read_npz_artifact(path, DEMO_FORMAT, DEMO_VERSION, "dataset")
+def load_dataset(source: str | os.PathLike) -> tuple[dict, dict]:
+    """(arrays, header) of a dataset: an .npz written by :func:`save_dataset`, or the id of a local Minari
+    dataset written by :func:`nerfgym.agents.minari_io.save_minari` (with its perturbation views, if any).
+    ArtifactError on anything amiss."""
+    path = Path(source)
+    if path.suffix != ".npz" and not path.exists():
+        from nerfgym.agents.minari_io import load_minari
+
+        data, header = load_minari(str(source))
+    else:
+        header, data = read_npz_artifact(path, DEMO_FORMAT, DEMO_VERSION, "dataset")
     for k in ("images", "actions"):
         if k not in data:
             raise ArtifactError(f"{path}: array {k!r} missing")

@@ -55,12 +55,13 @@ Act = Callable[[Any, np.ndarray, bool], np.ndarray]
 @dataclass
 class Rollout:
     """One drive: ``observations`` and ``infos`` (T + 1: after the reset, then after each step), the expert's
-    ``labels`` and the executed ``actions`` (T each), and how it ended."""
+    ``labels``, the executed ``actions`` and the ``rewards`` (T each), and how it ended."""
 
     observations: list = field(default_factory=list)
     infos: list[dict] = field(default_factory=list)
     labels: list[np.ndarray] = field(default_factory=list)
     actions: list[np.ndarray] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)
     terminated: bool = False
     truncated: bool = False
     stopped: bool = False
@@ -84,11 +85,12 @@ def rollout(env, act: Act | None = None, *, seed: int | None = None, options: di
     for k in range(max_steps):
         label, _ = expert.predict(obs, episode_start=np.array([k == 0]))
         action = label if act is None else act(obs, label, k == 0)
-        obs, _, out.terminated, out.truncated, info = env.step(action)
+        obs, reward, out.terminated, out.truncated, info = env.step(action)
         out.observations.append(obs)
         out.infos.append(info)
         out.labels.append(label)
         out.actions.append(action)
+        out.rewards.append(float(reward))
         if out.terminated or out.truncated:
             break
         if until is not None and until(info):

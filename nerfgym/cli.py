@@ -9,7 +9,7 @@ from dataclasses import fields
 from itertools import pairwise
 
 from nerfgym.envs.config import RENDERERS
-from nerfgym.errors import NerfgymError
+from nerfgym.errors import ConfigError, NerfgymError
 
 
 def _add_dataclass_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()) -> None:
@@ -118,12 +118,20 @@ def _collect(args: argparse.Namespace) -> None:
 
     import nerfgym  # noqa: F401  (registers NerfCity-v0)
     from nerfgym.agents.augment import AugmentConfig, augmentation_views
-    from nerfgym.agents.demos import collect_demos, save_dataset
+    from nerfgym.agents.demos import collect_rollouts, demo_arrays, save_dataset
 
+    if (args.format == "npz") != (args.dataset_id is None) or (args.format == "npz") != (args.out is not None):
+        raise ConfigError("--format npz needs --out FILE.npz, --format minari needs --dataset-id "
+                          f"NAMESPACE/NAME-vN (got --out {args.out}, --dataset-id {args.dataset_id})")
+    if args.format == "minari":
+        from nerfgym.agents.minari_io import new_dataset_ids, perturbation_rollouts, save_minari
+
+        new_dataset_ids(args.dataset_id, bool(args.perturbations))  # before driving: a bad id fails at once
     env = gym.make("NerfCity-v0", scene=args.scene, route=args.route, renderer=args.renderer)
-    data = collect_demos(env, args.episodes, seed=args.seed, noise=args.noise, wander=args.wander,
-                         progress=not args.quiet)
-    augment = None
+    rollouts = collect_rollouts(env, args.episodes, seed=args.seed, noise=args.noise, wander=args.wander,
+                                progress=not args.quiet)
+    data = demo_arrays(rollouts)
+    augment, aug = None, None
     if args.perturbations:
         augment = AugmentConfig(**{f.name: getattr(args, f.name) for f in fields(AugmentConfig)
                                    if f.name not in ("views", "seed")}, views=args.perturbations, seed=args.seed)
@@ -133,8 +141,13 @@ def _collect(args: argparse.Namespace) -> None:
     env_config = env.unwrapped.config.to_dict()  # type: ignore[attr-defined]
     config = {"env": env_config, "episodes": args.episodes, "noise": args.noise, "wander": args.wander,
               "seed": args.seed, "augment": augment.to_dict() if augment else None}
-    save_dataset(args.out, data, config)
-    print(f"wrote {args.out}: {len(data['images'])} images ({int((data['episodes'] >= 0).sum())} from "
+    if args.format == "minari":
+        ids = save_minari(args.dataset_id, env, rollouts, config, perturbation_rollouts(env, aug) if aug else None)
+        where = "Minari dataset " + " and ".join(ids)
+    else:
+        save_dataset(args.out, data, config)
+        where = args.out
+    print(f"wrote {where}: {len(data['images'])} images ({int((data['episodes'] >= 0).sum())} from "
           f"{args.episodes} expert episodes, {int((data['episodes'] < 0).sum())} perturbation views)")
 
 
@@ -226,8 +239,15 @@ def build_parser() -> argparse.ArgumentParser:
     collect = sub.add_parser("collect", help="record expert demos (and perturbation views) in NerfCity-v0",
                              description="Drive the pure-pursuit expert along a route and record (image, expert "
                                          "action) pairs; --perturbations N adds N off-path views labelled with "
-                                         "recovery steering (Algorithm 2). Writes one dataset file (.npz).")
-    collect.add_argument("--out", required=True, help="dataset file to write (.npz)")
+                                         "recovery steering (Algorithm 2). Writes one dataset file (.npz), or "
+                                         "a local Minari dataset (and one of the perturbation views).")
+    collect.add_argument("--format", choices=("npz", "minari"), default="npz",
+                         help="npz: one file (--out); minari: a local Minari dataset (--dataset-id), needs the "
+                              "minari extra (default: npz)")
+    collect.add_argument("--out", default=None, help="dataset file to write (.npz)")
+    collect.add_argument("--dataset-id", default=None, dest="dataset_id",
+                         help="Minari dataset id, e.g. nerfcity/loop-expert-v0; perturbation views go to "
+                              "nerfcity/loop-expert-perturbations-v0")
     collect.add_argument("--scene", default=None, help="scene folder (default: the town shipped with nerfgym)")
     collect.add_argument("--route", default="loop", help="named route (loop, outer, zigzag) (default: loop)")
     collect.add_argument("--renderer", default="field", choices=RENDERERS)
