@@ -75,12 +75,14 @@ def perturbation_rollouts(env, views: dict) -> list[Rollout]:
 
 
 def _buffer(r: Rollout, episode: int):
+    """Minari's buffer of one rollout: the infos of every observation (the step-only flags False at the reset)
+    and its label; the last step terminated as the env said, or truncated."""
     from minari.data_collector.episode_buffer import EpisodeBuffer
 
     steps = len(r.actions)
     done = np.zeros(steps, bool)
     done[-1] = True
-    template = {k: np.zeros_like(np.asarray(v)) for i in r.infos for k, v in i.items()}  # reset lacks step flags
+    template = {k: np.zeros_like(np.asarray(v)) for i in r.infos for k, v in i.items()}
     infos = {k: np.stack([np.asarray(i.get(k, z)) for i in r.infos]) for k, z in template.items()}
     labels = np.asarray(r.labels, np.float32)
     infos["label"] = np.concatenate([labels, np.full_like(labels[:1], np.nan)])

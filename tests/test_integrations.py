@@ -1,5 +1,5 @@
 """What users plug in: Gymnasium's observation wrappers, SB3's subprocess and frame-stacking vector envs, and
-the README's rl-zoo3 command (Minari and RLlib have their own tests)."""
+RLlib's env creator, and the README's rl-zoo3 command (Minari and RLlib's training have their own tests)."""
 
 from __future__ import annotations
 
@@ -43,6 +43,17 @@ def test_sb3_subproc_vec_env_with_frame_stack():
         assert model.num_timesteps == 64
     finally:
         vec.close()
+
+
+def test_make_env_scales_images_for_rllib():
+    from nerfgym.agents.rllib import make_env
+
+    vec = make_env({"renderer": "flat", "num_envs": 3})
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (3, 64, 64, 3) and obs.dtype == np.float32 and 0 < obs.max() <= 1
+    assert vec.single_observation_space.contains(obs[0]) and vec.observation_space.contains(obs)
+    single = make_env({"renderer": "flat"})
+    assert single.observation_space.contains(single.reset(seed=0)[0])
 
 
 @pytest.mark.slow
