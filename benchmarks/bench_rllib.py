@@ -14,6 +14,7 @@ python benchmarks/bench_rllib.py [--runners 2] [--envs-per-runner 4] [--iteratio
 from __future__ import annotations
 
 import argparse
+import os
 import runpy
 import time
 from pathlib import Path
@@ -26,6 +27,7 @@ def rllib_rate(runners: int, envs_per_runner: int, iterations: int, renderer: st
     """Env steps/s of RLlib PPO training iterations, after a warm-up iteration."""
     import ray
 
+    os.environ.setdefault("RAY_worker_niceness", "0")  # as the SB3 peer (Ray's default is 15)
     ray.init(num_cpus=max(2, runners), include_dashboard=False, log_to_driver=False)
     try:
         config = EXAMPLE["ppo_config"](runners, envs_per_runner, renderer=renderer)

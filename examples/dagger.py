@@ -6,7 +6,7 @@ aggregate, retrain. Prints one row per iteration: data size, the policy's share 
 and the policy's drive in the reference town with a safety driver (interventions, path RMSE), as
 the driving experiment deploys (:func:`nerfgym.experiments.deploy_row`).
 
-Run: python examples/dagger.py --route loop --iterations 3
+Run: python examples/dagger.py --route loop --iterations 3 [--demos runs/demos.npz | --demos nerfcity/loop-expert-v0]
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import gymnasium as gym
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.bc import BCConfig
 from nerfgym.agents.dagger import dagger
-from nerfgym.agents.demos import collect_demos
+from nerfgym.agents.demos import collect_demos, load_dataset
 from nerfgym.experiments import deploy_row
 
 
@@ -30,10 +30,13 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=2, help="policy rollouts per iteration")
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--demos", default=None,
+                        help="start from this dataset: an .npz or a Minari id from nerfgym collect (default: drive "
+                             "3 expert episodes now)")
     args = parser.parse_args()
 
     env = gym.make("NerfCity-v0", route=args.route, start=0.0)
-    demos = collect_demos(env, 3, seed=args.seed, noise=0.1)
+    demos = collect_demos(env, 3, seed=args.seed, noise=0.1) if args.demos is None else load_dataset(args.demos)[0]
 
     def in_reference_town(policy) -> dict:
         r = deploy_row(policy, args.route, "reference", None, args.seed)

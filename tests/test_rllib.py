@@ -15,7 +15,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "rllib_ppo.py"
 
 
 @pytest.mark.slow
-def test_rllib_ppo_with_two_env_runners_learns():
+def test_rllib_ppo_with_two_env_runners_learns(monkeypatch):
     import ray
     import torch
 
@@ -24,6 +24,7 @@ def test_rllib_ppo_with_two_env_runners_learns():
               .env_runners(rollout_fragment_length=64)
               .training(train_batch_size_per_learner=256, minibatch_size=64, num_epochs=2))
     torch.set_num_threads(1)  # as the example's learner: the env runners take the cores
+    monkeypatch.setenv("RAY_worker_niceness", "0")  # Ray's default, 15, starves the runners on a busy machine
     ray.init(num_cpus=2, include_dashboard=False)
     try:
         algo = config.build_algo()
