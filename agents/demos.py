@@ -11,6 +11,7 @@ either and validates every array.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -59,14 +60,19 @@ def collect_rollouts(env, episodes: int, seed: int = 0, noise: float = 0.0, wand
 
 def demo_arrays(rollouts: list[Rollout]) -> dict:
     """images, actions (the expert's labels), poses and episodes (the rollout's index) of every step."""
+    return stack_steps((r.observations[:-1], r.labels, [i["pose"] for i in r.infos[:-1]], k)
+                       for k, r in enumerate(rollouts))
+
+
+def stack_steps(episodes) -> dict:
+    """A dataset's arrays from (images, labels, poses, episode) of each episode (labelled steps only)."""
     out: dict[str, list] = {k: [] for k in ARRAYS}
-    for k, r in enumerate(rollouts):
-        out["images"] += r.observations[:-1]
-        out["actions"] += r.labels
-        out["poses"] += [i["pose"] for i in r.infos[:-1]]
-        out["episodes"] += [k] * len(r.labels)
-    return {"images": np.stack(out["images"]), "actions": np.stack(out["actions"]).astype(np.float32),
-            "poses": np.stack(out["poses"]), "episodes": np.array(out["episodes"], np.int64)}
+    for images, labels, poses, k in episodes:
+        out["images"].append(np.asarray(images))
+        out["actions"].append(np.asarray(labels, np.float32).reshape(len(labels), -1))
+        out["poses"].append(np.asarray(poses))
+        out["episodes"].append(np.full(len(labels), k, np.int64))
+    return {k: np.concatenate(v) for k, v in out.items()}
 
 
 def save_dataset(path: str | os.PathLike, data: dict, config: dict) -> None:
@@ -80,7 +86,7 @@ def load_dataset(source: str | os.PathLike) -> tuple[dict, dict]:
     dataset written by :func:`nerfgym.agents.minari_io.save_minari` (with its perturbation views, if any).
     ArtifactError on anything amiss."""
     path = Path(source)
-    if path.suffix != ".npz" and not path.exists():
+    if path.suffix != ".npz" and not path.exists() and re.fullmatch(r"[\w/.-]+-v\d+", str(source)):
         from nerfgym.agents.minari_io import load_minari
 
         data, header = load_minari(str(source))

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nerfgym.agents.augment import AugmentConfig, perturbed_poses, recovery_steering
+from nerfgym.agents.demos import stack_steps
 from nerfgym.agents.expert import Rollout
 from nerfgym.errors import ArtifactError, ConfigError
 
@@ -63,11 +65,13 @@ def new_dataset_ids(dataset_id: str, perturbations: bool) -> list[str]:
     return ids
 
 
-def perturbation_rollouts(env, views: dict) -> list[Rollout]:
-    """One step of ``env`` per perturbation view of :func:`~nerfgym.agents.augment.augmentation_views`: reset at
-    its pose, then its recovery action, executed and labelled."""
+def perturbation_rollouts(env, cfg: AugmentConfig) -> list[Rollout]:
+    """One step of ``env`` per perturbation view (:func:`~nerfgym.agents.augment.perturbed_poses`): reset at
+    its pose, then its recovery steering, executed and labelled. The observation is the env's own, so the view
+    of :func:`~nerfgym.agents.augment.augmentation_views` where the env adds no camera effects."""
+    poses, s = perturbed_poses(env, cfg)
     out = []
-    for pose, action in zip(views["poses"], views["actions"], strict=True):
+    for pose, action in zip(poses, recovery_steering(env, poses, s), strict=True):
         obs, info = env.reset(options={"pose": pose})
         nxt, reward, terminated, truncated, info1 = env.step(action)
         out.append(Rollout([obs, nxt], [info, info1], [action], [action], [float(reward)], terminated, truncated))
@@ -122,41 +126,41 @@ def save_minari(dataset_id: str, env, rollouts: list[Rollout], config: dict,
 
     ids = new_dataset_ids(dataset_id, bool(perturbations))
     root, dest = get_dataset_path(), {i: get_dataset_path(i) for i in ids}
-    header = {"format": MINARI_FORMAT, "format_version": MINARI_VERSION, "config": config,
-              "perturbations": ids[1] if perturbations else None}
+    header = {"format": MINARI_FORMAT, "format_version": MINARI_VERSION, "config": config}
+    headers = [{**header, "perturbations": ids[1] if perturbations else None}, {**header, "views_of": dataset_id}]
     about = ["Expert drives of NerfCity-v0; infos['label'] is the expert's clean action, what BC learns",
              "Perturbation views (off-route poses), one step each, the recovery steering executed and labelled"]
     with _staging(root) as tmp, warnings.catch_warnings():
         warnings.filterwarnings("ignore", ".*is set to None", UserWarning)  # no e-mail or permalink to give
-        for i, eps, text in zip(ids, (rollouts, perturbations or []), about, strict=False):
+        for i, eps, head, text in zip(ids, (rollouts, perturbations or []), headers, about, strict=False):
             ds = minari.create_dataset_from_buffers(
                 i, [_buffer(r, k) for k, r in enumerate(eps)], env=env, eval_env=env, author="nerfgym",
                 algorithm_name="nerfgym pure-pursuit expert", description=text, jpeg_encoding=False)
-            ds.storage.update_metadata({"nerfgym": header})
-        for i in ids:  # with the namespace's metadata file, where the namespace is new
-            meta = (tmp / i).parent / NAMESPACE_METADATA_FILENAME
-            dest[i].parent.mkdir(parents=True, exist_ok=True)
-            if meta.exists() and not (dest[i].parent / meta.name).exists():
-                shutil.copy(meta, dest[i].parent / meta.name)
-            os.replace(tmp / i, dest[i])
+            ds.storage.update_metadata({"nerfgym": head})
+        moved: list[Path] = []
+        try:
+            for i in reversed(ids):  # the views first: the demos, which point at them, appear last
+                meta = (tmp / i).parent / NAMESPACE_METADATA_FILENAME  # a new namespace's metadata file too
+                dest[i].parent.mkdir(parents=True, exist_ok=True)
+                if meta.exists() and not (dest[i].parent / meta.name).exists():
+                    shutil.copy(meta, dest[i].parent / meta.name)
+                os.replace(tmp / i, dest[i])
+                moved.append(dest[i])
+        except OSError:
+            for d in moved:
+                shutil.rmtree(d, ignore_errors=True)
+            raise
     return ids
 
 
 def _arrays(ds, episode: int | None) -> dict:
-    """images, actions (labels), poses and episodes (the episode's id, or ``episode``) of every labelled step."""
-    out: dict[str, list] = {"images": [], "actions": [], "poses": [], "episodes": []}
-    for ep in ds.iterate_episodes():
-        out["images"].append(ep.observations[:-1])
-        out["actions"].append(ep.infos["label"][:-1])
-        out["poses"].append(ep.infos["pose"][:-1])
-        out["episodes"].append(np.full(len(ep.actions), ep.id if episode is None else episode, np.int64))
-    return {k: np.concatenate(v) for k, v in out.items()}
+    """The dataset arrays of a Minari dataset's labelled steps, each episode's id (or ``episode``) as its episode."""
+    return stack_steps((ep.observations[:-1], ep.infos["label"][:-1], ep.infos["pose"][:-1],
+                        ep.id if episode is None else episode) for ep in ds.iterate_episodes())
 
 
-def load_minari(dataset_id: str) -> tuple[dict, dict]:
-    """(arrays, header) of a dataset written by :func:`save_minari`, its perturbation views appended (episode
-    -1), as :func:`nerfgym.agents.demos.load_dataset` gives them; ArtifactError on anything amiss."""
-    minari = _minari()
+def _open(minari, dataset_id: str):
+    """(dataset, nerfgym header) of a local Minari dataset written by :func:`save_minari`; ArtifactError if not."""
     try:
         ds = minari.load_dataset(dataset_id)
     except (FileNotFoundError, ValueError) as e:
@@ -166,12 +170,20 @@ def load_minari(dataset_id: str) -> tuple[dict, dict]:
     if got != (MINARI_FORMAT, MINARI_VERSION):
         raise ArtifactError(f"Minari dataset {dataset_id!r}: nerfgym format {got}, expected {MINARI_FORMAT!r} "
                             f"version {MINARI_VERSION} (written by nerfgym.agents.minari_io.save_minari)")
+    return ds, header
+
+
+def load_minari(dataset_id: str) -> tuple[dict, dict]:
+    """(arrays, header) of a dataset written by :func:`save_minari`, as :func:`nerfgym.agents.demos.load_dataset`
+    gives them: the demos with their perturbation views appended, or the views alone (episode -1 each).
+    ArtifactError on anything amiss."""
+    minari = _minari()
+    ds, header = _open(minari, dataset_id)
     try:
-        data = _arrays(ds, None)
-        if header["perturbations"]:
-            extra = _arrays(minari.load_dataset(header["perturbations"]), -1)
+        data = _arrays(ds, -1 if header.get("views_of") else None)
+        if header.get("perturbations"):
+            extra = _arrays(_open(minari, header["perturbations"])[0], -1)
             data = {k: np.concatenate([data[k], extra[k]]) for k in data}
-    except (KeyError, FileNotFoundError) as e:
+    except KeyError as e:
         raise ArtifactError(f"Minari dataset {dataset_id!r}: {e} missing") from None
-    data["actions"] = data["actions"].astype(np.float32)
     return data, header

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -49,8 +50,10 @@ def main() -> None:
     worst: dict[str, tuple[float, str]] = {}
     differ = 0
     for path, x in cells.items():
-        d = abs(x - other[path])
-        differ += d > 0
+        y = other[path]
+        same = x == y or (math.isnan(x) and math.isnan(y))
+        d = 0.0 if same else math.inf if math.isnan(x) or math.isnan(y) else abs(x - y)
+        differ += not same
         metric = path[-1]
         if d > worst.get(metric, (0.0, ""))[0]:
             worst[metric] = (d, "/".join(path[:-1]))

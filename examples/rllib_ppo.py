@@ -45,7 +45,8 @@ def ppo_config(runners: int = 2, envs_per_runner: int = 4, route: str = "loop", 
                       minibatch_size=int(ZOO["batch_size"]), num_epochs=int(ZOO["n_epochs"]),
                       lr=ZOO["learning_rate"], gamma=ZOO["gamma"], lambda_=ZOO["gae_lambda"],
                       clip_param=ZOO["clip_range"], entropy_coeff=ZOO["ent_coef"], vf_loss_coeff=ZOO["vf_coef"],
-                      grad_clip=ZOO["max_grad_norm"])
+                      grad_clip=ZOO["max_grad_norm"],
+                      use_kl_loss=False, vf_clip_param=float("inf"))  # as SB3's PPO: no KL term, no value clip
             .rl_module(model_config=DefaultModelConfig(**PAPER_CNN))
             .debugging(seed=seed))
 

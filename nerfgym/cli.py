@@ -130,25 +130,28 @@ def _collect(args: argparse.Namespace) -> None:
     env = gym.make("NerfCity-v0", scene=args.scene, route=args.route, renderer=args.renderer)
     rollouts = collect_rollouts(env, args.episodes, seed=args.seed, noise=args.noise, wander=args.wander,
                                 progress=not args.quiet)
-    data = demo_arrays(rollouts)
-    augment, aug = None, None
+    augment = None
     if args.perturbations:
         augment = AugmentConfig(**{f.name: getattr(args, f.name) for f in fields(AugmentConfig)
                                    if f.name not in ("views", "seed")}, views=args.perturbations, seed=args.seed)
-        aug = augmentation_views(env, augment)
-        aug["episodes"] = np.full(len(aug["images"]), -1)  # -1: a perturbation view, not from an episode
-        data = {k: np.concatenate([data[k], aug[k]]) for k in data}
     env_config = env.unwrapped.config.to_dict()  # type: ignore[attr-defined]
     config = {"env": env_config, "episodes": args.episodes, "noise": args.noise, "wander": args.wander,
               "seed": args.seed, "augment": augment.to_dict() if augment else None}
     if args.format == "minari":
-        ids = save_minari(args.dataset_id, env, rollouts, config, perturbation_rollouts(env, aug) if aug else None)
+        ids = save_minari(args.dataset_id, env, rollouts, config,
+                          perturbation_rollouts(env, augment) if augment else None)
         where = "Minari dataset " + " and ".join(ids)
     else:
+        data = demo_arrays(rollouts)
+        if augment:
+            aug = augmentation_views(env, augment)
+            aug["episodes"] = np.full(len(aug["images"]), -1)  # -1: a perturbation view, not from an episode
+            data = {k: np.concatenate([data[k], aug[k]]) for k in data}
         save_dataset(args.out, data, config)
         where = args.out
-    print(f"wrote {where}: {len(data['images'])} images ({int((data['episodes'] >= 0).sum())} from "
-          f"{args.episodes} expert episodes, {int((data['episodes'] < 0).sum())} perturbation views)")
+    steps = sum(len(r.labels) for r in rollouts)
+    print(f"wrote {where}: {steps} images from {args.episodes} expert episodes, "
+          f"{augment.views if augment else 0} perturbation views")
 
 
 def _reproduce(args: argparse.Namespace) -> None:

@@ -65,3 +65,34 @@ def test_minari_errors_name_the_dataset(minari_root):
     assert minari.load_dataset("nerfcity/few-v0").total_episodes == 1
     with pytest.raises(ArtifactError, match="nerfcity/none-v0.*neither a dataset file nor a local Minari dataset"):
         load_dataset("nerfcity/none-v0")
+    with pytest.raises(ArtifactError, match="runs/demos: file not found"):  # not an id: a mistyped path
+        load_dataset("runs/demos")
+
+
+def test_a_failed_write_leaves_no_dataset(minari_root, monkeypatch):
+    import gymnasium as gym
+
+    from nerfgym.agents.augment import AugmentConfig
+    from nerfgym.agents.demos import collect_rollouts, load_dataset
+    from nerfgym.agents.minari_io import perturbation_rollouts, save_minari
+
+    env = gym.make("NerfCity-v0", renderer="flat")
+    drives, views = collect_rollouts(env, 1, max_steps=20), perturbation_rollouts(env, AugmentConfig(views=3))
+    real, calls = minari.create_dataset_from_buffers, []
+
+    def second_fails(*args, **kwargs):
+        calls.append(args[0])
+        if len(calls) == 2:
+            raise OSError("disk full")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(minari, "create_dataset_from_buffers", second_fails)
+    with pytest.raises(OSError, match="disk full"):
+        save_minari("nerfcity/half-v0", env, drives, {}, views)
+    assert minari.list_local_datasets() == {} and not list(minari_root.glob(".nerfgym-*"))
+    monkeypatch.setattr(minari, "create_dataset_from_buffers", real)
+    assert save_minari("nerfcity/half-v0", env, drives, {}, views) == ["nerfcity/half-v0",
+                                                                     "nerfcity/half-perturbations-v0"]
+    alone, header = load_dataset("nerfcity/half-perturbations-v0")  # the views alone, once each
+    assert len(alone["images"]) == 3 and (alone["episodes"] == -1).all() and header["views_of"] == "nerfcity/half-v0"
+    assert len(load_dataset("nerfcity/half-v0")[0]["images"]) == 20 + 3
