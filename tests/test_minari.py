@@ -65,7 +65,7 @@ def test_minari_errors_name_the_dataset(minari_root):
     assert minari.load_dataset("nerfcity/few-v0").total_episodes == 1
     with pytest.raises(ArtifactError, match="nerfcity/none-v0.*neither a dataset file nor a local Minari dataset"):
         load_dataset("nerfcity/none-v0")
-    with pytest.raises(ArtifactError, match="runs/demos: file not found"):  # not an id: a mistyped path
+    with pytest.raises(ArtifactError, match="runs/demos: dataset not found"):  # not an id: a mistyped path
         load_dataset("runs/demos")
 
 
