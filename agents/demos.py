@@ -89,7 +89,8 @@ def load_dataset(source: str | os.PathLike) -> tuple[dict, dict]:
     if path.suffix != ".npz" and not path.exists() and re.fullmatch(r"[\w/.-]+-v\d+", str(source)):
         from nerfgym.agents.minari_io import load_minari
 
-        data, header = load_minari(str(source))
+        episodes, header = load_minari(str(source))
+        data = stack_steps(episodes)
     else:
         header, data = read_npz_artifact(path, DEMO_FORMAT, DEMO_VERSION, "dataset")
     for k in ("images", "actions"):

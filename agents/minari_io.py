@@ -6,7 +6,7 @@ the reset's first), plus ``infos["label"]``, the expert's clean action for the o
 behaviour cloning learns (NaN at the last observation, which has no action). Perturbation views (Algorithm 2)
 go to a second dataset, ``namespace/name-perturbations-vN``, one real step each: the car reset at the
 perturbed pose, the recovery steering executed and labelled. Images are stored raw (no JPEG), so
-:func:`load_minari` gives back the arrays of :mod:`nerfgym.agents.demos` bit for bit. Both datasets carry
+:func:`nerfgym.agents.demos.load_dataset` gives back the arrays of an ``.npz`` bit for bit. Both datasets carry
 nerfgym's header (format, version, config) in their metadata under ``"nerfgym"``.
 
 Needs the optional extra: ``pip install "nerfgym[minari]"``.
@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 
 from nerfgym.agents.augment import AugmentConfig, perturbed_poses, recovery_steering
-from nerfgym.agents.demos import stack_steps
 from nerfgym.agents.expert import Rollout
 from nerfgym.errors import ArtifactError, ConfigError
 
@@ -153,10 +152,10 @@ def save_minari(dataset_id: str, env, rollouts: list[Rollout], config: dict,
     return ids
 
 
-def _arrays(ds, episode: int | None) -> dict:
-    """The dataset arrays of a Minari dataset's labelled steps, each episode's id (or ``episode``) as its episode."""
-    return stack_steps((ep.observations[:-1], ep.infos["label"][:-1], ep.infos["pose"][:-1],
-                        ep.id if episode is None else episode) for ep in ds.iterate_episodes())
+def _episodes(ds, episode: int | None) -> list[tuple]:
+    """(images, labels, poses, episode) of each episode's labelled steps; its id or ``episode`` as the episode."""
+    return [(ep.observations[:-1], ep.infos["label"][:-1], ep.infos["pose"][:-1], ep.id if episode is None else episode)
+            for ep in ds.iterate_episodes()]
 
 
 def _open(minari, dataset_id: str):
@@ -173,17 +172,16 @@ def _open(minari, dataset_id: str):
     return ds, header
 
 
-def load_minari(dataset_id: str) -> tuple[dict, dict]:
-    """(arrays, header) of a dataset written by :func:`save_minari`, as :func:`nerfgym.agents.demos.load_dataset`
-    gives them: the demos with their perturbation views appended, or the views alone (episode -1 each).
-    ArtifactError on anything amiss."""
+def load_minari(dataset_id: str) -> tuple[list[tuple], dict]:
+    """(episodes, header) of a dataset written by :func:`save_minari`: (images, labels, poses, episode) of each
+    episode, the perturbation views' appended (episode -1), or the views alone; what
+    :func:`nerfgym.agents.demos.load_dataset` stacks. ArtifactError on anything amiss."""
     minari = _minari()
     ds, header = _open(minari, dataset_id)
     try:
-        data = _arrays(ds, -1 if header.get("views_of") else None)
+        episodes = _episodes(ds, -1 if header.get("views_of") else None)
         if header.get("perturbations"):
-            extra = _arrays(_open(minari, header["perturbations"])[0], -1)
-            data = {k: np.concatenate([data[k], extra[k]]) for k in data}
+            episodes += _episodes(_open(minari, header["perturbations"])[0], -1)
     except KeyError as e:
         raise ArtifactError(f"Minari dataset {dataset_id!r}: {e} missing") from None
-    return data, header
+    return episodes, header
