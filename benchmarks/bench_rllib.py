@@ -7,7 +7,7 @@ driver; SB3 steps one batched env (:class:`nerfgym.agents.sb3.NerfCityVecEnv`) a
 Measured: env steps per second of training (sampling and learning), after one warm-up iteration each. Both
 learners run on one torch thread, as examples/rllib_ppo.py's does.
 
-Run (in the rllib extra's virtual environment, with the rl extra too):
+Run (in the rllib extra's virtual environment):
 python benchmarks/bench_rllib.py [--runners 2] [--envs-per-runner 4] [--iterations 4]
 """
 
