@@ -20,7 +20,8 @@ import time
 from pathlib import Path
 
 COMMAND = "python benchmarks/bench_rllib.py"
-EXAMPLE = runpy.run_path(str(Path(__file__).resolve().parents[1] / "examples" / "rllib_ppo.py"))
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = runpy.run_path(str(ROOT / "examples" / "rllib_ppo.py"))
 
 
 def rllib_rate(runners: int, envs_per_runner: int, iterations: int, renderer: str) -> float:
@@ -33,10 +34,9 @@ def rllib_rate(runners: int, envs_per_runner: int, iterations: int, renderer: st
         config = EXAMPLE["ppo_config"](runners, envs_per_runner, renderer=renderer)
         algo = config.build_algo()
         algo.train()
-        t0, steps = time.perf_counter(), 0
-        for _ in range(iterations):
-            steps += int(algo.train()["env_runners"]["num_env_steps_sampled"])
-        rate = steps / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        rows, _ = EXAMPLE["train"](config, iterations, log=lambda line: None, algo=algo)
+        rate = rows[-1]["env_steps"] / (time.perf_counter() - t0)
         algo.stop()
     finally:
         ray.shutdown()
@@ -49,11 +49,10 @@ def sb3_rate(envs: int, iterations: int, renderer: str) -> float:
 
     from nerfgym.agents.sb3 import NerfCityVecEnv, PaperCNN
 
-    zoo = EXAMPLE["ZOO"]
-    args = {k: v for k, v in zoo.items() if k not in ("policy", "n_envs", "n_timesteps", "policy_kwargs")}
+    args = runpy.run_path(str(ROOT / "examples" / "train_ppo.py"))["HYPERPARAMS"]  # its PPO arguments
     model = PPO("CnnPolicy", NerfCityVecEnv(envs, renderer=renderer), seed=0,
                 policy_kwargs={"features_extractor_class": PaperCNN}, **args)
-    per_iteration = envs * int(zoo["n_steps"])
+    per_iteration = envs * int(args["n_steps"])
     model.learn(per_iteration)
     t0 = time.perf_counter()
     model.learn(per_iteration * iterations, reset_num_timesteps=False)
