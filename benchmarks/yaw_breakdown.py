@@ -1,0 +1,81 @@
+"""Where Table II's yaw error comes from: in the lane, or in the excursions the safety driver ends.
+
+Reads OUT/stages/driving_ROUTE_seedS.json (the driven paths of every method and of the expert) and measures,
+from each path, the angle between the direction of travel (between consecutive poses) and the route's tangent
+at the nearest centre-line point:
+
+- ``all``: over every step (close to the report's yaw RMSE, which takes the slip angle from the steering);
+- ``in lane``: over the steps within ``--lane`` of the centre line (half the safety driver's limit);
+- ``out``: the share of steps outside it, and ``out share``, their share of the squared error.
+
+The expert's row is the floor a policy that imitates it can reach. Mean ± sample std over the seeds.
+
+Run: python benchmarks/yaw_breakdown.py OUT [--scene OUT/scenes/aerial1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import nerfgym  # noqa: F401  (registers NerfCity-v0)
+from nerfgym.experiments.driving import route_arg
+from nerfgym.town.routes import wrap_angle
+
+COMMAND = "python benchmarks/yaw_breakdown.py"
+RESET = 0.12  # [m] a step longer than this (a normal one is speed * dt = 0.05 m) is the safety driver's reset
+
+
+def breakdown(path: np.ndarray, route, lane: float) -> dict[str, float]:
+    """Yaw RMSE [deg] of one driven path (T, 3) [x, y, yaw] along ``route``: all, in lane, and the out-of-lane
+    steps' share of steps and of squared error."""
+    step = np.diff(path[:, :2], axis=0)
+    drive = np.linalg.norm(step, axis=1) < RESET
+    idx, lateral = route.project(0.5 * (path[1:, :2] + path[:-1, :2]))  # at each step's midpoint
+    err2 = np.degrees(wrap_angle(np.arctan2(step[:, 1], step[:, 0]) - route.heading[idx]))[drive] ** 2
+    inside = np.abs(lateral[drive]) <= lane
+    return {"all": float(np.sqrt(err2.mean())), "in lane": float(np.sqrt(err2[inside].mean())),
+            "out": float(1 - inside.mean()), "out share": float(err2[~inside].sum() / err2.sum())}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", type=Path, help="a nerfgym reproduce folder")
+    parser.add_argument("--scene", type=Path, default=None,
+                        help="the scene the routes were driven in (default: OUT/scenes/aerial1, else the default town)")
+    parser.add_argument("--lane", type=float, default=0.1, help="[m] the in-lane band around the centre line")
+    args = parser.parse_args()
+    scene = args.scene or (args.out / "scenes" / "aerial1")
+    scene_arg = str(scene) if (scene / "scene.json").exists() else None
+    rows: dict[str, dict[str, list[dict]]] = {}
+    routes = {}
+    for f in sorted((args.out / "stages").glob("driving_*_seed*.json")):
+        route, _ = re.fullmatch(r"driving_(.+)_seed(\d+)", f.stem).groups()  # type: ignore[union-attr]
+        record = json.loads(f.read_text())
+        result, spec = record["result"], record["config"]["route"]
+        if route not in routes:
+            routes[route] = gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(spec)).unwrapped.route
+        for method, path in result["paths"].items():
+            rows.setdefault(route, {}).setdefault(method, []).append(
+                breakdown(np.asarray(path), routes[route], args.lane))
+    print(f"| route | method | yaw RMSE, all [deg] | in lane (within {args.lane} m) [deg] | steps out of lane "
+          "| their share of the squared error |")
+    print("|---|---|---|---|---|---|")
+    for route, methods in rows.items():
+        for method, runs in methods.items():
+            cells = []
+            for key, digits in (("all", 2), ("in lane", 2), ("out", 3), ("out share", 2)):
+                v = np.array([r[key] for r in runs])
+                cells.append(f"{v.mean():.{digits}f} ± {v.std(ddof=1) if len(v) > 1 else 0.0:.{digits}f}")
+            print(f"| {route} | {method} | " + " | ".join(cells) + " |")
+    print(f"\nseeds per route: {len(next(iter(next(iter(rows.values())).values())))}")
+    print(f"reproduce: {COMMAND} {args.out}" + (f" --scene {args.scene}" if args.scene else ""))
+
+
+if __name__ == "__main__":
+    main()
