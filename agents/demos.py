@@ -18,7 +18,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from nerfgym.agents.expert import Rollout, rollout
-from nerfgym.errors import ArtifactError
+from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.io import read_npz_artifact, write_npz_artifact
 
 DEMO_FORMAT, DEMO_VERSION = "nerfgym.demos", 1
@@ -104,3 +104,15 @@ def load_dataset(source: str | os.PathLike) -> tuple[dict, dict]:
         if len(v) != n:
             raise ArtifactError(f"{path}: array {k!r} has {len(v)} rows, 'images' has {n}")
     return data, header
+
+
+def check_dataset_env(data: dict, header: dict, env, source: str | os.PathLike) -> None:
+    """ConfigError unless the dataset from ``source`` (as :func:`load_dataset` returns it) was driven on ``env``'s
+    route with its image size: a policy trained on it would otherwise drive another road, or not run."""
+    want, got = env.unwrapped.config, header.get("config", {}).get("env", {})
+    route = got.get("route", want.route)
+    route = tuple(route) if isinstance(route, list) else route  # JSON has no tuples
+    shape = tuple(data["images"].shape[1:3])
+    if shape != (want.height, want.width) or route != want.route:
+        raise ConfigError(f"{source}: recorded on route {route!r} with {shape[1]}x{shape[0]} images, but the env "
+                          f"drives route {want.route!r} with {want.width}x{want.height} images")

@@ -19,7 +19,7 @@ import gymnasium as gym
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.bc import BCConfig
 from nerfgym.agents.dagger import dagger
-from nerfgym.agents.demos import collect_demos, load_dataset
+from nerfgym.agents.demos import check_dataset_env, collect_demos, load_dataset
 from nerfgym.experiments import deploy_row
 
 
@@ -36,7 +36,11 @@ def main() -> None:
     args = parser.parse_args()
 
     env = gym.make("NerfCity-v0", route=args.route, start=0.0)
-    demos = collect_demos(env, 3, seed=args.seed, noise=0.1) if args.demos is None else load_dataset(args.demos)[0]
+    if args.demos is None:
+        demos = collect_demos(env, 3, seed=args.seed, noise=0.1)
+    else:
+        demos, header = load_dataset(args.demos)
+        check_dataset_env(demos, header, env, args.demos)
 
     def in_reference_town(policy) -> dict:
         r = deploy_row(policy, args.route, "reference", None, args.seed)

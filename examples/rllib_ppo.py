@@ -17,12 +17,12 @@ Then run this with ``--address auto`` and as many ``--runners`` as the cluster h
 from __future__ import annotations
 
 import argparse
-import json
 import runpy
 import time
 from pathlib import Path
 
 from nerfgym.agents.rllib import PAPER_CNN, make_env
+from nerfgym.io import atomic_write_json
 
 ZOO = runpy.run_path(str(Path(__file__).parent / "hyperparams" / "ppo.py"))["hyperparams"]["NerfCity-v0"]
 
@@ -88,7 +88,7 @@ def main() -> None:
     ray.init(address=args.address)
     rows, algo = train(ppo_config(args.runners, args.envs_per_runner, args.route, args.seed), args.iterations)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "curve.json").write_text(json.dumps(rows, indent=1))
+    atomic_write_json(args.out / "curve.json", rows)
     algo.save_to_path(str((args.out / "checkpoint").resolve()))
     print(f"wrote {args.out / 'curve.json'} and {args.out / 'checkpoint'}")
     ray.shutdown()

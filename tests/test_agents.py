@@ -167,6 +167,20 @@ def test_demo_collection_is_seeded_and_round_trips(tmp_path):
     assert header["config"]["seed"] == 4 and all(np.array_equal(data[k], a[k]) for k in a)
 
 
+def test_a_dataset_from_another_route_or_camera_is_refused():
+    from nerfgym.agents.demos import check_dataset_env
+    from nerfgym.errors import ConfigError
+
+    env = gym.make("NerfCity-v0", renderer="flat", route="loop")
+    c = env.unwrapped.config
+    images = np.zeros((2, c.height, c.width, 3), np.uint8)
+    check_dataset_env({"images": images}, {"config": {"env": c.to_dict()}}, env, "ok.npz")
+    with pytest.raises(ConfigError, match="other.npz: recorded on route 'outer'.*drives route 'loop'"):
+        check_dataset_env({"images": images}, {"config": {"env": {"route": "outer"}}}, env, "other.npz")
+    with pytest.raises(ConfigError, match=f"small.npz: .* 8x8 images, .* {c.width}x{c.height} images"):
+        check_dataset_env({"images": images[:, :8, :8]}, {"config": {}}, env, "small.npz")
+
+
 def test_bad_dataset_files_name_the_problem(tmp_path):
     from nerfgym.agents.demos import load_dataset, save_dataset
     from nerfgym.errors import ArtifactError
