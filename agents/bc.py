@@ -30,13 +30,16 @@ class BCConfig:
     """Learning rate at the last epoch, reached by cosine decay; None: constant ``lr``."""
     holdout: float = 0.1
     """Share of the data kept out of training to report the validation loss."""
+    brightness: float = 0.0
+    """Photometric augmentation: each training image's brightness is scaled by exp(N(0, brightness)) every time
+    it is drawn, as a camera's auto-exposure does (``CityConfig.exposure``); 0: none."""
     seed: int = 0
 
     def __post_init__(self) -> None:
         if (self.epochs < 1 or self.batch < 1 or not 0 <= self.holdout < 1 or not self.lr > 0
-                or (self.lr_final is not None and not 0 <= self.lr_final <= self.lr)):
-            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0, lr_final in [0, lr] and holdout in [0, 1) "
-                              f"expected, got {self}")
+                or (self.lr_final is not None and not 0 <= self.lr_final <= self.lr) or not self.brightness >= 0):
+            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0, lr_final in [0, lr], holdout in [0, 1) and "
+                              f"brightness >= 0 expected, got {self}")
 
 
 class BCPolicy:
@@ -125,7 +128,11 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
         losses = []
         for a in range(0, len(perm), config.batch):
             idx = torch.from_numpy(perm[a:a + config.batch])
-            batch_loss = error(net(x[idx]), y[idx])
+            xb = x[idx]
+            if config.brightness:
+                gain = np.exp(rng.normal(0.0, config.brightness, len(idx))).astype(np.float32)
+                xb = (xb.float() * torch.from_numpy(gain)[:, None, None, None]).clamp(0, 255)
+            batch_loss = error(net(xb), y[idx])
             opt.zero_grad()
             batch_loss.backward()
             opt.step()

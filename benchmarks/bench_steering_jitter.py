@@ -5,7 +5,7 @@ the reference town, as Table II does (the safety driver, the protocol's real car
 passed through an exponential moving average (``--smoothing``: the weight of the previous command), and on the
 ideal car. Prints interventions, yaw RMSE (all steps and in lane, as ``yaw_breakdown.py``), and the RMS change of
 the commanded steering angle from one step to the next; ratios are against the unsmoothed policy on the real car in
-the same run.
+the same run. ``--ablate`` adds the real car without each of its imperfections in turn.
 
 Run: python benchmarks/bench_steering_jitter.py OUT/policies/seed0/loop_Ours+GV.pt [--smoothing 0.3 0.5]
 """
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import fields, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -54,6 +55,7 @@ def main() -> None:
                         help="EMA weights on the previous command to try (0: none)")
     parser.add_argument("--scene", type=Path, default=None,
                         help="the town it drives in (default: OUT/scenes/aerial1 of the policy's run, as Table II)")
+    parser.add_argument("--ablate", action="store_true", help="also the real car without each imperfection in turn")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     route = args.route or args.policy.stem.split("_")[0]
@@ -63,6 +65,8 @@ def main() -> None:
     env = gym.make("NerfCity-v0", route=route, **where).unwrapped
     line, max_steer = env.route, env.config.max_steer
     settings = [("real car", 0.0, RealCar())] + [(f"real car, EMA {k}", k, RealCar()) for k in args.smoothing if k]
+    if args.ablate:
+        settings += [(f"real car without {f.name}", 0.0, replace(RealCar(), **{f.name: 0.0})) for f in fields(RealCar)]
     settings.append(("ideal car", 0.0, RealCar.ideal()))
     print(f"{args.policy} on {route} in {where.get('scene', 'the default town')}, seed {args.seed}")
     print("| setting | interventions | yaw RMSE [deg] | in lane [deg] | commanded steering's change per step [deg] "
@@ -77,7 +81,8 @@ def main() -> None:
         base = base or r["yaw_rmse_deg"]
         print(f"| {name} | {r['interventions']} | {r['yaw_rmse_deg']:.2f} | {yaw['in lane']:.2f} | {jitter:.1f} "
               f"| {r['yaw_rmse_deg'] / base:.2f} |")
-    print(f"reproduce: {COMMAND} {args.policy} --smoothing {' '.join(map(str, args.smoothing))} --seed {args.seed}")
+    print(f"reproduce: {COMMAND} {args.policy} --smoothing {' '.join(map(str, args.smoothing))} --seed {args.seed}"
+          + (" --ablate" if args.ablate else ""))
 
 
 if __name__ == "__main__":

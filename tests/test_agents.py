@@ -132,6 +132,24 @@ def test_bc_two_epochs_lower_the_loss_and_round_trip(views, tmp_path):
         BCPolicy.load(tmp_path / "bad.pt")
 
 
+def test_brightness_augmentation_steadies_the_policy_under_exposure_changes(views):
+    from nerfgym.agents.bc import BCConfig, train_bc
+    from nerfgym.errors import ConfigError
+
+    images = views["images"][:200].astype(np.float32)
+    dark, light = (np.clip(images * g, 0, 255).astype(np.uint8) for g in (np.exp(-0.3), np.exp(0.3)))
+
+    def shift(brightness: float) -> float:  # how far the steering moves between a dark and a light exposure
+        policy, _ = train_bc(views["images"], views["actions"], BCConfig(epochs=5, brightness=brightness),
+                             progress=False)
+        return float(np.abs(policy.predict(dark)[0] - policy.predict(light)[0]).mean())
+
+    plain, augmented = shift(0.0), shift(0.3)
+    assert augmented < 0.7 * plain, (plain, augmented)
+    with pytest.raises(ConfigError, match="brightness >= 0"):
+        BCConfig(brightness=-0.1)
+
+
 def test_bc_policy_runs_in_sb3_evaluate_policy_and_drives(views):
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor

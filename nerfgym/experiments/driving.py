@@ -67,13 +67,15 @@ def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car
 
 def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None = None,
                        gv_scene: Path | None = None, real: str = "reference",
-                       methods: tuple[str, ...] = PAPER_METHODS, policies: Path | None = None) -> dict:
+                       methods: tuple[str, ...] = PAPER_METHODS, policies: Path | None = None,
+                       bc: dict | None = None) -> dict:
     """Train every method of ``methods`` that the data allows on ``route`` and deploy each in ``real``.
 
     ``scene``: the aerial field's scene folder (None: the default town); ``gv_scene``: the ground-view
     field's (None: no GV methods). ``real``: "reference" (the reference town: every method, deployed
     there) or "field" (a user's capture with no reference town: the field-trained methods only, driven
-    in the field). Policies are saved into ``policies`` when given.
+    in the field). Policies are saved into ``policies`` when given. ``bc``: more :class:`BCConfig` fields for
+    every method's training (an ablation outside the protocol, e.g. ``{"brightness": 0.2}``).
 
     Returns ``table`` (a row per method: RMSEs, interventions, samples, steps), ``sanity`` (the expert
     and a random policy), ``paths`` (every driven path, the expert's included) and ``deployed_in``.
@@ -114,7 +116,7 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     for method in chosen:
         images = np.concatenate([data[part]["images"] for part in DATA[method]])
         actions = np.concatenate([data[part]["actions"] for part in DATA[method]])
-        policy, _ = train_bc(images, actions, BCConfig(epochs=p.epochs, seed=p.seed), progress=False)
+        policy, _ = train_bc(images, actions, BCConfig(epochs=p.epochs, seed=p.seed, **(bc or {})), progress=False)
         if policies is not None:
             policy.save(policies / f"{route_tag(route)}_{method}.pt")
         row = deploy_row(policy, route, real, scene, p.seed, car)
