@@ -21,6 +21,7 @@ import numpy as np
 from nerfgym.agents.expert import rollout
 from nerfgym.envs.car import slip_angle
 from nerfgym.errors import ConfigError
+from nerfgym.town.routes import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -80,3 +81,17 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
             "body_yaw_rmse_deg": rms_deg([i["heading_error"] for i in infos]),
             "steps": len(infos), "finished": finished, "safety_driver": asdict(safety),
             "path": np.stack(start + [i["pose"] for i in infos])}
+
+
+def yaw_breakdown(path: np.ndarray, route, lane: float = 0.1) -> dict[str, float]:
+    """Yaw RMSE [deg] of one driven path (T, 3) [x, y, yaw] along ``route`` (a :class:`Route`), from the direction
+    of travel between consecutive poses: over all steps, over those within ``lane`` [m] of the centre line, and
+    the out-of-lane steps' share of the steps and of the squared error. A step longer than 0.12 m (a normal one
+    is speed * dt = 0.05 m) is the safety driver's reset and is left out."""
+    step = np.diff(path[:, :2], axis=0)
+    drive = np.linalg.norm(step, axis=1) < 0.12
+    idx, lateral = route.project(0.5 * (path[1:, :2] + path[:-1, :2]))  # at each step's midpoint
+    err2 = np.degrees(wrap_angle(np.arctan2(step[:, 1], step[:, 0]) - route.heading[idx]))[drive] ** 2
+    inside = np.abs(lateral[drive]) <= lane
+    return {"all": float(np.sqrt(err2.mean())), "in lane": float(np.sqrt(err2[inside].mean())),
+            "out": float(1 - inside.mean()), "out share": float(err2[~inside].sum() / err2.sum())}

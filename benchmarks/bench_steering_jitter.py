@@ -13,7 +13,6 @@ Run: python benchmarks/bench_steering_jitter.py OUT/policies/seed0/loop_Ours+GV.
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import fields, replace
 from pathlib import Path
 
@@ -22,11 +21,8 @@ import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.bc import BCPolicy
-from nerfgym.agents.deploy import deploy
+from nerfgym.agents.deploy import deploy, yaw_breakdown
 from nerfgym.envs.config import RealCar
-
-sys.path.insert(0, str(Path(__file__).parent))
-from yaw_breakdown import breakdown  # noqa: E402
 
 COMMAND = "python benchmarks/bench_steering_jitter.py"
 
@@ -76,7 +72,7 @@ def main() -> None:
     for name, keep, car in settings:
         driver = Smoothed(policy, keep)
         r = deploy(driver, route, "reference", seed=args.seed, **where, **car.options())
-        yaw = breakdown(r["path"], line, 0.1)
+        yaw = yaw_breakdown(r["path"], line)
         jitter = float(np.degrees(max_steer * np.sqrt(np.mean(np.diff(driver.commands) ** 2))))
         base = base or r["yaw_rmse_deg"]
         print(f"| {name} | {r['interventions']} | {r['yaw_rmse_deg']:.2f} | {yaw['in lane']:.2f} | {jitter:.1f} "

@@ -24,25 +24,10 @@ import gymnasium as gym
 import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
+from nerfgym.agents.deploy import yaw_breakdown
 from nerfgym.experiments.driving import route_arg
-from nerfgym.town.routes import wrap_angle
 
 COMMAND = "python benchmarks/yaw_breakdown.py"
-RESET = 0.12  # [m] a step longer than this (a normal one is speed * dt = 0.05 m) is the safety driver's reset
-
-
-def breakdown(path: np.ndarray, route, lane: float) -> dict[str, float]:
-    """Yaw RMSE [deg] of one driven path (T, 3) [x, y, yaw] along ``route``: all, in lane, and the out-of-lane
-    steps' share of steps and of squared error."""
-    step = np.diff(path[:, :2], axis=0)
-    drive = np.linalg.norm(step, axis=1) < RESET
-    idx, lateral = route.project(0.5 * (path[1:, :2] + path[:-1, :2]))  # at each step's midpoint
-    err2 = np.degrees(wrap_angle(np.arctan2(step[:, 1], step[:, 0]) - route.heading[idx]))[drive] ** 2
-    inside = np.abs(lateral[drive]) <= lane
-    return {"all": float(np.sqrt(err2.mean())), "in lane": float(np.sqrt(err2[inside].mean())),
-            "out": float(1 - inside.mean()), "out share": float(err2[~inside].sum() / err2.sum())}
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, help="a nerfgym reproduce folder")
@@ -62,7 +47,7 @@ def main() -> None:
             routes[route] = gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(spec)).unwrapped.route
         for method, path in result["paths"].items():
             rows.setdefault(route, {}).setdefault(method, []).append(
-                breakdown(np.asarray(path), routes[route], args.lane))
+                yaw_breakdown(np.asarray(path), routes[route], args.lane))
     print(f"| route | method | yaw RMSE, all [deg] | in lane (within {args.lane} m) [deg] | steps out of lane "
           "| their share of the squared error |")
     print("|---|---|---|---|---|---|")

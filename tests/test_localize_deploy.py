@@ -101,12 +101,18 @@ def test_pose_network_loss_falls_and_round_trips(tmp_path):
 
 
 def test_safety_driver_counts_interventions():
-    from nerfgym.agents.deploy import deploy
+    import gymnasium as gym
+
+    from nerfgym.agents.deploy import deploy, yaw_breakdown
 
     expert = deploy(None, "loop", renderer="flat")
     assert expert["finished"] and expert["interventions"] == 0 and expert["position_rmse_m"] < 0.05
     # on the line, the car travels along the tangent while its body is off by the slip angle in curves
     assert expert["yaw_rmse_deg"] < 3.0 < expert["body_yaw_rmse_deg"]  # 2.56 and 5.13 deg measured
+    # the same angle from the driven path alone; never out of its lane
+    route = gym.make("NerfCity-v0", route="loop", renderer="flat").unwrapped.route
+    split = yaw_breakdown(expert["path"], route)
+    assert abs(split["all"] - expert["yaw_rmse_deg"]) < 0.5 and split["out"] == 0 and split["in lane"] == split["all"]
 
     class Left:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
@@ -114,6 +120,7 @@ def test_safety_driver_counts_interventions():
 
     left = deploy(Left(), "loop", renderer="flat")
     assert left["interventions"] >= 10 and left["position_rmse_m"] > expert["position_rmse_m"]
+    assert yaw_breakdown(left["path"], route)["out"] > 0.2  # it leaves its lane before every intervention
 
 
 def test_sb3_vec_env_resets_in_the_same_step():
