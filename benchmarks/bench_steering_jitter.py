@@ -77,8 +77,8 @@ def main() -> None:
         base = base or r["yaw_rmse_deg"]
         print(f"| {name} | {r['interventions']} | {r['yaw_rmse_deg']:.2f} | {yaw['in lane']:.2f} | {jitter:.1f} "
               f"| {r['yaw_rmse_deg'] / base:.2f} |")
-    print(f"reproduce: {COMMAND} {args.policy} --smoothing {' '.join(map(str, args.smoothing))} --seed {args.seed}"
-          + (" --ablate" if args.ablate else ""))
+    print(f"reproduce: {COMMAND} {args.policy} --smoothing {' '.join(map(str, args.smoothing))}".rstrip()
+          + f" --seed {args.seed}" + (" --ablate" if args.ablate else ""))
 
 
 if __name__ == "__main__":
