@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from nerfgym.experiments.driving import driving_experiment, route_tag
 from nerfgym.experiments.protocol import Protocol
+from nerfgym.experiments.stages import one_thread
 
 COMMAND = "python benchmarks/bench_brightness.py"
 METRICS = ("interventions", "position_rmse_m", "yaw_rmse_deg")
@@ -28,9 +30,6 @@ METRICS = ("interventions", "position_rmse_m", "yaw_rmse_deg")
 
 def rerun(out: Path, quick: bool, route: str, seed: int, method: str, brightness: float) -> dict:
     """``method``'s Table II row on ``route`` with ``seed``, trained with brightness augmentation."""
-    import torch
-
-    torch.set_num_threads(1)  # as reproduce's workers: the numbers do not depend on how many run at once
     p = (Protocol.quick() if quick else Protocol.full()).with_seeds(experiments=seed).driving
     r = driving_experiment(p, route, out / "scenes" / "aerial1", out / "scenes" / "ground1", methods=(method,),
                            bc={"brightness": brightness})
@@ -52,7 +51,9 @@ def main() -> None:
     if {k: v for k, v in recorded.items() if k != "seeds"} != {k: v for k, v in protocol.items() if k != "seeds"}:
         raise SystemExit(f"{args.out}: its protocol is not the {'quick' if args.quick else 'full'} one")
     jobs = [(route, seed) for route in args.routes for seed in args.seeds]
-    with ProcessPoolExecutor(args.workers) as pool:
+    # reproduce's workers: one torch and one numba thread each, so the numbers do not depend on how many run at once
+    with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=one_thread) as pool:
         rows = list(pool.map(rerun, *zip(*[(args.out, args.quick, r, s, args.method, args.brightness)
                                            for r, s in jobs], strict=True)))
     print(f"{args.method}, the run's stage record (without) and retrained with brightness {args.brightness} (with):")

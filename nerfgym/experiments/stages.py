@@ -56,7 +56,7 @@ class Stages:
         if todo:
             n = max(1, min(len(todo), workers or os.cpu_count() or 1))
             with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"),
-                                     initializer=_one_thread) as pool:
+                                     initializer=one_thread) as pool:
                 for name, _, _ in todo:
                     self.log(f"{name}: running ({n} at a time, in the order listed)")
                 futures = {pool.submit(_timed, fn): (name, key) for name, key, fn in todo}
@@ -100,8 +100,9 @@ class Stages:
         return result
 
 
-def _one_thread() -> None:
-    """A stage worker's set-up: one torch and one numba thread, whatever the machine."""
+def one_thread() -> None:
+    """A stage worker's set-up (a process pool's initializer): one torch and one numba thread, whatever the
+    machine."""
     import numba
     import torch
 
