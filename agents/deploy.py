@@ -21,7 +21,7 @@ import numpy as np
 from nerfgym.agents.expert import rollout
 from nerfgym.envs.car import slip_angle
 from nerfgym.errors import ConfigError
-from nerfgym.town.routes import wrap_angle
+from nerfgym.town.routes import Route, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -83,8 +83,8 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
             "path": np.stack(start + [i["pose"] for i in infos])}
 
 
-def yaw_breakdown(path: np.ndarray, route, lane: float = 0.1) -> dict[str, float]:
-    """Yaw RMSE [deg] of one driven path (T, 3) [x, y, yaw] along ``route`` (a :class:`Route`), from the direction
+def yaw_breakdown(path: np.ndarray, route: Route, lane: float = 0.1) -> dict[str, float]:
+    """Yaw RMSE [deg] of one driven path (T, 3) [x, y, yaw] along ``route``, from the direction
     of travel between consecutive poses: over all steps, over those within ``lane`` [m] of the centre line, and
     the out-of-lane steps' share of the steps and of the squared error. A step longer than 0.12 m (a normal one
     is speed * dt = 0.05 m) is the safety driver's reset and is left out."""

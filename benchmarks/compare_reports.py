@@ -17,6 +17,8 @@ import math
 import sys
 from pathlib import Path
 
+from nerfgym.experiments.stages import stage_records
+
 COMMAND = "python benchmarks/compare_reports.py"
 
 
@@ -37,11 +39,6 @@ def load(path: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def load_stages(folder: Path) -> dict:
-    """Stage name -> its record's result, of every OUT/stages/*.json."""
-    return {f.stem: json.loads(f.read_text())["result"] for f in sorted((folder / "stages").glob("*.json"))}
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("a", type=Path)
@@ -49,7 +46,7 @@ def main() -> None:
     parser.add_argument("--stages", action="store_true", help="compare the stage records both folders hold")
     args = parser.parse_args()
     if args.stages:
-        a, b = load_stages(args.a), load_stages(args.b)
+        a, b = ({name: r["result"] for name, r in stage_records(folder).items()} for folder in (args.a, args.b))
         a, b = {k: a[k] for k in a.keys() & b.keys()}, {k: b[k] for k in a.keys() & b.keys()}
         what = f"the {len(a)} stages both hold: {', '.join(sorted(a))}"
     else:

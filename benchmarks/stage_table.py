@@ -9,11 +9,10 @@ Run: python benchmarks/stage_table.py OUT
 from __future__ import annotations
 
 import argparse
-import json
-import re
 from pathlib import Path
 
 from nerfgym.experiments.report import PAPER_TABLE_II, aggregate, rank_check, versus
+from nerfgym.experiments.stages import driving_records
 
 COMMAND = "python benchmarks/stage_table.py"
 TRAJECTORY = {"loop": 1, "outer": 2, "zigzag": 3}  # the report's numbering of the paper's trajectories
@@ -23,10 +22,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, help="a nerfgym reproduce folder")
     args = parser.parse_args()
-    runs: dict[str, dict[int, dict]] = {}
-    for f in sorted((args.out / "stages").glob("driving_*_seed*.json")):
-        route, seed = re.fullmatch(r"driving_(.+)_seed(\d+)", f.stem).groups()  # type: ignore[union-attr]
-        runs.setdefault(route, {})[int(seed)] = json.loads(f.read_text())["result"]["table"]
+    runs = {route: {seed: r["result"]["table"] for seed, r in seeds.items()}
+            for route, seeds in driving_records(args.out).items()}
     print("| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |")
     print("|---|---|---|---|---|")
     ranks = []

@@ -16,8 +16,6 @@ Run: python benchmarks/yaw_breakdown.py OUT [--scene OUT/scenes/aerial1]
 from __future__ import annotations
 
 import argparse
-import json
-import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -26,8 +24,11 @@ import numpy as np
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.deploy import yaw_breakdown
 from nerfgym.experiments.driving import route_arg
+from nerfgym.experiments.stages import driving_records
 
 COMMAND = "python benchmarks/yaw_breakdown.py"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, help="a nerfgym reproduce folder")
@@ -38,27 +39,25 @@ def main() -> None:
     scene = args.scene or (args.out / "scenes" / "aerial1")
     scene_arg = str(scene) if (scene / "scene.json").exists() else None
     rows: dict[str, dict[str, list[dict]]] = {}
-    routes = {}
-    for f in sorted((args.out / "stages").glob("driving_*_seed*.json")):
-        route, _ = re.fullmatch(r"driving_(.+)_seed(\d+)", f.stem).groups()  # type: ignore[union-attr]
-        record = json.loads(f.read_text())
-        result, spec = record["result"], record["config"]["route"]
-        if route not in routes:
-            routes[route] = gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(spec)).unwrapped.route
-        for method, path in result["paths"].items():
-            rows.setdefault(route, {}).setdefault(method, []).append(
-                yaw_breakdown(np.asarray(path), routes[route], args.lane))
+    records = driving_records(args.out)
+    for tag, seeds in records.items():
+        spec = next(iter(seeds.values()))["config"]["route"]
+        route = gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(spec)).unwrapped.route
+        for record in seeds.values():
+            for method, path in record["result"]["paths"].items():
+                split = yaw_breakdown(np.asarray(path), route, args.lane)
+                rows.setdefault(tag, {}).setdefault(method, []).append(split)
     print(f"| route | method | yaw RMSE, all [deg] | in lane (within {args.lane} m) [deg] | steps out of lane "
           "| their share of the squared error |")
     print("|---|---|---|---|---|---|")
-    for route, methods in rows.items():
+    for tag, methods in rows.items():
         for method, runs in methods.items():
             cells = []
             for key, digits in (("all", 2), ("in lane", 2), ("out", 3), ("out share", 2)):
                 v = np.array([r[key] for r in runs])
                 cells.append(f"{v.mean():.{digits}f} ± {v.std(ddof=1) if len(v) > 1 else 0.0:.{digits}f}")
-            print(f"| {route} | {method} | " + " | ".join(cells) + " |")
-    print(f"\nseeds per route: {len(next(iter(next(iter(rows.values())).values())))}")
+            print(f"| {tag} | {method} | " + " | ".join(cells) + " |")
+    print(f"\nseeds per route: {', '.join(f'{tag} {sorted(seeds)}' for tag, seeds in records.items())}")
     print(f"reproduce: {COMMAND} {args.out}" + (f" --scene {args.scene}" if args.scene else ""))
 
 

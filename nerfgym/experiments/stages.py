@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -98,6 +99,21 @@ class Stages:
         atomic_write_bytes(path, json.dumps(record, indent=1).encode())
         self.log(f"{name}: done in {self.seconds[name]:.0f} s")
         return result
+
+
+def stage_records(out: Path, prefix: str = "") -> dict[str, dict]:
+    """Stage name -> its record (``config``, ``result``, ``seconds``) of every ``out/stages/PREFIX*.json``."""
+    return {f.stem: json.loads(f.read_text()) for f in sorted((Path(out) / "stages").glob(f"{prefix}*.json"))}
+
+
+def driving_records(out: Path) -> dict[str, dict[int, dict]]:
+    """Route tag -> seed -> record of every Table II stage, ``out/stages/driving_ROUTE_seedS.json``."""
+    runs: dict[str, dict[int, dict]] = {}
+    for name, record in stage_records(out, "driving_").items():
+        match = re.fullmatch(r"driving_(.+)_seed(\d+)", name)
+        if match:
+            runs.setdefault(match[1], {})[int(match[2])] = record
+    return runs
 
 
 def one_thread() -> None:
