@@ -27,7 +27,6 @@ class AugmentConfig:
     """Standard deviation of the heading offset [rad]."""
     wrong_side: float = 0.2
     """Share of views shifted one lane width into the oncoming lane (driving on the wrong side)."""
-    seed: int = 0
 
     def __post_init__(self) -> None:
         if self.views < 1 or min(self.lateral_std, self.heading_std) < 0 or not 0 <= self.wrong_side <= 1:
@@ -37,11 +36,11 @@ class AugmentConfig:
         return asdict(self)
 
 
-def perturbed_poses(env, cfg: AugmentConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Car poses (N, 3) [x, y, yaw] near the route of ``env`` (a NerfCity env, through any wrappers), and
-    their route positions s (N,) [m]."""
+def perturbed_poses(env, cfg: AugmentConfig, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Car poses (N, 3) [x, y, yaw] near the route of ``env`` (a NerfCity env, through any wrappers), drawn with
+    ``seed``, and their route positions s (N,) [m]."""
     city = env.unwrapped
-    rng = np.random.default_rng(cfg.seed)
+    rng = np.random.default_rng(seed)
     s = rng.uniform(0.0, city.route.length, cfg.views)
     lateral = rng.normal(0.0, cfg.lateral_std, cfg.views)
     lateral += np.where(rng.random(cfg.views) < cfg.wrong_side, city.lane_width, 0.0)  # left = oncoming lane
@@ -58,11 +57,12 @@ def recovery_steering(env, poses: np.ndarray, s: np.ndarray) -> np.ndarray:
     return encode_action(cfg, steering)
 
 
-def augmentation_views(env, cfg: AugmentConfig, batch: int = 64) -> dict[str, np.ndarray]:
-    """Render ``cfg.views`` perturbed views through ``env``'s renderer and camera, with their labels.
+def augmentation_views(env, cfg: AugmentConfig, seed: int = 0, batch: int = 64) -> dict[str, np.ndarray]:
+    """Render ``cfg.views`` perturbed views (:func:`perturbed_poses` with ``seed``) through ``env``'s renderer and
+    camera, with their labels.
 
     Returns images (N, H, W, 3) uint8, actions (N, A) float32 (recovery steering), poses (N, 3).
     """
-    poses, s = perturbed_poses(env, cfg)
+    poses, s = perturbed_poses(env, cfg, seed)
     return {"images": env.unwrapped.views(poses, batch=batch), "actions": recovery_steering(env, poses, s),
             "poses": poses}

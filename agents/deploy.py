@@ -1,14 +1,17 @@
 """Closed-loop deployment with a safety driver: interventions and path RMSE along a route.
 
 The paper's protocol: the policy drives the route from its start; when the
-car is farther than ``max_lateral`` from the route's centre line, or its heading error exceeds
+car is farther than ``intervention_lateral`` from the route's centre line, or its heading error exceeds
 ``max_heading``, or the env ends the episode early (off the road, into a house), the safety driver
 puts it back on the nearest centre-line point, heading along the route, and counts one
-intervention. Path RMSE: the distance to the centre line, and the angle between the car's direction
-of travel and the line's tangent, over every step of the run. The bicycle model's reference point is
-mid-wheelbase, where the direction of travel is the body's yaw plus the slip angle
-``atan(tan(steering) / 2)`` (up to 20 deg in a tight corner), so a car exactly on the line has a body
-yaw off its tangent in every curve; ``body_yaw_rmse_deg`` reports that angle too.
+intervention. Path RMSE, over every step of the run: ``position_rmse_m``, the distance to the centre
+line, and ``course_rmse_deg`` (Table II's yaw), the angle between the car's direction of travel (its
+course) and the line's tangent. ``body_yaw_rmse_deg`` is the angle between the car's body and the
+tangent. The two differ because the bicycle model's reference point is mid-wheelbase, where the
+direction of travel is the body's yaw plus the slip angle ``atan(tan(steering) / 2)`` (up to 20 deg
+in a tight corner): a car exactly on the line travels along its tangent with its body off it in every
+curve. (Table I's ``yaw_rmse_deg``, in :mod:`nerfgym.agents.poses`, is a third quantity: an
+estimated body yaw against the true one.)
 """
 
 from __future__ import annotations
@@ -28,15 +31,15 @@ from nerfgym.town.routes import Route, wrap_angle
 class SafetyDriver:
     """When the safety driver steps in. Lengths in metres, angles in radians."""
 
-    max_lateral: float = 0.2
-    """Farther than this from the centre line (about the car leaving its lane) is an intervention."""
+    intervention_lateral: float = 0.2
+    """Farther than this from the centre line [m] (about the car leaving its lane) is an intervention."""
     max_heading: float = 0.8
     """A heading error beyond this (about 45 deg) is an intervention."""
     max_steps: int = 3000
     """The run stops here even if the route is not finished."""
 
     def __post_init__(self) -> None:
-        if not (self.max_lateral > 0 and self.max_heading > 0 and self.max_steps > 0):
+        if not (self.intervention_lateral > 0 and self.max_heading > 0 and self.max_steps > 0):
             raise ConfigError(f"SafetyDriver: positive limits expected, got {self}")
 
 
@@ -44,9 +47,10 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
            seed: int = 0, **options) -> dict:
     """Drive ``policy`` (anything with SB3's ``predict``; None: the pure-pursuit expert) along ``route``.
 
-    ``renderer``: "reference" (the reference town, the default) or "field"; ``options`` go to the env.
-    Returns interventions, path RMSE (position [m], yaw [deg]), steps, whether the route was finished,
-    and the driven path (T, 3) [x, y, yaw].
+    ``renderer``: "reference" (the reference town, the default) or "surface"; ``options`` go to the env.
+    Returns interventions, path RMSE (``position_rmse_m`` [m], ``course_rmse_deg`` and
+    ``body_yaw_rmse_deg`` [deg]), steps, whether the route was finished, and the driven path (T, 3)
+    [x, y, yaw].
     """
     # unwrapped: no time limit, the safety driver's max_steps is ours
     env = gym.make("NerfCity-v0", route=route, renderer=renderer, **options).unwrapped
@@ -55,7 +59,8 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
         return policy.predict(obs, episode_start=np.array([start]), deterministic=True)[0]
 
     def strayed(info: dict) -> bool:
-        return abs(info["lateral_error"]) > safety.max_lateral or abs(info["heading_error"]) > safety.max_heading
+        return (abs(info["lateral_error"]) > safety.intervention_lateral
+                or abs(info["heading_error"]) > safety.max_heading)
 
     infos: list[dict] = []  # after each step
     start: list[np.ndarray] = []  # the pose the drive starts from
@@ -77,7 +82,7 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
     lateral = [i["lateral_error"] for i in infos]
     return {"route": route, "renderer": renderer, "interventions": interventions,
             "position_rmse_m": float(np.sqrt(np.mean(np.square(lateral)))),
-            "yaw_rmse_deg": rms_deg([i["heading_error"] + float(slip_angle(i["steering"])) for i in infos]),
+            "course_rmse_deg": rms_deg([i["heading_error"] + float(slip_angle(i["steering"])) for i in infos]),
             "body_yaw_rmse_deg": rms_deg([i["heading_error"] for i in infos]),
             "steps": len(infos), "finished": finished, "safety_driver": asdict(safety),
             "path": np.stack(start + [i["pose"] for i in infos])}

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from nerfgym.agents.localize import drivable_poses, mean_pose
+from nerfgym.agents.poses import drivable_poses, mean_pose
 from nerfgym.errors import ConfigError
 from nerfgym.town.routes import wrap_angle
 
@@ -80,7 +80,7 @@ def descriptors(images: np.ndarray, size: int, metric: str = "gradient") -> np.n
 class MapLocalizer:
     """A particle filter on a NerfCity env's field: ``reset()``, then ``step(image, rate, speed, dt)`` per frame.
 
-    ``city``: an unwrapped NerfCity env (``NerfCityEnv``) whose scene's ``"field"`` renderer is the map and whose
+    ``city``: an unwrapped NerfCity env (``NerfCityEnv``) whose scene's ``"surface"`` renderer is the map and whose
     road graph bounds the drivable area; its car camera (at 2 ``size`` px square) takes the particles' views.
     After each frame, ``estimate`` (3,), ``spread`` [m], ``converged`` and ``best_score`` describe the cloud.
     """
@@ -114,7 +114,7 @@ class MapLocalizer:
     def scores(self, target: np.ndarray, poses: np.ndarray) -> np.ndarray:
         """(N,) correlation of the field's view at each pose (N, 3) with the target descriptor (D,)."""
         c = self.config
-        rgb, _ = self.city.scene.renderer("field").render(self.city.camera_poses(poses), self.camera)
+        rgb, _ = self.city.scene.renderer("surface").render(self.city.camera_poses(poses), self.camera)
         return descriptors(rgb, c.size, c.metric) @ target
 
     def update(self, image: np.ndarray) -> np.ndarray:

@@ -64,11 +64,11 @@ def new_dataset_ids(dataset_id: str, perturbations: bool) -> list[str]:
     return ids
 
 
-def perturbation_rollouts(env, cfg: AugmentConfig) -> list[Rollout]:
+def perturbation_rollouts(env, cfg: AugmentConfig, seed: int = 0) -> list[Rollout]:
     """One step of ``env`` per perturbation view (:func:`~nerfgym.agents.augment.perturbed_poses`): reset at
     its pose, then its recovery steering, executed and labelled. The observation is the env's own, so the view
     of :func:`~nerfgym.agents.augment.augmentation_views` where the env adds no camera effects."""
-    poses, s = perturbed_poses(env, cfg)
+    poses, s = perturbed_poses(env, cfg, seed)
     out = []
     for pose, action in zip(poses, recovery_steering(env, poses, s), strict=True):
         obs, info = env.reset(options={"pose": pose})

@@ -68,8 +68,8 @@ def main() -> None:
     torch.manual_seed(0)
 
     env = gym.make("NerfCity-v0")
-    cfg = AugmentConfig(views=args.views, seed=0)
-    augmentation_views(env, AugmentConfig(views=64, seed=1))  # compile the renderer
+    cfg = AugmentConfig(views=args.views)
+    augmentation_views(env, AugmentConfig(views=64), seed=1)  # compile the renderer
     t0 = time.perf_counter()
     data = augmentation_views(env, cfg)
     ours_views = args.views / (time.perf_counter() - t0)

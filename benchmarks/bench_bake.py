@@ -1,7 +1,7 @@
 """The field's two bakes against the field they were baked from and against the town, same run.
 
 Renders the car camera's 64x64 view at the ground capture's car poses with the fitted field's own renderer
-(``render_image`` on the run's EMA weights), the volumetric bake (``baked.npz``) and the surface bake
+(``render_image`` on the run's EMA weights), the volumetric bake (``volumetric.npz``) and the surface bake
 (``surface.npz``), one view per call, and reports each one's frames/s and rays/s, their ratios, the surface
 bake's leaps per ray, and PSNR, SSIM and depth error against the reference town's images and depth (and
 PSNR against the unbaked field).
@@ -23,10 +23,10 @@ from nerfgym.envs.scene import default_scene
 from nerfgym.field.backend import render_image
 from nerfgym.field.metrics import psnr, ssim
 from nerfgym.field.run import load_field
-from nerfgym.grid import BakedField, SurfaceField
-from nerfgym.render.baked import BakedRenderer
 from nerfgym.render.reference import ReferenceRenderer
 from nerfgym.render.surface import SurfaceRenderer
+from nerfgym.render.volumetric import VolumetricRenderer
+from nerfgym.scene_folder import SurfaceField, VolumetricField, bake_path
 from nerfgym.town.layout import Town
 
 COMMAND = "python benchmarks/bench_bake.py"
@@ -35,7 +35,7 @@ COMMAND = "python benchmarks/bench_bake.py"
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", required=True, help="the fitted run the scene was baked from")
-    parser.add_argument("--scene", default=str(default_scene()), help="scene folder with baked.npz")
+    parser.add_argument("--scene", default=str(default_scene()), help="scene folder with both bakes")
     parser.add_argument("--views", type=int, default=50)
     args = parser.parse_args()
 
@@ -44,8 +44,8 @@ def main() -> None:
     poses = ground.c2w[np.linspace(0, len(ground) - 1, args.views).astype(int)]
     cam = Camera.from_fov(64, 64, 90)
     scene = Path(args.scene)
-    bakes = {"surface": SurfaceRenderer(SurfaceField.load(scene / "surface.npz")),
-             "volumetric": BakedRenderer(BakedField.load(scene / "baked.npz"))}
+    bakes = {"surface": SurfaceRenderer(SurfaceField.load(bake_path(scene, "surface"))),
+             "volumetric": VolumetricRenderer(VolumetricField.load(bake_path(scene, "volumetric")))}
     truth, truth_depth = ReferenceRenderer(Town.load(scene)).render(poses, cam)
 
     def timed(render) -> tuple[list, list, float]:
@@ -66,8 +66,7 @@ def main() -> None:
         both = np.isfinite(d) & np.isfinite(t)
         return p, s, float(np.abs(d[both] - t[both]).mean()), float((np.isfinite(d) != np.isfinite(t)).mean())
 
-    size = {name: (scene / f).stat().st_size / 1e6 for name, f in (("surface", "surface.npz"),
-                                                                   ("volumetric", "baked.npz"))}
+    size = {name: bake_path(scene, name).stat().st_size / 1e6 for name in bakes}
     unbaked = views["unbaked field"][0]
     print(f"{len(poses)} car-camera views, 64x64, one view per call; scene {scene}")
     print("| renderer | file | frames/s | Mrays/s | vs volumetric | PSNR vs town | SSIM vs town "

@@ -1,6 +1,6 @@
 """NerfCity-v0 steps/s against highway-env's ``highway-fast-v0`` with image observations, same run.
 
-1. NerfCity-v0, 64x64 RGB from the field's surface bake (``renderer="field"``, the default), one env
+1. NerfCity-v0, 64x64 RGB from the field's surface bake (``renderer="surface"``, the default), one env
    (``gym.make``), random steering.
 2. The same, 8 envs in one natively batched vector env (``gym.make_vec``): env steps/s in total.
 3. The single env and the 8 batched on the volumetric bake (``renderer="volumetric"``).

@@ -22,8 +22,9 @@ import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.expert import rollout
-from nerfgym.agents.localize import ImuConfig, dead_reckoning, pose_rmse, simulate_imu
+from nerfgym.agents.imu import ImuConfig, dead_reckoning, simulate_imu
 from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
+from nerfgym.agents.poses import pose_rmse
 from nerfgym.envs.city import NerfCityEnv
 
 COMMAND = "python benchmarks/bench_mcl.py"

@@ -49,7 +49,7 @@ def main() -> None:
     mesh.ray.intersects_location(o[:10], d[:10], multiple_hits=False)  # build the BVH outside the timing
     peer = best_of(lambda: mesh.ray.intersects_location(o, d, multiple_hits=False))
 
-    ground_cam = Camera.from_fov(cfg.ground_width, cfg.ground_height, cfg.ground_hfov)
+    ground_cam = Camera.from_fov(cfg.ground_width, cfg.ground_height, cfg.car_hfov_deg)
     all_aerial = aerial_poses(town, cfg)
     all_ground = ground_poses(town, cfg, np.random.default_rng(0))
     t0 = time.perf_counter()

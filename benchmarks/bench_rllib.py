@@ -67,7 +67,7 @@ def main() -> None:
     parser.add_argument("--runners", type=int, default=2)
     parser.add_argument("--envs-per-runner", type=int, default=4)
     parser.add_argument("--iterations", type=int, default=4, help="timed training iterations after one warm-up")
-    parser.add_argument("--renderer", default="field")
+    parser.add_argument("--renderer", default="surface")
     args = parser.parse_args()
     envs = args.runners * args.envs_per_runner
     ours = rllib_rate(args.runners, args.envs_per_runner, args.iterations, args.renderer)

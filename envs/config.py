@@ -2,27 +2,52 @@
 
 from __future__ import annotations
 
+import math
+import numbers
+import os
 from dataclasses import asdict, dataclass, fields
+from typing import Any, TypeGuard
+
+import numpy as np
 
 from nerfgym.cameras import CarCamera
 from nerfgym.errors import ConfigError
+from nerfgym.scene_folder import BAKE_FILES
 
 CONTROLS = ("steer", "steer_speed")
-RENDERERS = ("field", "volumetric", "reference", "flat")
+BAKES = tuple(BAKE_FILES)  # the field's two bakes, "surface" and "volumetric", each named as its scene file
+RENDERERS = (*BAKES, "reference", "flat")
+RENDERER_ALIASES = {"field": "surface"}  # an older name of a renderer -> its name
+
+
+def renderer_name(name: str, owner: str) -> str:
+    """The renderer ``name`` stands for (one of :data:`RENDERERS`, an alias resolved); a ConfigError that names
+    ``owner``'s ``renderer`` field otherwise."""
+    resolved = RENDERER_ALIASES.get(name, name)
+    if resolved not in RENDERERS:
+        raise ConfigError(f"{owner}: renderer={name!r}, expected one of {RENDERERS} (or an alias: {RENDERER_ALIASES})")
+    return resolved
+
+
+def is_number(value: Any) -> TypeGuard[float]:
+    """Whether ``value`` is a finite real number (an int or a float, numpy's included; not a bool)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) and math.isfinite(value)
 
 
 @dataclass(frozen=True)
 class CityConfig:
-    """Every option of the env. Lengths in metres, angles in radians (the camera's in degrees), times in seconds."""
+    """Every option of the env. Lengths in metres, angles in radians (the camera's in degrees, named so or said so),
+    times in seconds."""
 
     scene: str | None = None
-    """Scene folder (surface.npz, baked.npz, road_network.json, scene.json); None: the default town shipped with
+    """Scene folder (surface.npz, volumetric.npz, road_network.json, scene.json); None: the default town shipped with
     nerfgym."""
-    renderer: str = "field"
-    """What the camera sees: "field" (the field's opaque surface bake, one hit per ray), "volumetric" (its
-    volumetric bake, haze and all), "reference" (the reference town) or "flat" (tests)."""
+    renderer: str = "surface"
+    """What the camera sees (:data:`RENDERERS`): "surface" (the field's surface bake, ``surface.npz``, one hit per
+    ray; "field" is an alias), "volumetric" (its volumetric bake, ``volumetric.npz``, haze and all), "reference"
+    (the reference town) or "flat" (tests)."""
     device: str = "cpu"
-    """Where the "field" renderer traces rays: "cpu" (numba kernels), "cuda" (torch on the GPU; its pictures are
+    """Where the "surface" renderer traces rays: "cpu" (numba kernels), "cuda" (torch on the GPU; its pictures are
     the CPU kernels', checked on the CPU by the tests, untested on a GPU so far) or "auto" (cuda when torch sees a
     GPU)."""
     route: str | tuple[str, ...] = "loop"
@@ -31,7 +56,7 @@ class CityConfig:
     """Camera image width [px]."""
     height: int = 64
     """Camera image height [px]."""
-    hfov: float = CarCamera.hfov
+    car_hfov_deg: float = CarCamera.hfov_deg
     """Camera horizontal field of view [deg]."""
     camera_height: float = CarCamera.height
     """Camera height above the ground [m]."""
@@ -84,7 +109,7 @@ class CityConfig:
     """Reward penalty per (heading error [rad])^2."""
     crash_penalty: float = 10.0
     """Reward penalty for leaving the road or the route, or hitting a house (the episode ends)."""
-    max_lateral: float = 0.7
+    offroad_lateral: float = 0.7
     """Farther than this from the route's centre line [m] the car has left the route (taken another
     street): the episode ends. The default keeps the whole road, oncoming lane included."""
     start: str | float = "random"
@@ -97,43 +122,53 @@ class CityConfig:
     """The pure-pursuit expert's lookahead [m] (info["expert_action"])."""
 
     def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type == "float" and not is_number(value):
+                raise ConfigError(f"NerfCity: {f.name}={value!r}, expected a finite number")
+            if f.type == "bool" and not isinstance(value, bool):
+                raise ConfigError(f"NerfCity: {f.name}={value!r}, expected True or False")
+        if not (self.scene is None or isinstance(self.scene, (str, os.PathLike))):
+            raise ConfigError(f"NerfCity: scene={self.scene!r}, expected a folder (str or path) or None")
+        if not (isinstance(self.route, str) or isinstance(self.route, tuple)
+                and all(isinstance(node, str) for node in self.route)):
+            raise ConfigError(f"NerfCity: route={self.route!r}, expected a route's name or a list of intersections")
         try:
             _ = self.car_camera
         except ConfigError as e:
-            raise ConfigError(f"NerfCity: camera_height, camera_pitch or hfov out of range: {e}") from None
-        if self.renderer not in RENDERERS:
-            raise ConfigError(f"NerfCity: renderer={self.renderer!r}, expected one of {RENDERERS}")
+            raise ConfigError(f"NerfCity: camera_height, camera_pitch or car_hfov_deg out of range: {e}") from None
+        object.__setattr__(self, "renderer", renderer_name(self.renderer, "NerfCity"))
         if self.device not in ("cpu", "cuda", "auto"):
             raise ConfigError(f"NerfCity: device={self.device!r}, expected 'cpu', 'cuda' or 'auto'")
-        if self.device == "cuda" and self.renderer != "field":
-            raise ConfigError(f"NerfCity: device='cuda' needs renderer='field' (the surface bake); renderer="
+        if self.device == "cuda" and self.renderer != "surface":
+            raise ConfigError(f"NerfCity: device='cuda' needs renderer='surface' (the surface bake); renderer="
                               f"{self.renderer!r} renders on the CPU")
         if self.control not in CONTROLS:
             raise ConfigError(f"NerfCity: control={self.control!r}, expected one of {CONTROLS}")
         for name in ("width", "height"):
-            if not (isinstance(getattr(self, name), int) and getattr(self, name) > 0):
-                raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected a positive int")
-        for name in ("latency", "steer_noise", "speed_noise", "camera_noise", "exposure", "motion_blur"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
+                raise ConfigError(f"NerfCity: {name}={value!r}, expected a positive int")
+        for name in ("latency", "steer_noise", "speed_noise", "camera_noise", "exposure", "motion_blur",
+                     "lateral_weight", "heading_weight", "crash_penalty", "start_lateral", "start_heading"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected >= 0")
         for name in ("speed", "min_speed", "max_speed", "dt", "wheelbase", "car_length", "car_width", "max_steer",
-                     "steer_rate", "max_depth", "lookahead", "max_lateral"):
+                     "steer_rate", "max_depth", "lookahead", "offroad_lateral"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected > 0")
+        if not self.max_steer < math.pi / 2:
+            raise ConfigError(f"NerfCity: max_steer={self.max_steer!r}, expected < pi/2 rad")
         if not self.min_speed <= self.max_speed:
             raise ConfigError(f"NerfCity: min_speed={self.min_speed} > max_speed={self.max_speed}")
-        if not (self.start == "random" or isinstance(self.start, (int, float))):
+        random_start = isinstance(self.start, str) and self.start == "random"
+        if not (random_start or is_number(self.start) and self.start >= 0):
             raise ConfigError(f"NerfCity: start={self.start!r}, expected 'random' or a distance along the route [m]")
-
-    @property
-    def imperfect(self) -> bool:
-        """Whether any of the real car's imperfections (``RealCar``'s options) is on."""
-        return any(getattr(self, f.name) != 0 for f in fields(RealCar))
 
     @property
     def car_camera(self) -> CarCamera:
         """The camera these options describe."""
-        return CarCamera(height=self.camera_height, pitch=self.camera_pitch, hfov=self.hfov)
+        return CarCamera(height=self.camera_height, pitch=self.camera_pitch, hfov_deg=self.car_hfov_deg)
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> CityConfig:
@@ -146,32 +181,4 @@ class CityConfig:
         return cls(**kwargs)
 
     def to_dict(self) -> dict:
-        return asdict(self)
-
-
-@dataclass(frozen=True)
-class RealCar:
-    """The imperfections of a real 1/10-scale car and its camera, as NerfCity-v0 options (``gym.make("NerfCity-v0",
-    **RealCar().options())``); ``nerfgym reproduce`` deploys in the reference town with them.
-
-    The defaults are those of an F1TENTH / MIT RACECAR-class car (a hobby servo and ESC, a USB camera), the
-    paper's kind of platform, as rounded figures: about 0.1 s from a command to the wheels (the perception
-    and actuation delays such cars report), a servo trim left 1 degree off after calibration and half a
-    degree of jitter, 5% speed error of an ESC at walking pace, 2 grey levels of sensor noise, 10% auto-exposure
-    hunting and a 1/50 s indoor exposure. ``RealCar.ideal()`` is the simulator's perfect car.
-    """
-
-    latency: float = 0.1
-    steer_bias: float = 0.017
-    steer_noise: float = 0.009
-    speed_noise: float = 0.05
-    camera_noise: float = 2.0
-    exposure: float = 0.1
-    motion_blur: float = 0.02
-
-    @classmethod
-    def ideal(cls) -> RealCar:
-        return cls(**{f.name: 0.0 for f in fields(cls)})
-
-    def options(self) -> dict:
         return asdict(self)

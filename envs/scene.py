@@ -1,6 +1,6 @@
-"""A scene folder, as the env reads it: ``surface.npz`` and ``baked.npz`` (the field's surface and volumetric
-bakes), ``road_network.json`` and, for towns
-from the reference generator, ``scene.json`` (houses, for collisions and the reference renderer).
+"""A scene folder, as the env reads it (its contract, file names and formats, is :mod:`nerfgym.scene_folder`): the
+field's two bakes (``surface.npz``, ``volumetric.npz``), the road graph and, for towns from the reference
+generator, the layout (houses, for collisions and the reference renderer).
 
 Scenes are loaded once per process and shared by every env that names them (read-only).
 """
@@ -13,8 +13,17 @@ from pathlib import Path
 
 import numpy as np
 
-from nerfgym.envs.config import RENDERERS
-from nerfgym.errors import ArtifactError, ConfigError
+from nerfgym.envs.config import renderer_name
+from nerfgym.errors import ArtifactError
+from nerfgym.scene_folder import (
+    ROADS_FILE,
+    SCENE_FILE,
+    SURFACE_FILE,
+    VOLUMETRIC_FILE,
+    SurfaceField,
+    VolumetricField,
+    bake_path,
+)
 from nerfgym.town.roads import drivable_raster, lane_indices, load_road_network
 
 RASTER = 0.01  # [m] per cell of the drivable-surface raster
@@ -30,18 +39,19 @@ class Scene:
 
     def __init__(self, path: Path) -> None:
         if not path.is_dir():
-            raise ArtifactError(f"{path}: scene folder not found (expected baked.npz and road_network.json in it)")
+            raise ArtifactError(f"{path}: scene folder not found (expected {SURFACE_FILE}, {VOLUMETRIC_FILE} and "
+                                f"{ROADS_FILE} in it)")
         self.path = path
-        self.has_town = (path / "scene.json").exists()
+        self.has_town = (path / SCENE_FILE).exists()
         self.houses = np.zeros((0, 4))
         if self.has_town:
             from nerfgym.town.layout import Town
 
-            self.town = Town.load(path)  # reads road_network.json too
+            self.town = Town.load(path)  # reads the road network too
             self.road, self.bounds = self.town.road, self.town.bounds
             self.houses = np.array([[h.x0, h.y0, h.x1, h.y1] for h in self.town.houses]).reshape(-1, 4)
         else:
-            self.road = load_road_network(path / "road_network.json")
+            self.road = load_road_network(path / ROADS_FILE)
             lanes = [self.road.get_lane(i) for i in lane_indices(self.road)]
             pts = np.array([lane.position(s, 0) for lane in lanes for s in (0.0, lane.length)])
             lo, hi = pts.min(0) - 1.0, pts.max(0) + 1.0
@@ -66,28 +76,26 @@ class Scene:
         return np.asarray(((x >= hs[:, 0]) & (x <= hs[:, 2]) & (y >= hs[:, 1]) & (y <= hs[:, 3])).any(1))
 
     def renderer(self, kind: str):
-        """``"field"`` (the surface bake, ``surface.npz``), ``"volumetric"`` (the volumetric bake, ``baked.npz``),
-        ``"reference"`` (the reference town) or ``"flat"`` (tests)."""
-        if kind not in RENDERERS:
-            raise ConfigError(f"renderer={kind!r}: expected one of {RENDERERS}")
+        """``"surface"`` (the surface bake; ``"field"`` is an alias), ``"volumetric"`` (the volumetric bake; a folder
+        baked before the rename holds it as ``baked.npz``), ``"reference"`` (the reference town) or ``"flat"``
+        (tests); one of each per scene."""
+        kind = renderer_name(kind, "Scene.renderer")
         if kind not in self._renderers:
-            if kind == "field":
-                if not (self.path / "surface.npz").exists():
-                    raise ArtifactError(f"{self.path / 'surface.npz'}: not found; scenes baked before the surface "
+            if kind == "surface":
+                if not (self.path / SURFACE_FILE).exists():
+                    raise ArtifactError(f"{self.path / SURFACE_FILE}: not found; scenes baked before the surface "
                                         "bake hold only the volumetric bake: pass renderer='volumetric', or re-bake "
                                         "with `nerfgym bake RUN --out SCENE`")
-                from nerfgym.grid import SurfaceField
                 from nerfgym.render.surface import SurfaceRenderer
 
-                self._renderers[kind] = SurfaceRenderer(SurfaceField.load(self.path / "surface.npz"))
+                self._renderers[kind] = SurfaceRenderer(SurfaceField.load(bake_path(self.path, kind)))
             elif kind == "volumetric":
-                from nerfgym.grid import BakedField
-                from nerfgym.render.baked import BakedRenderer
+                from nerfgym.render.volumetric import VolumetricRenderer
 
-                self._renderers[kind] = BakedRenderer(BakedField.load(self.path / "baked.npz"))
+                self._renderers[kind] = VolumetricRenderer(VolumetricField.load(bake_path(self.path, kind)))
             elif kind == "reference":
                 if not self.has_town:
-                    raise ArtifactError(f"{self.path / 'scene.json'}: not found; renderer='reference' needs the "
+                    raise ArtifactError(f"{self.path / SCENE_FILE}: not found; renderer='reference' needs the "
                                         "reference town's layout (scenes baked from your own captures have none)")
                 from nerfgym.render.reference import ReferenceRenderer
 

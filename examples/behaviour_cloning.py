@@ -29,17 +29,19 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=3, help="expert episodes per route")
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--routes", nargs="+", default=sorted(NAMED_ROUTES),
+                        help='named routes, or intersections separated by spaces ("0,0 1,0")')
     args = parser.parse_args()
     augment = AugmentConfig(views=args.views, lateral_std=args.lateral_std, heading_std=args.heading_std,
                             wrong_side=args.wrong_side)
-    protocol = DrivingProtocol(demos=args.demos, augment=augment, epochs=args.epochs, seed=args.seed)
+    protocol = DrivingProtocol(demos=args.demos, augment=augment, epochs=args.epochs)
 
-    for route in sorted(NAMED_ROUTES):
+    for route in args.routes:
         t0 = time.perf_counter()
-        result = driving_experiment(protocol, route, methods=("Ours-demos", "Ours"))
+        result = driving_experiment(protocol, route, methods=("Ours-demos", "Ours"), seed=args.seed)
         for method, r in result["table"].items():
             print(f"{route:7s} {method:10s} {r['samples']:5d} images -> reference town: {r['interventions']:2d} "
-                  f"interventions, path RMSE {r['position_rmse_m']:.3f} m {r['yaw_rmse_deg']:.1f} deg", flush=True)
+                  f"interventions, path RMSE {r['position_rmse_m']:.3f} m {r['course_rmse_deg']:.1f} deg", flush=True)
         print(f"  ({time.perf_counter() - t0:.0f} s; expert {result['sanity']['expert']['interventions']}, random "
               f"{result['sanity']['random']['interventions']} interventions)")
 

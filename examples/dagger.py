@@ -21,30 +21,33 @@ from nerfgym.agents.bc import BCConfig
 from nerfgym.agents.dagger import dagger
 from nerfgym.agents.demos import check_dataset_env, collect_demos, load_dataset
 from nerfgym.experiments import deploy_row
+from nerfgym.experiments.driving import route_arg
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--route", default="loop")
+    parser.add_argument("--route", default="loop",
+                        help='a named route, or intersections separated by spaces ("0,0 1,0")')
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--episodes", type=int, default=2, help="policy rollouts per iteration")
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--demos", default=None,
                         help="start from this dataset: an .npz or a Minari id from nerfgym collect (default: drive "
-                             "3 expert episodes now)")
+                             "--expert-episodes expert episodes now)")
+    parser.add_argument("--expert-episodes", type=int, default=3, help="expert episodes to start from, without --demos")
     args = parser.parse_args()
 
-    env = gym.make("NerfCity-v0", route=args.route, start=0.0)
+    env = gym.make("NerfCity-v0", route=route_arg(args.route), start=0.0)
     if args.demos is None:
-        demos = collect_demos(env, 3, seed=args.seed, noise=0.1)
+        demos = collect_demos(env, args.expert_episodes, seed=args.seed, noise=0.1)
     else:
         demos, header = load_dataset(args.demos)
         check_dataset_env(demos, header, env, args.demos)
 
     def in_reference_town(policy) -> dict:
         r = deploy_row(policy, args.route, "reference", None, args.seed)
-        return {k: round(r[k], 4) for k in ("interventions", "position_rmse_m", "yaw_rmse_deg")}
+        return {k: round(r[k], 4) for k in ("interventions", "position_rmse_m", "course_rmse_deg")}
 
     _, table = dagger(env, demos["images"], demos["actions"], iterations=args.iterations, episodes=args.episodes,
                       bc=BCConfig(epochs=args.epochs, seed=args.seed), seed=args.seed, evaluate=in_reference_town)

@@ -23,14 +23,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default="runs/field_vs_reference.png")
     parser.add_argument("--route", default="outer")
+    parser.add_argument("--starts", type=float, nargs="+", default=[1.0, 6.0, 12.5],
+                        help="distances along the route [m]")
     args = parser.parse_args()
 
     env = gym.make("NerfCity-v0", route=args.route, render_mode="rgb_array")
     scene = load_scene()
-    field, reference = scene.renderer("field"), scene.renderer("reference")
+    field, reference = scene.renderer("surface"), scene.renderer("reference")
     big = env.unwrapped.config.car_camera.intrinsics(256, 192)
     rows = []
-    for start in (1.0, 6.0, 12.5):
+    for start in args.starts:
         obs, _ = env.reset(seed=0, options={"start": start})
         pose = env.unwrapped.camera_poses()
         views = [np.repeat(np.repeat(obs, 3, 0), 3, 1)[:192], field.render(pose, big)[0][0],

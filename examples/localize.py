@@ -47,11 +47,10 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
 
-    protocol = LocalizationProtocol(route=args.route, views=args.views, epochs=args.epochs, lr_final=args.lr_final,
-                                    seed=args.seed)
+    protocol = LocalizationProtocol(route=args.route, views=args.views, epochs=args.epochs, lr_final=args.lr_final)
     print(f"training the pose network on {args.views} field views, then localizing in the reference town ...",
           flush=True)
-    result = localization_experiment(protocol, methods=("Ours",), networks=out)
+    result = localization_experiment(protocol, methods=("Ours",), networks=out, seed=args.seed)
     atomic_write_bytes(out / "localization.json", json.dumps({"protocol": vars(args), **result}, indent=1).encode())
     plot(result["paths"], out / "localization.png")
     ekf = result["ekf"]["Ours"]

@@ -18,7 +18,7 @@ import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.expert import rollout
-from nerfgym.agents.localize import ImuConfig, simulate_imu
+from nerfgym.agents.imu import ImuConfig, simulate_imu
 from nerfgym.agents.mcl import MapLocalizer, MCLConfig
 from nerfgym.envs.city import NerfCityEnv
 from nerfgym.io import atomic_write_bytes

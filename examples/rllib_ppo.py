@@ -28,7 +28,7 @@ ZOO = runpy.run_path(str(Path(__file__).parent / "hyperparams" / "ppo.py"))["hyp
 
 
 def ppo_config(runners: int = 2, envs_per_runner: int = 4, route: str = "loop", seed: int = 0,
-               renderer: str = "field"):
+               renderer: str = "surface"):
     """RLlib's PPOConfig for NerfCity-v0: ``runners`` env runners of ``envs_per_runner`` cars each, one
     rollout of ZOO["n_steps"] steps per car per training iteration."""
     from ray.rllib.algorithms.ppo import PPOConfig

@@ -16,12 +16,11 @@ import numpy as np
 
 from nerfgym.data.transforms import load_transforms
 from nerfgym.field.backend import render_views
-from nerfgym.field.bake import SURFACE_FILE
 from nerfgym.field.run import load_field
 from nerfgym.field.street import spread
-from nerfgym.grid import SurfaceField
 from nerfgym.io import write_png
 from nerfgym.render.surface import SurfaceRenderer
+from nerfgym.scene_folder import SURFACE_FILE, SurfaceField
 from nerfgym.town.config import CLASSES
 
 

@@ -138,13 +138,14 @@ class CarCamera:
     """Pitch [deg]; negative looks down."""
     forward: float = 0.1
     """Distance ahead of the car's reference point (mid-wheelbase), along the car [m]."""
-    hfov: float = 90.0
+    hfov_deg: float = 90.0
     """Horizontal field of view [deg]."""
 
     def __post_init__(self) -> None:
-        if not (self.height > 0 and -90 < self.pitch < 90 and 0 < self.hfov < 180):
-            raise ConfigError(f"CarCamera: height > 0 m, pitch in (-90, 90) deg and hfov in (0, 180) deg expected, "
-                              f"got {self}")
+        if not (0 < self.height < math.inf and -90 < self.pitch < 90 and 0 < self.hfov_deg < 180
+                and math.isfinite(self.forward)):
+            raise ConfigError(f"CarCamera: height in (0, inf) m, pitch in (-90, 90) deg, hfov_deg in (0, 180) deg and "
+                              f"a finite forward [m] expected, got {self}")
 
     def c2w(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """(N, 4, 4) c2w of the cameras of cars at (x, y) [m] (N,) with body yaw (N,) [rad]."""
@@ -154,7 +155,7 @@ class CarCamera:
 
     def intrinsics(self, width: int, height: int) -> Camera:
         """The pinhole camera of a ``width`` x ``height`` image."""
-        return Camera.from_fov(width, height, self.hfov)
+        return Camera.from_fov(width, height, self.hfov_deg)
 
 
 def yaw_of(c2w: np.ndarray) -> float:

@@ -47,7 +47,7 @@ def test_pure_pursuit_on_a_curve_steers_the_curvature():
     assert steer == pytest.approx(np.arctan(wheelbase / r), rel=0.01)
 
 
-@pytest.mark.parametrize("renderer", ["field", "reference"])
+@pytest.mark.parametrize("renderer", ["surface", "reference"])
 @pytest.mark.parametrize("route", sorted(NAMED_ROUTES))
 def test_filtered_expert_drives_each_route_in_both_renderers(route, renderer):
     env = gym.make("NerfCity-v0", route=route, renderer=renderer)
@@ -81,7 +81,7 @@ def test_expert_drives_a_vector_env():
 def test_recovery_labels_steer_back_toward_the_lane():
     env = gym.make("NerfCity-v0", renderer="flat", route="outer")
     route = env.unwrapped.route
-    poses, s = perturbed_poses(env, AugmentConfig(views=400, wrong_side=0.0, seed=1))
+    poses, s = perturbed_poses(env, AugmentConfig(views=400, wrong_side=0.0), seed=1)
     labels = recovery_steering(env, poses, s)
     _, lateral = route.project(poses[:, :2], np.searchsorted(route.s, s))
     heading = (poses[:, 2] - np.interp(s, route.s, route.heading) + np.pi) % (2 * np.pi) - np.pi
@@ -101,8 +101,8 @@ def test_recovery_labels_steer_back_toward_the_lane():
 
 def test_augmentation_views_are_seeded_and_include_the_wrong_side():
     env = gym.make("NerfCity-v0", renderer="flat")
-    a = augmentation_views(env, AugmentConfig(views=40, seed=3))
-    b = augmentation_views(env, AugmentConfig(views=40, seed=3))
+    a = augmentation_views(env, AugmentConfig(views=40), seed=3)
+    b = augmentation_views(env, AugmentConfig(views=40), seed=3)
     assert a["images"].shape == (40, 64, 64, 3) and a["actions"].shape == (40, 1)
     assert all(np.array_equal(a[k], b[k]) for k in a)
     _, lateral = env.unwrapped.route.project(a["poses"][:, :2])
@@ -112,7 +112,7 @@ def test_augmentation_views_are_seeded_and_include_the_wrong_side():
 @pytest.fixture(scope="module")
 def views():
     env = gym.make("NerfCity-v0", renderer="flat")
-    return augmentation_views(env, AugmentConfig(views=300, seed=0))
+    return augmentation_views(env, AugmentConfig(views=300), seed=0)
 
 
 def test_bc_two_epochs_lower_the_loss_and_round_trip(views, tmp_path):

@@ -1,5 +1,7 @@
-"""The package's walls: imports run downhill (no cycle between modules or between rooms), nothing imports
-another module's underscore names, and only ``envs/`` touches the env's internals (its ``Fleet``)."""
+"""The package's walls: a room per stage of the data's path, imports run downhill (no cycle between modules or
+between rooms, and no stage imports one that comes after it), nothing imports another module's underscore names,
+only ``envs/`` touches the env's internals (its ``Fleet``), and a scene folder's file names live in its contract
+module alone."""
 
 from __future__ import annotations
 
@@ -80,7 +82,8 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 
 def test_the_walker_sees_the_package():
-    assert {"nerfgym.envs.city", "nerfgym.agents.expert", "nerfgym.field.bake", "nerfgym.grid"} <= set(MODULES)
+    assert {"nerfgym.envs.city", "nerfgym.agents.expert", "nerfgym.bake.run", "nerfgym.scene_folder",
+            "nerfgym.grid"} <= set(MODULES)
     assert ("nerfgym.envs.control", "pure_pursuit") in {(m, n) for m, n, _ in imports(MODULES["nerfgym.agents.expert"])}
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
@@ -114,9 +117,50 @@ def test_no_import_of_another_modules_underscore_names():
     assert bad == []
 
 
+# the data's path, aerial images -> field -> bake -> scene -> env -> policy -> report: a room per stage
+STAGES = ("town", "capture", "data", "field", "bake", "render", "envs", "agents", "experiments", "cli")
+# what a stage may not import: those after it on the path (the renderers and the env only load what the bake wrote)
+UPHILL = {
+    "nerfgym.field": {"nerfgym.bake", "nerfgym.render", "nerfgym.envs", "nerfgym.agents", "nerfgym.experiments"},
+    "nerfgym.bake": {"nerfgym.envs", "nerfgym.agents", "nerfgym.experiments", "nerfgym.cli"},
+    "nerfgym.render": {"nerfgym.field", "nerfgym.bake", "nerfgym.envs", "nerfgym.agents", "nerfgym.experiments"},
+    "nerfgym.envs": {"nerfgym.capture", "nerfgym.field", "nerfgym.bake", "nerfgym.agents", "nerfgym.experiments",
+                     "nerfgym.cli"},
+    "nerfgym.agents": {"nerfgym.capture", "nerfgym.field", "nerfgym.bake", "nerfgym.experiments", "nerfgym.cli"},
+    "nerfgym.experiments": {"nerfgym.cli"},
+}
+CONTRACTS = ("nerfgym.errors", "nerfgym.io", "nerfgym.cameras", "nerfgym.grid", "nerfgym.scene_folder")
+
+
+def test_a_room_per_stage_of_the_data_path():
+    rooms = {room(m) for m in MODULES}
+    assert {f"nerfgym.{stage}" for stage in STAGES} <= rooms
+    for stage in STAGES:
+        folder = PACKAGES.get(f"nerfgym.{stage}", ROOT / "nerfgym" / stage)
+        assert (folder / "__init__.py").is_file(), f"{stage}: a package (a folder of modules), not a module"
+
+
+def test_no_stage_imports_one_after_it():
+    bad = [f"{MODULES[m].relative_to(ROOT)}:{line}: {target}" for m in MODULES
+           for target, _, line in imports(MODULES[m]) if room(target) in UPHILL.get(room(m), ())]
+    bad += [f"{MODULES[m].relative_to(ROOT)}:{line}: {target}" for m in MODULES if m in CONTRACTS
+            for target, _, line in imports(MODULES[m]) if room(target) not in CONTRACTS]
+    assert bad == []
+
+
+def test_the_scene_folders_file_names_live_in_its_contract():
+    """``surface.npz``, ``volumetric.npz``, ``baked.npz`` and the two JSON files are named in scene_folder.py alone;
+    the bake that writes them and the env that reads them import the names."""
+    names = re.compile(r"""["'](surface|volumetric|baked)\.npz["']|["'](road_network|scene)\.json["']""")
+    bad = [f"{path.relative_to(ROOT)}:{i}" for path in MODULES.values() if path.name != "scene_folder.py"
+           for i, line in enumerate(path.read_text().splitlines(), 1) if names.search(line)]
+    assert bad == []
+
+
 def test_only_envs_touch_the_fleet():
     pattern = re.compile(r"\b_?fleet\b|\bFleet\b")
-    bad = [f"{path.relative_to(ROOT)}:{i}" for folder in ("nerfgym", "agents", "examples", "benchmarks", "tests")
+    bad = [f"{path.relative_to(ROOT)}:{i}" for folder in ("nerfgym", "agents", "examples", "benchmarks", "ablations",
+                                                          "tests")
            for path in (ROOT / folder).rglob("*.py") if path.name != Path(__file__).name
            for i, line in enumerate(path.read_text().splitlines(), 1) if pattern.search(line)]
     assert bad == []

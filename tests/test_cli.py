@@ -1,11 +1,14 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from nerfgym.cli import main
 
+FULL = str(Path(__file__).parents[1] / "docs" / "reports" / "full")  # the committed nerfgym reproduce, with stages/
+QUICK = str(Path(__file__).parents[1] / "docs" / "reports" / "quick")  # the committed nerfgym reproduce --quick
 TINY = ["--lawnmower", "1", "--orbit", "2", "--aerial-width", "16", "--aerial-height", "12",
         "--ground-images", "2", "--ground-width", "8", "--ground-height", "8", "--quiet"]
 
@@ -19,8 +22,12 @@ def test_town_command(tmp_path, capsys):
 
 
 def test_bad_argument_is_a_clear_error(tmp_path, capsys):
-    assert main(["town", "--scenario", "7", "--out", str(tmp_path), *TINY]) == 2
-    assert "scenario must be one of (1, 2, 3)" in capsys.readouterr().err
+    """A value the config refuses is a usage error naming the flag, before anything is written."""
+    with pytest.raises(SystemExit) as e:
+        main(["town", "--scenario", "7", "--out", str(tmp_path / "town"), *TINY])
+    assert e.value.code == 2 and not (tmp_path / "town").exists()
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert err.startswith("nerfgym town: error: argument --scenario: ") and "must be one of (1, 2, 3)" in err
 
 
 def test_help_lists_the_options(capsys):
@@ -29,6 +36,34 @@ def test_help_lists_the_options(capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert "--scenario" in out and "--pose-noise-m" in out and "Drone altitude" in out
+
+
+def test_compare_a_run_with_itself(capsys):
+    assert main(["compare", QUICK, QUICK]) == 0
+    assert " 0 differ" in capsys.readouterr().out
+
+
+def test_compare_refuses_what_is_not_a_run(tmp_path, capsys):
+    assert main(["compare", QUICK, str(tmp_path)]) == 2
+    assert capsys.readouterr().err.startswith("nerfgym compare: error: ")
+
+
+def test_table_over_seeds(capsys):
+    assert main(["table", FULL]) == 0
+    out = capsys.readouterr().out
+    assert all(f"({route}) | Ours+GV |" in out for route in ("loop", "outer", "zigzag"))
+    assert "seeds [0, 1, 2]" in out
+
+
+def test_table_yaw_split(capsys):
+    assert main(["table", FULL, "--yaw-split"]) == 0
+    out = capsys.readouterr().out.split("in lane")[1]
+    assert "| expert |" in out and "| Ours+GV |" in out
+
+
+def test_table_refuses_a_folder_without_stage_records(capsys):
+    assert main(["table", QUICK]) == 2  # the committed quick report keeps no stages/
+    assert "no driving stage records" in capsys.readouterr().err
 
 
 @pytest.mark.slow

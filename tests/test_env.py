@@ -10,13 +10,15 @@ from gymnasium.utils.env_checker import check_env
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.envs.car import bicycle_step
 from nerfgym.envs.city import NerfCityEnv
+from nerfgym.envs.config import CityConfig
+from nerfgym.envs.reward import reward
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.town.routes import NAMED_ROUTES
 
 OBS_MODES = [{}, {"depth": True}, {"state": True}, {"depth": True, "state": True, "control": "steer_speed"}]
 
 
-@pytest.mark.parametrize("renderer", ["field", "volumetric", "reference"])
+@pytest.mark.parametrize("renderer", ["surface", "volumetric", "reference"])
 @pytest.mark.parametrize("mode", OBS_MODES, ids=["rgb", "depth", "state", "all"])
 def test_gymnasium_and_sb3_checkers_pass_without_warnings(renderer, mode):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -74,6 +76,15 @@ def test_vector_env_matches_single_envs():
             ends += done[i]
     assert ends >= 2  # random steering ends episodes, so autoreset was exercised
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+
+
+def test_reward_with_no_env_around_it():
+    config = CityConfig(speed=0.5, dt=0.1, lateral_weight=0.5, heading_weight=2.0, crash_penalty=10.0)
+    r = reward(config, progress=np.array([0.05, 0.05, 0.0, 0.025]), lateral=np.array([0.0, 0.2, 0.0, 0.0]),
+               heading_error=np.array([0.0, 0.0, 0.5, 0.0]), crash=np.array([False, False, False, True]),
+               lane_width=0.4)
+    # on the line at speed: +1 per step; half a lane off: -0.5 * 0.25; 0.5 rad off: -2 * 0.25; a crash: -10
+    assert np.allclose(r, [1.0, 1.0 - 0.125, -0.5, 0.5 - 10.0])
 
 
 def test_kinematics_match_highway_env():
@@ -177,12 +188,12 @@ def test_missing_or_incompatible_scene_names_the_file(tmp_path):
     (scene / "surface.npz").write_bytes(b"not a zip file")
     with pytest.raises(ArtifactError, match="surface.npz.*corrupt"):
         NerfCityEnv(scene=str(scene))
-    (scene / "baked.npz").write_bytes(b"not a zip file")
-    with pytest.raises(ArtifactError, match="baked.npz.*corrupt"):
+    (scene / "volumetric.npz").write_bytes(b"not a zip file")
+    with pytest.raises(ArtifactError, match="volumetric.npz.*corrupt"):
         NerfCityEnv(scene=str(scene), renderer="volumetric")
     old = np.frombuffer(b'{"format": "nerfgym.baked_field", "format_version": 0}', np.uint8)
-    np.savez(scene / "baked.npz", header=old, grid=np.zeros(1), empty=np.zeros(1), dense=np.zeros(1))
-    with pytest.raises(ArtifactError, match="baked.npz.*version 0"):
+    np.savez(scene / "volumetric.npz", header=old, grid=np.zeros(1), empty=np.zeros(1), dense=np.zeros(1))
+    with pytest.raises(ArtifactError, match="volumetric.npz.*version 0"):
         NerfCityEnv(scene=str(scene), renderer="volumetric")
     NerfCityEnv(scene=str(scene), renderer="flat")  # a road graph alone drives the flat renderer
     with pytest.raises(ArtifactError, match="scene.json"):
@@ -233,19 +244,36 @@ def test_sb3_ppo_learns_reproducibly():
 
 @pytest.mark.slow
 def test_sb3_ppo_runs_end_to_end_on_the_field():
+    """PPO with the paper's network learns on the surface bake: 1024 steps move its weights, its value function
+    then fits the last rollout's returns better than when that rollout was collected, and a second run with the
+    seed ends with the same weights (another seed: other weights)."""
+    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    vec = make_vec_env("NerfCity-v0", n_envs=2, seed=0)
     from nerfgym.agents.sb3 import PaperCNN
 
-    model = PPO("CnnPolicy", vec, n_steps=256, batch_size=128, n_epochs=2, seed=0, device="cpu",
-                policy_kwargs={"features_extractor_class": PaperCNN})
-    model.learn(total_timesteps=1024)
-    obs = vec.reset()
-    action, _ = model.predict(obs, deterministic=True)
-    assert action.shape == (2, 1) and np.all(np.abs(action) <= 1)
-    assert model.num_timesteps >= 1024
+    def learn(seed: int):
+        vec = make_vec_env("NerfCity-v0", n_envs=2, seed=seed)
+        model = PPO("CnnPolicy", vec, n_steps=256, batch_size=128, n_epochs=2, seed=seed, device="cpu",
+                    policy_kwargs={"features_extractor_class": PaperCNN})
+        initial = torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach().clone()
+        model.learn(total_timesteps=1024)
+        return model, initial, torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach()
+
+    model, initial, weights = learn(0)
+    assert model.num_timesteps >= 1024 and (weights - initial).abs().max() > 1e-3  # weights: BatchNorm's stats aside
+    probe = np.stack([gym.make("NerfCity-v0").reset(seed=s)[0] for s in range(8)])
+    action = model.predict(probe, deterministic=True)[0]
+    assert action.shape == (8, 1) and np.all(np.abs(action) <= 1)
+    buffer = model.rollout_buffer  # the last rollout, with its values as collected
+    model.policy.set_training_mode(False)  # BatchNorm as at collection
+    with torch.no_grad():
+        values = model.policy.predict_values(torch.as_tensor(buffer.observations.reshape(-1, *buffer.obs_shape)))
+    returns = buffer.returns.ravel()
+    # 3 % lower after 2 epochs on it; with no value loss (vf_coef=0) or no step (learning_rate=0) 0.5 % higher
+    assert np.mean((values.numpy().ravel() - returns) ** 2) < 0.99 * np.mean((buffer.values.ravel() - returns) ** 2)
+    assert torch.equal(learn(0)[2], weights) and not torch.equal(learn(1)[2], weights)
 
 
 def test_module_prefixed_id_for_subprocesses():

@@ -1,5 +1,5 @@
 """What users plug in: Gymnasium's observation wrappers, SB3's subprocess and frame-stacking vector envs, and
-RLlib's env creator, and the README's rl-zoo3 command (Minari and RLlib's training have their own tests)."""
+RLlib's env creator, and docs/integrations.md's rl-zoo3 command (Minari and RLlib's training have their own tests)."""
 
 from __future__ import annotations
 
@@ -31,16 +31,36 @@ def test_gymnasium_observation_wrappers():
     assert not np.array_equal(obs[0], obs[3])  # the car moved
 
 
+def value_errors(model) -> tuple[float, float]:
+    """Mean squared error of an SB3 PPO's value function against its last rollout's returns: as collected (before
+    the update that rollout fed) and now."""
+    import torch
+
+    buffer = model.rollout_buffer
+    observations = torch.as_tensor(buffer.observations.reshape(-1, *buffer.obs_shape))
+    with torch.no_grad():
+        now = model.policy.predict_values(observations).numpy().ravel()
+    returns = buffer.returns.ravel()
+    return float(np.mean((buffer.values.ravel() - returns) ** 2)), float(np.mean((now - returns) ** 2))
+
+
 def test_sb3_subproc_vec_env_with_frame_stack():
+    """PPO learns through SB3's subprocess and frame-stacking vector envs: after one update its policy has moved on
+    fixed stacked views and its value function fits the rollout's returns better."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecFrameStack
 
     vec = VecFrameStack(SubprocVecEnv([lambda: gym.make("nerfgym:NerfCity-v0", renderer="flat")] * 2), n_stack=3)
     try:
-        obs = vec.reset()
-        assert obs.shape == (2, 64, 64, 9)  # channels last, 3 frames
-        model = PPO("CnnPolicy", vec, n_steps=32, batch_size=32, n_epochs=1, seed=0).learn(64)
+        probe = vec.reset().copy()  # a copy: the frame stack writes into the array it returned
+        assert probe.shape == (2, 64, 64, 9)  # channels last, 3 frames
+        model = PPO("CnnPolicy", vec, n_steps=32, batch_size=32, n_epochs=1, seed=0)
+        before = model.predict(probe, deterministic=True)[0]
+        model.learn(64)
         assert model.num_timesteps == 64
+        assert np.abs(model.predict(probe, deterministic=True)[0] - before).max() > 1e-3
+        collected, now = value_errors(model)
+        assert now < 0.9 * collected
     finally:
         vec.close()
 
@@ -59,7 +79,7 @@ def test_make_env_scales_images_for_rllib():
 @pytest.mark.slow
 def test_rl_zoo3_readme_command(tmp_path):
     pytest.importorskip("rl_zoo3")
-    # the README's command, for 512 steps of 2 envs
+    # docs/integrations.md's command, for 512 steps of 2 envs
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "NerfCity-v0", "--gym-packages", "nerfgym",
            "--conf-file", str(ROOT / "examples/hyperparams/ppo.py"), "--seed", "0", "-n", "512", "--eval-freq", "-1",
            "--hyperparams", "n_envs:2", "n_steps:128", "batch_size:64", "--log-folder", str(tmp_path)]

@@ -6,15 +6,9 @@ import numpy as np
 import pytest
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
-from nerfgym.agents.localize import (
-    ImuConfig,
-    dead_reckoning,
-    drivable_poses,
-    ekf_track,
-    pose_rmse,
-    route_poses,
-    simulate_imu,
-)
+from nerfgym.agents.ekf import EKFConfig, PoseEKF, track
+from nerfgym.agents.imu import ImuConfig, dead_reckoning, simulate_imu
+from nerfgym.agents.poses import drivable_poses, pose_rmse, route_poses
 from nerfgym.envs.scene import load_scene
 from nerfgym.town.routes import Route, wrap_angle
 
@@ -69,7 +63,7 @@ def test_ekf_beats_noisy_estimates_and_finds_the_gyro_bias():
     rate, speed = simulate_imu(truth, dt, imu)
     true_bias = np.mean(rate - wrap_angle(np.diff(truth[:, 2])) / dt)
     true_scale = np.mean(speed) / np.mean(np.linalg.norm(np.diff(truth[:, :2], axis=0), axis=1) / dt)
-    fused, stats = ekf_track(measured, rate, speed, dt, std, imu)
+    fused, stats = track(PoseEKF(std, imu), measured, rate, speed, dt)
     alone, filtered = pose_rmse(measured[10:], truth[10:]), pose_rmse(fused[10:], truth[10:])
     assert filtered["position_rmse_m"] < 0.2 * alone["position_rmse_m"]
     assert filtered["yaw_rmse_deg"] < 0.5 * alone["yaw_rmse_deg"]
@@ -80,7 +74,7 @@ def test_ekf_beats_noisy_estimates_and_finds_the_gyro_bias():
 
 def test_pose_network_loss_falls_and_round_trips(tmp_path):
     from nerfgym.agents.bc import BCConfig
-    from nerfgym.agents.localize import PoseNet, train_pose
+    from nerfgym.agents.posenet import PoseNet, train_pose
     from nerfgym.errors import ArtifactError
 
     city = gym.make("NerfCity-v0", renderer="flat").unwrapped
@@ -108,11 +102,12 @@ def test_safety_driver_counts_interventions():
     expert = deploy(None, "loop", renderer="flat")
     assert expert["finished"] and expert["interventions"] == 0 and expert["position_rmse_m"] < 0.05
     # on the line, the car travels along the tangent while its body is off by the slip angle in curves
-    assert expert["yaw_rmse_deg"] < 3.0 < expert["body_yaw_rmse_deg"]  # 2.56 and 5.13 deg measured
+    assert expert["course_rmse_deg"] < 3.0 < expert["body_yaw_rmse_deg"]  # 2.56 and 5.13 deg measured
     # the same angle from the driven path alone; never out of its lane
     route = gym.make("NerfCity-v0", route="loop", renderer="flat").unwrapped.route
     split = yaw_breakdown(expert["path"], route)
-    assert abs(split["all"] - expert["yaw_rmse_deg"]) < 0.5 and split["out"] == 0 and split["in lane"] == split["all"]
+    assert abs(split["all"] - expert["course_rmse_deg"]) < 0.5
+    assert split["out"] == 0 and split["in lane"] == split["all"]
 
     class Left:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
@@ -160,7 +155,7 @@ def test_ekf_given_a_network_that_outputs_noise_is_never_worse_than_odometry(see
     imu = ImuConfig(seed=seed)
     rate, speed = simulate_imu(truth, dt, imu)
     noise = drivable_poses(load_scene().road, len(truth), rng)  # somewhere on the roads, every frame anew
-    fused, stats = ekf_track(noise, rate, speed, dt, np.array([0.3, 0.3, 0.1]), imu, start=truth[0])
+    fused, stats = track(PoseEKF(np.array([0.3, 0.3, 0.1]), imu), noise, rate, speed, dt, start=truth[0])
     alone = pose_rmse(dead_reckoning(truth[0], rate, speed, dt), truth)
     assert stats["restarts"] == 0 and stats["used"] == 0  # a few pass the gate by chance; none is trusted
     assert pose_rmse(fused, truth)["position_rmse_m"] <= alone["position_rmse_m"] + 1e-9
@@ -172,7 +167,7 @@ def test_ekf_does_not_use_a_network_that_learnt_only_the_middle_of_the_town():
     imu = ImuConfig(seed=2)
     rate, speed = simulate_imu(truth, dt, imu)
     middle = np.tile([4.0, 4.0, 0.0], (len(truth), 1))  # honest about it: 3 m off on held-out views
-    fused, stats = ekf_track(middle, rate, speed, dt, np.array([3.0, 3.0, 1.5]), imu, start=truth[0])
+    fused, stats = track(PoseEKF(np.array([3.0, 3.0, 1.5]), imu), middle, rate, speed, dt, start=truth[0])
     assert stats["used"] == 0
     assert np.allclose(fused, dead_reckoning(truth[0], rate, speed, dt))
 
@@ -185,7 +180,7 @@ def test_ekf_measures_its_noise_on_the_drive_and_does_not_restart_onto_a_burst_o
     claimed = np.array([0.05, 0.05, 0.03])  # what the network's held-out views showed; the truth is 3x worse
     measured = truth + rng.normal(0, 1, truth.shape) * 3 * claimed
     measured[200:230] = drivable_poses(load_scene().road, 30, rng)  # 3 s of nonsense: more than 5 in a row
-    fused, stats = ekf_track(measured, rate, speed, dt, claimed, imu, start=truth[0])
+    fused, stats = track(PoseEKF(claimed, imu), measured, rate, speed, dt, start=truth[0])
     assert stats["restarts"] == 0 and stats["rejected"] >= 28
     assert np.all(np.asarray(stats["meas_std"])[:2] > 2 * claimed[:2])  # measured over its first 10 s
     alone = pose_rmse(dead_reckoning(truth[0], rate, speed, dt), truth)["position_rmse_m"]
@@ -197,6 +192,35 @@ def test_ekf_from_a_known_start_rides_out_wrong_estimates():
     imu = ImuConfig(gyro_noise=0.01, gyro_bias=0.005, speed_scale=0.01, seed=1)  # a good IMU: drifts slowly
     rate, speed = simulate_imu(truth, dt, imu)
     wrong = truth + np.array([2.5, -2.0, 1.0])  # a network that always picks the wrong street
-    fused, stats = ekf_track(wrong, rate, speed, dt, np.array([0.1, 0.1, 0.05]), imu, start=truth[0],
-                             reinit_after=None)
+    ekf = PoseEKF(np.array([0.1, 0.1, 0.05]), imu, EKFConfig(reinit_after=None))
+    fused, stats = track(ekf, wrong, rate, speed, dt, start=truth[0])
     assert stats["used"] == 0 and pose_rmse(fused, truth)["position_rmse_m"] < 0.3
+
+
+def test_ekf_alone_finds_a_gyro_bias_on_a_straight_drive_and_gates_a_wild_estimate():
+    dt, n = 0.1, 400
+    rng = np.random.default_rng(0)
+    truth = np.stack([0.5 * dt * np.arange(n), np.zeros(n), np.zeros(n)], 1)  # 40 s due east at 0.5 m/s
+    rate = 0.04 + rng.normal(0.0, 0.01, n - 1)  # a gyro biased by 0.04 rad/s: 1.6 rad of drift alone
+    speed = 0.5 + rng.normal(0.0, 0.01, n - 1)
+    std = np.array([0.05, 0.05, 0.02])
+    measured = truth + rng.normal(0.0, 1.0, truth.shape) * std
+    imu = ImuConfig(gyro_noise=0.01, gyro_bias=0.05, speed_noise=0.01, speed_scale=0.01)
+    ekf = PoseEKF(std, imu, EKFConfig(calibrate=0))  # the estimates' noise is known: no calibration
+    fused, stats = track(ekf, measured, rate, speed, dt, start=truth[0])
+    assert abs(stats["gyro_bias_estimate"] - 0.04) < 0.002 and abs(stats["speed_scale_estimate"] - 1.0) < 0.01
+    assert stats["used"] > 0.95 * n and stats["rejected"] == 0
+    assert np.abs(fused[:, 1]).max() < 0.05 and np.abs(fused[:, 2]).max() < 0.05  # [m], [rad]
+    ekf.predict(rate[0], speed[0], dt)
+    predicted = ekf.pose
+    ekf.update(predicted + np.array([5.0, 3.0, 2.0]))  # metres and radians off: the gate rejects it
+    assert ekf.counts["rejected"] == 1 and np.array_equal(ekf.pose, predicted)
+
+
+def test_ekf_config_names_the_bad_field():
+    from nerfgym.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="window >= 1"):
+        EKFConfig(window=0)
+    with pytest.raises(ConfigError, match="trust in"):
+        EKFConfig(trust=1.5)

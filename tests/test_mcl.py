@@ -6,7 +6,7 @@ import pytest
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.expert import rollout
-from nerfgym.agents.localize import ImuConfig, simulate_imu
+from nerfgym.agents.imu import ImuConfig, simulate_imu
 from nerfgym.agents.mcl import MapLocalizer, MCLConfig, descriptors, localize_drive
 from nerfgym.envs.city import NerfCityEnv
 from nerfgym.errors import ConfigError

@@ -7,7 +7,7 @@ import pytest
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.demos import collect_demos
 from nerfgym.agents.deploy import deploy
-from nerfgym.envs.config import RealCar
+from nerfgym.envs.realcar import RealCar
 from nerfgym.errors import ConfigError
 
 

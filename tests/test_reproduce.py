@@ -29,7 +29,7 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
     assert row["Ours+GV"]["samples"] == row["Imit+GV"]["samples"] + row["Ours"]["samples"]
     for method in ("Imit", "Imit+GV", "Ours", "Ours+GV"):  # ... and drove the whole route with the safety driver
         cell = row[method]
-        assert 0.0 < cell["position_rmse_m"] < 0.2 and 0.0 < cell["yaw_rmse_deg"] < 45, method
+        assert 0.0 < cell["position_rmse_m"] < 0.2 and 0.0 < cell["course_rmse_deg"] < 45, method
         assert cell["steps"] > 80, method  # 4.9 m at 0.05 m a step: about 100 steps
     for method in ("Baseline", "Ours", "Ours+IMU"):
         cell = results["table_i"]["1"][method]
@@ -103,7 +103,7 @@ def test_own_capture_without_a_reference_town(tmp_path):
     assert main(["reproduce", "--tiny", "--aerial", str(tmp_path / "mine" / "aerial" / "transforms.json"),
                  "--route", "0,0 1,0 1,1", "--out", str(out), "--quiet"]) == 0
     results = json.loads((out / "results.json").read_text())
-    assert results["deployed_in"] == "field"
+    assert results["deployed_in"] == "surface"
     assert set(results["table_ii"]["1"]) == {"route", "Ours"}
     assert set(results["table_i"]["1"]) == {"Ours", "Ours+IMU", "IMU alone", "Ours+IMU (map)"}
     assert results["sanity"]["0,0 1,0 1,1"]["expert"]["interventions"] == 0
@@ -112,7 +112,7 @@ def test_own_capture_without_a_reference_town(tmp_path):
 
 def test_seeds_spread_marks_and_rank():
     """The report's arithmetic: means with spread, marks only where every seed agrees, the paper's order."""
-    from nerfgym.experiments.report import aggregate, rank_check, versus
+    from nerfgym.experiments.tables import aggregate, rank_check, versus
 
     def row(imit, imit_gv, ours, ours_gv):
         return {"route": "loop", **{m: {"interventions": n, "position_rmse_m": 0.1, "converged_after_s": None}

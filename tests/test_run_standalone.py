@@ -5,15 +5,15 @@ import shutil
 import numpy as np
 import pytest
 
+from nerfgym.bake import bake_run
 from nerfgym.cli import main
 from nerfgym.errors import ArtifactError
 from nerfgym.field.backend import CHECKPOINT, read_checkpoint
-from nerfgym.field.bake import BAKED_FILE, bake_run
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.run import load_field
 from nerfgym.field.trainer import Trainer
-from nerfgym.grid import BakedField
 from nerfgym.io import write_npz_artifact
+from nerfgym.scene_folder import VOLUMETRIC_FILE, VolumetricField
 
 FIT = FieldConfig(backend="voxel", max_steps=30, batch_rays=512, resolution=48, coarse_stages=1, upsample_steps=(15,),
                   eval_every=30, holdout_every=8)
@@ -32,7 +32,7 @@ def fitted(tiny_capture, tmp_path_factory):
 
 
 def _same_scene(a, b):
-    x, y = BakedField.load(a / BAKED_FILE), BakedField.load(b / BAKED_FILE)
+    x, y = VolumetricField.load(a / VOLUMETRIC_FILE), VolumetricField.load(b / VOLUMETRIC_FILE)
     for name in ("grid", "empty", "dense", "box"):
         assert np.array_equal(getattr(x, name), getattr(y, name)), name
     assert (x.density_range, x.step, x.config) == (y.density_range, y.step, y.config)
@@ -78,8 +78,8 @@ def _old_checkpoint(fitted, folder):
 def test_an_older_checkpoint_bakes_through_its_dataset(fitted, tmp_path):
     old = _old_checkpoint(fitted, tmp_path / "run")
     bake_run(old, tmp_path / "scene")
-    new = BakedField.load(fitted / "scene" / BAKED_FILE)
-    again = BakedField.load(tmp_path / "scene" / BAKED_FILE)
+    new = VolumetricField.load(fitted / "scene" / VOLUMETRIC_FILE)
+    again = VolumetricField.load(tmp_path / "scene" / VOLUMETRIC_FILE)
     assert np.array_equal(new.grid, again.grid) and np.array_equal(new.dense, again.dense)
     assert (fitted / "scene" / "scene.json").read_bytes() == (tmp_path / "scene" / "scene.json").read_bytes()
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
+from nerfgym.bake import SurfaceBakeConfig, bake_surface, fit_colours
 from nerfgym.cameras import Camera, look_at
 from nerfgym.errors import ArtifactError, ConfigError
-from nerfgym.field.bake import SURFACE_FILE, SurfaceBakeConfig, bake_surface, fit_colours
 from nerfgym.field.metrics import psnr
-from nerfgym.grid import SurfaceField, surface_cells
 from nerfgym.render.surface import SurfaceRenderer, trace_torch
+from nerfgym.scene_folder import SURFACE_FILE, SurfaceField, surface_cells
 
 BOX = np.array([[0.0, 0.0, -0.1], [2.0, 2.0, 0.9]])  # 20 x 20 x 10 cells of 0.1 m; z = 0 at the top of layer 0
 SKY = (np.array([0.3, 0.5, 0.9]), np.array([0.8, 0.8, 0.9]), np.array([0.2, 0.2, 0.2]))
@@ -117,10 +117,10 @@ def test_torch_path_draws_the_cpu_kernels_pictures():
     assert np.allclose(t_depth[finite], depth[finite], atol=1e-4)
 
 
-def test_cuda_needs_a_gpu_and_the_field_renderer():
+def test_cuda_needs_a_gpu_and_the_surface_renderer():
     import torch
 
-    with pytest.raises(ConfigError, match="renderer='field'"):
+    with pytest.raises(ConfigError, match="renderer='surface'"):
         gym.make("NerfCity-v0", renderer="volumetric", device="cuda")
     if not torch.cuda.is_available():
         with pytest.raises(ConfigError, match="no GPU"):
@@ -200,10 +200,10 @@ def test_bake_fills_roofs_drops_floaters_and_puts_the_ground_on_the_plane():
 
 
 def test_aerial_views_carve_a_veil_that_the_field_sees_through():
+    from nerfgym.bake import bake_volumetric
     from nerfgym.data.transforms import Dataset
-    from nerfgym.field.bake import bake
     from nerfgym.grid import raw_density
-    from nerfgym.render.baked import BakedRenderer
+    from nerfgym.render.volumetric import VolumetricRenderer
 
     raw, box = _raw()
     raw[8:20, 8:20, 4:8, 0] = 6.0  # the house stands on the ground (the volumetric bake drops a floating roof)
@@ -212,7 +212,7 @@ def test_aerial_views_carve_a_veil_that_the_field_sees_through():
     c2w = np.stack([look_at(np.array([1.9, y, 0.8]), np.array([0.7, 0.7, 0.3])) for y in (0.5, 0.7, 0.9)])
     aerial = Dataset(Path("aerial/transforms.json"), np.zeros((3, 32, 32, 3), np.uint8),
                      np.repeat(camera.K[None], 3, 0), c2w)
-    volumetric = BakedRenderer(bake(raw, box, 0.025, SKY, {}))
+    volumetric = VolumetricRenderer(bake_volumetric(raw, box, 0.025, SKY, {}))
     options = SurfaceBakeConfig(ground_tolerance=0.2, aerial_weight=0.0, carve_margin=0.1)  # 2 cells, as by default
     kept = bake_surface(raw, box, SKY, {}, volumetric, None, aerial, replace(options, carve=0))
     carved = bake_surface(raw, box, SKY, {}, volumetric, None, aerial, options)
@@ -233,10 +233,23 @@ def test_surface_bake_of_a_fit_is_no_worse_than_the_volumetric_against_the_town(
     ground = load_transforms(tiny_aerial / "ground")
     cam = ground.camera(0)
     scores = {}
-    for name in ("field", "volumetric"):
+    for name in ("surface", "volumetric"):
         rgb, _ = scene.renderer(name).render(ground.c2w, cam)
         scores[name] = np.mean([psnr(a / 255.0, b / 255.0) for a, b in zip(rgb, ground.images, strict=True)])
-    assert scores["field"] >= scores["volumetric"] - 0.5, scores
+    assert scores["surface"] >= scores["volumetric"] - 0.5, scores
     env = gym.make("NerfCity-v0", scene=str(tmp_path / "scene"), depth=True)
     obs, _ = env.reset(seed=0)
     assert obs["rgb"].std() > 1 and (obs["depth"] < 255).mean() > 0.3  # a picture, and depth from the hits
+
+
+def test_field_is_an_alias_of_the_surface_renderer():
+    from nerfgym.envs.scene import load_scene
+
+    envs = [gym.make("NerfCity-v0", renderer=name) for name in ("field", "surface")]
+    assert [env.unwrapped.config.renderer for env in envs] == ["surface", "surface"]
+    observations = [[env.reset(seed=0)[0]] + [env.step(np.array([-0.3], np.float32))[0] for _ in range(3)]
+                    for env in envs]
+    assert np.array_equal(np.stack(observations[0]), np.stack(observations[1]))
+    assert load_scene().renderer("field") is load_scene().renderer("surface")
+    with pytest.raises(ConfigError, match="renderer='fields'.*expected one of"):
+        gym.make("NerfCity-v0", renderer="fields")

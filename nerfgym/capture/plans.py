@@ -14,10 +14,9 @@ from nerfgym.town.roads import sample_lane_points
 
 @dataclass(frozen=True)
 class CaptureConfig:
-    """Both captures of a town: the drone's aerial images and the car camera's ground images."""
+    """Both captures of a town: the drone's aerial images and the car camera's ground images. The ground poses
+    and the pose noise are seeded by the town's seed (``TownConfig.seed``)."""
 
-    seed: int = 0
-    """Seed of the ground poses and of the pose noise."""
     aerial_width: int = 256
     """Aerial image width [px]."""
     aerial_height: int = 192
@@ -54,7 +53,7 @@ class CaptureConfig:
     """Ground image width [px]."""
     ground_height: int = 96
     """Ground image height [px]."""
-    ground_hfov: float = CarCamera.hfov
+    car_hfov_deg: float = CarCamera.hfov_deg
     """Car camera horizontal field of view [deg]."""
     camera_height: float = CarCamera.height
     """Car camera height above the ground [m]."""
@@ -73,12 +72,12 @@ class CaptureConfig:
         try:
             _ = self.car_camera
         except ConfigError as e:
-            raise ConfigError(f"CaptureConfig: camera_height, camera_pitch or ground_hfov out of range: {e}") from None
+            raise ConfigError(f"CaptureConfig: camera_height, camera_pitch or car_hfov_deg out of range: {e}") from None
 
     @property
     def car_camera(self) -> CarCamera:
         """The car camera of the ground capture."""
-        return CarCamera(height=self.camera_height, pitch=self.camera_pitch, hfov=self.ground_hfov)
+        return CarCamera(height=self.camera_height, pitch=self.camera_pitch, hfov_deg=self.car_hfov_deg)
 
     def to_dict(self) -> dict:
         return asdict(self)

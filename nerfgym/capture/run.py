@@ -41,7 +41,7 @@ def capture_town(out_dir: str | os.PathLike, town_cfg: TownConfig, capture_cfg: 
     aerial_cam = Camera.from_fov(capture_cfg.aerial_width, capture_cfg.aerial_height, capture_cfg.aerial_hfov)
     true = aerial_poses(town, capture_cfg)
     noisy = capture_cfg.pose_noise_m > 0 or capture_cfg.pose_noise_deg > 0
-    noise_rng = np.random.default_rng([capture_cfg.seed, 7])
+    noise_rng = np.random.default_rng([town_cfg.seed, 7])
     written = perturb_poses(true, capture_cfg.pose_noise_m, capture_cfg.pose_noise_deg, noise_rng) if noisy else true
     write_capture(out / "aerial", renderer, written, aerial_cam, kind="aerial", config=config,
                   scene_box=scene_box, true_c2w=true if noisy else None, progress=progress)
@@ -49,7 +49,7 @@ def capture_town(out_dir: str | os.PathLike, town_cfg: TownConfig, capture_cfg: 
 
     t0 = time.perf_counter()
     ground_cam = capture_cfg.car_camera.intrinsics(capture_cfg.ground_width, capture_cfg.ground_height)
-    poses = ground_poses(town, capture_cfg, np.random.default_rng([capture_cfg.seed, 8]))
+    poses = ground_poses(town, capture_cfg, np.random.default_rng([town_cfg.seed, 8]))
     write_capture(out / "ground", renderer, poses, ground_cam, kind="ground", config=config, scene_box=scene_box,
                   progress=progress)
     times["ground"] = time.perf_counter() - t0

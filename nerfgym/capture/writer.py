@@ -19,6 +19,7 @@ from tqdm.auto import tqdm
 
 from nerfgym.cameras import Camera
 from nerfgym.io import atomic_write_json, depth_to_png16, write_png
+from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
 
 CAPTURE_FORMAT = "nerfgym.capture"
 CAPTURE_FORMAT_VERSION = 1
@@ -65,7 +66,7 @@ def write_capture(out_dir: str | os.PathLike, renderer: LabelRenderer, c2w: np.n
         "nerfgym": {
             "format": CAPTURE_FORMAT, "format_version": CAPTURE_FORMAT_VERSION, "kind": kind,
             "config": config, "scene_box": np.asarray(scene_box).tolist(), "depth_unit": "mm",
-            "road_network": "road_network.json", "scene": "scene.json",
+            "road_network": ROADS_FILE, "scene": SCENE_FILE,
         },
     }
     path = out_dir / "transforms.json"

@@ -10,13 +10,13 @@ deployed on the protocol's real car (``DrivingProtocol.car``) in the reference t
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from nerfgym.envs.config import RealCar
+from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments.protocol import DrivingProtocol
+from nerfgym.experiments.seeds import experiment_seeds
 
 PAPER_METHODS = ("Imit", "Imit+GV", "Ours", "Ours+GV")
 DATA = {"Imit": ("reference_demos",), "Imit+GV": ("reference_demos", "gv_perturbations"),
@@ -53,14 +53,14 @@ class RandomPolicy:
 
 
 def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car: RealCar | None = None) -> dict:
-    """Deploy ``policy`` (None: the expert) along ``route`` in ``real`` ("reference" or "field") of ``scene``, on
-    ``car`` (None: the ideal car): interventions, position and yaw RMSE, steps and the driven path (T, 3) as a
-    list."""
+    """Deploy ``policy`` (None: the expert) along ``route`` in ``real`` ("reference" or "surface") of ``scene``, on
+    ``car`` (None: the ideal car): interventions, position RMSE, course and body yaw RMSE (see
+    :mod:`nerfgym.agents.deploy`), steps and the driven path (T, 3) as a list."""
     from nerfgym.agents.deploy import deploy
 
     r = deploy(policy, route_arg(route), real, seed=seed, scene=None if scene is None else str(scene),
                **(car or RealCar.ideal()).options())
-    return {"position_rmse_m": r["position_rmse_m"], "yaw_rmse_deg": r["yaw_rmse_deg"],
+    return {"position_rmse_m": r["position_rmse_m"], "course_rmse_deg": r["course_rmse_deg"],
             "body_yaw_rmse_deg": r["body_yaw_rmse_deg"], "interventions": r["interventions"], "steps": r["steps"],
             "path": r["path"].tolist()}
 
@@ -68,12 +68,13 @@ def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car
 def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None = None,
                        gv_scene: Path | None = None, real: str = "reference",
                        methods: tuple[str, ...] = PAPER_METHODS, policies: Path | None = None,
-                       bc: dict | None = None) -> dict:
-    """Train every method of ``methods`` that the data allows on ``route`` and deploy each in ``real``.
+                       bc: dict | None = None, seed: int = 0) -> dict:
+    """Train every method of ``methods`` that the data allows on ``route`` and deploy each in ``real``, as the
+    experiment run ``seed`` (each part seeded by its stream of :func:`nerfgym.experiments.seeds.experiment_seeds`).
 
     ``scene``: the aerial field's scene folder (None: the default town); ``gv_scene``: the ground-view
     field's (None: no GV methods). ``real``: "reference" (the reference town: every method, deployed
-    there) or "field" (a user's capture with no reference town: the field-trained methods only, driven
+    there) or "surface" (a user's capture with no reference town: the field-trained methods only, driven
     in the field). Policies are saved into ``policies`` when given. ``bc``: more :class:`BCConfig` fields for
     every method's training (an ablation outside the protocol, e.g. ``{"brightness": 0.2}``).
 
@@ -88,6 +89,7 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     from nerfgym.agents.demos import collect_demos
 
     p, where = protocol, route_arg(route)
+    seeds = experiment_seeds(seed)
     scene_arg = None if scene is None else str(scene)
 
     def env(s: str | None, renderer: str):
@@ -101,29 +103,30 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     data: dict[str, dict] = {}
     aerial = env(scene_arg, p.renderer)
     if "field_demos" in needed:
-        data["field_demos"] = collect_demos(aerial, p.demos, seed=p.seed, noise=p.noise)
+        data["field_demos"] = collect_demos(aerial, p.demos, seed=seeds["demos"], noise=p.noise)
     if "field_perturbations" in needed:
-        data["field_perturbations"] = augmentation_views(aerial, replace(p.augment, seed=p.seed))
+        data["field_perturbations"] = augmentation_views(aerial, p.augment, seeds["field_views"])
     if "reference_demos" in needed:
-        data["reference_demos"] = collect_demos(env(scene_arg, "reference"), p.demos, seed=p.seed, noise=p.noise,
-                                                wander=p.wander)
+        data["reference_demos"] = collect_demos(env(scene_arg, "reference"), p.demos, seed=seeds["demos"],
+                                                noise=p.noise, wander=p.wander)
     if "gv_perturbations" in needed:
-        data["gv_perturbations"] = augmentation_views(env(str(gv_scene), p.renderer),
-                                                      replace(p.augment, seed=p.seed + 1))
+        data["gv_perturbations"] = augmentation_views(env(str(gv_scene), p.renderer), p.augment,
+                                                      seeds["gv_views"])
 
     car = p.car if real == "reference" else RealCar.ideal()  # the real car drives in the real town
     table, paths = {}, {}
     for method in chosen:
         images = np.concatenate([data[part]["images"] for part in DATA[method]])
         actions = np.concatenate([data[part]["actions"] for part in DATA[method]])
-        policy, _ = train_bc(images, actions, BCConfig(epochs=p.epochs, seed=p.seed, **(bc or {})), progress=False)
+        bc_config = BCConfig(epochs=p.epochs, seed=seeds["training"], **(bc or {}))
+        policy, _ = train_bc(images, actions, bc_config, progress=False)
         if policies is not None:
             policy.save(policies / f"{route_tag(route)}_{method}.pt")
-        row = deploy_row(policy, route, real, scene, p.seed, car)
+        row = deploy_row(policy, route, real, scene, seeds["deploy"], car)
         paths[method] = row.pop("path")
         table[method] = {**row, "samples": len(images)}
-    expert = deploy_row(None, route, real, scene, p.seed, car)
-    rand = deploy_row(RandomPolicy(p.seed), route, real, scene, p.seed, car)
+    expert = deploy_row(None, route, real, scene, seeds["deploy"], car)
+    rand = deploy_row(RandomPolicy(seeds["random_policy"]), route, real, scene, seeds["deploy"], car)
     paths["expert"] = expert["path"]
     sanity = {name: {"interventions": r["interventions"], "position_rmse_m": r["position_rmse_m"]}
               for name, r in (("expert", expert), ("random", rand))}

@@ -1,10 +1,10 @@
 """The protocol of ``nerfgym reproduce``: the sizes and seeds of every stage, as typed dataclasses.
 
-``Protocol.full()`` is the paper's protocol at our scale, ``Protocol.quick()`` a smaller one (about 15
-minutes on 2 cores with its 2 seeds), ``Protocol.tiny()`` a toy one for tests. Seeds: ``Protocol.seed`` lays
-out the towns and seeds their fits (the world); ``DrivingProtocol.seed`` and ``LocalizationProtocol.seed``
-seed the experiments run in that world (demos, perturbation views, network training, deployment), once per
-seed of ``Protocol.experiment_seeds()``.
+``Protocol.full()`` is the paper's protocol at our scale, ``Protocol.quick()`` a smaller one (about 14
+minutes on 2 cores with its 2 seeds), ``Protocol.tiny()`` a toy one for tests. The protocol holds two seeds,
+``Protocol.world_seed`` (the towns and the fits) and ``Protocol.seed`` (the experiments run in that world, once
+per seed of ``Protocol.experiment_seeds()``); every stage's own seed derives from one of them in
+:mod:`nerfgym.experiments.seeds`, so no stage config below holds a seed.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from dataclasses import asdict, dataclass, replace
 
 from nerfgym.agents.augment import AugmentConfig
 from nerfgym.capture import CaptureConfig
-from nerfgym.envs.config import RealCar
+from nerfgym.envs.config import BAKES, RENDERER_ALIASES
+from nerfgym.envs.realcar import RealCar
 from nerfgym.errors import ConfigError
 from nerfgym.field.config import FieldConfig
 
@@ -37,24 +38,18 @@ class DrivingProtocol:
     """Steering noise injected at every step of every demo, as DART (the label stays the expert's); the
     protocol before the human-like demos used 0.1 and no wander."""
     augment: AugmentConfig = AugmentConfig(views=2000)
-    """Perturbation views per route and field (its seed comes from ``seed``: seed for the aerial field's
-    views, seed + 1 for the ground-view field's)."""
+    """Perturbation views per route and field."""
     epochs: int = 100
     """Training epochs of every steering network."""
     car: RealCar = RealCar()
     """The deployed car's imperfections (latency, steering and speed errors, camera noise, exposure, motion blur),
     in the reference town only; ``RealCar.ideal()`` (``--ideal-car``): the simulator's perfect car."""
-    renderer: str = "field"
-    """Which bake of a field the field-trained methods learn from: "field" (the surface bake) or "volumetric"."""
-    seed: int = 0
-    """Seed of the demos, the perturbation views, the networks' training and the deployment."""
+    renderer: str = "surface"
+    """Which bake of a field the field-trained methods learn from: "surface" ("field" is an alias) or "volumetric"."""
 
     def __post_init__(self) -> None:
-        if self.renderer not in ("field", "volumetric"):
-            raise ConfigError(f"DrivingProtocol: renderer={self.renderer!r}, expected 'field' or 'volumetric'")
-        if self.augment.seed != 0:
-            raise ConfigError(f"DrivingProtocol: augment.seed={self.augment.seed}; set DrivingProtocol.seed instead "
-                              "(the perturbation views' seeds derive from it)")
+        if RENDERER_ALIASES.get(self.renderer, self.renderer) not in BAKES:
+            raise ConfigError(f"DrivingProtocol: renderer={self.renderer!r}, expected one of {BAKES}")
         if not self.routes or self.demos < 1 or self.epochs < 1 or self.noise < 0 or self.wander < 0:
             raise ConfigError(f"DrivingProtocol: routes, demos >= 1, epochs >= 1, noise >= 0 and wander >= 0 "
                               f"expected, got {self}")
@@ -71,15 +66,13 @@ class LocalizationProtocol:
     sampling: str = "route"
     """Where their poses are drawn: "route", along the route that is then localized, across the lane and in
     heading, as the paper's networks learnt from drives of the trajectory; "lanes", over every lane of the town
-    (a harder task: Baseline 0.36 m off against 0.14 along the route, benchmarks/bench_pose_baseline.py)."""
+    (a harder task: Baseline 0.36 m off against 0.14 along the route, ablations/pose_baseline.py)."""
     epochs: int = 100
     """Training epochs of each pose network."""
     lr_final: float | None = 1e-4
     """The learning rate decays (cosine) from 1e-2 to this; None: constant."""
     particles: int = 3000
     """Particles of the map-based localizer while lost (``MCLConfig.particles``; 0: no map-based row)."""
-    seed: int = 0
-    """Seed of the training poses, the networks' training, the expert's drive and the simulated IMU."""
 
     def __post_init__(self) -> None:
         if self.particles < 0:
@@ -94,17 +87,19 @@ class LocalizationProtocol:
 class Protocol:
     """Every stage of ``nerfgym reproduce``."""
 
+    world_seed: int = 0
+    """Seed of the world: the towns (their layouts and captures) and the fields' fits."""
     seed: int = 0
-    """Seed of the world: the towns' layouts and the fields' fits."""
+    """Seed of the first run of the experiments (demos, perturbation views, training, deployment)."""
     seeds: int = 3
-    """Runs of every experiment (driving and localization), with experiment seeds ``driving.seed``,
-    ``driving.seed + 1``, ...; the towns and fields are shared. The report gives their mean and spread."""
+    """Runs of every experiment (driving and localization), with experiment seeds ``seed``, ``seed + 1``, ...; the
+    towns and fields are shared. The report gives their mean and spread."""
     scenarios: tuple[int, ...] = (1, 2, 3)
     """Table I's scenarios (house arrangements on the same roads); Table II drives the first."""
     capture: CaptureConfig = CaptureConfig()
     """The aerial and ground captures of every town."""
     fit: FieldConfig = FieldConfig(backend="voxel", max_steps=3600, max_minutes=30.0)
-    """Every fit (aerial, no-prior and ground-view fields alike); its seed is ``seed``. Fits run on the voxel
+    """Every fit (aerial, no-prior and ground-view fields alike), seeded from ``world_seed``. Fits run on the voxel
     backend (a GPU's hash grid would fit other fields) and stop at a step count, not at a time budget, so a
     seed gives the same fields on any machine (max_minutes is only a safety cap): 3600 steps take about
     9 minutes on 2 cores."""
@@ -112,9 +107,8 @@ class Protocol:
     localization: LocalizationProtocol = LocalizationProtocol()
 
     def __post_init__(self) -> None:
-        if self.fit.seed != self.seed:
-            raise ConfigError(f"Protocol: fit.seed={self.fit.seed} differs from seed={self.seed}; the fits' seed is "
-                              "the world's (use Protocol.with_seeds)")
+        if self.world_seed < 0 or self.seed < 0:
+            raise ConfigError(f"Protocol: world_seed={self.world_seed} and seed={self.seed}, expected >= 0")
         if not self.scenarios:
             raise ConfigError("Protocol: no scenarios")
         if self.seeds < 1:
@@ -144,19 +138,9 @@ class Protocol:
                    driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=1, augment=AugmentConfig(views=64), epochs=2),
                    localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2, particles=200))
 
-    def with_seeds(self, world: int | None = None, experiments: int | None = None) -> Protocol:
-        """The same protocol with the world's seed and/or the experiments' seed changed."""
-        p = self
-        if world is not None:
-            p = replace(p, seed=world, fit=replace(p.fit, seed=world))
-        if experiments is not None:
-            p = replace(p, driving=replace(p.driving, seed=experiments),
-                        localization=replace(p.localization, seed=experiments))
-        return p
-
     def experiment_seeds(self) -> list[int]:
-        """The experiments' seeds, one per run: ``driving.seed``, ``driving.seed + 1``, ..."""
-        return [self.driving.seed + k for k in range(self.seeds)]
+        """The experiments' seeds, one per run: ``seed``, ``seed + 1``, ..."""
+        return [self.seed + k for k in range(self.seeds)]
 
     def with_routes(self, routes: tuple[str, ...]) -> Protocol:
         """The same protocol on other trajectories: Table II drives ``routes``, Table I localizes along the first."""

@@ -8,10 +8,10 @@ Stages, each cached in ``OUT/stages/NAME.json`` with the key it was computed for
    to scenario 1's ground images (the GV baselines), baked into ``OUT/scenes/ground1``.
 3. ``driving_{route}_seed{s}`` (Table II, scenario 1): :func:`.driving.driving_experiment` per route.
 4. ``localization{k}_seed{s}`` (Table I): :func:`.localization.localization_experiment` per scenario.
-   Stages 3 and 4 run once per experiment seed s (``Protocol.seeds`` of them, from ``driving.seed``).
+   Stages 3 and 4 run once per experiment seed s (``Protocol.seeds`` of them, from ``Protocol.seed``).
 5. The report: ``report.md`` (each cell's mean and spread over the seeds), figures, a GIF and ``results.json``
    with every number: ``table_i`` and ``table_ii`` the means (with ``std`` and ``runs``), ``runs`` each seed's
-   tables (:mod:`.report`).
+   tables (:mod:`.tables`, :mod:`.figures`, :mod:`.markdown`).
 
 ``only`` reruns one kind of stage ("town", "field", "driving" or "localization") even if it is cached
 (fields are fitted afresh), runs what it needs as usual (cached stages are read), and skips the rest and
@@ -22,22 +22,128 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
 
 from nerfgym.errors import ConfigError
-from nerfgym.experiments import report
+from nerfgym.experiments import figures
 from nerfgym.experiments.driving import driving_experiment, route_tag
 from nerfgym.experiments.localization import localization_experiment
+from nerfgym.experiments.markdown import report_markdown
 from nerfgym.experiments.protocol import Protocol
+from nerfgym.experiments.records import versions
+from nerfgym.experiments.seeds import derive
 from nerfgym.experiments.stages import Stages
+from nerfgym.experiments.tables import aggregate, best_drive
 from nerfgym.experiments.world import fit_and_bake, make_town
 from nerfgym.io import atomic_write_bytes
+from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
 
 ONLY = ("town", "field", "driving", "localization")
 RESULTS_FORMAT, RESULTS_VERSION = "nerfgym.reproduce_results", 3  # 3: seeds, runs, tables of means
+
+
+@dataclass(frozen=True)
+class Job:
+    """One stage: its name (``OUT/stages/NAME.json``), the key it is cached under and what computes it."""
+
+    name: str
+    key: dict
+    fn: Callable[[], dict]
+    rerun: bool = False
+    """Run even if cached (``only`` names its kind)."""
+
+
+@dataclass
+class Plan:
+    """What a run does, decided before anything runs: the world's stages (run one after another, each fit on
+    every core), then the experiments' (run side by side), then the report."""
+
+    world: list[Job]
+    experiments: list[tuple[int, str, Any, Job]]
+    """(seed, "driving" or "localization", route or scenario, the stage)."""
+    scenes: dict[int, Path]
+    """Each scenario's aerial scene folder; the first is Table II's."""
+    gv_scene: Path | None
+    noprior_scene: Path | None
+    fields: dict[str, str]
+    """The report's field label -> the name of the stage that fits it."""
+    real: str
+    """Where the policies are judged: "reference" (a reference town is there) or "surface" (the field's bake)."""
+    source: dict
+
+    @property
+    def first(self) -> int:
+        return next(iter(self.scenes))
+
+
+def plan(out: Path, protocol: Protocol, quiet: bool = False, aerial: str | Path | None = None,
+         roads: str | Path | None = None, only: str | None = None) -> Plan:
+    """The stages :func:`reproduce` runs for these arguments (see its docstring), in order."""
+    if only is not None and only not in ONLY:
+        raise ConfigError(f"reproduce: only={only!r}, expected one of {ONLY}")
+    p, fit, refit = protocol.to_dict(), protocol.fit, only == "field"
+    fit_seed = derive(protocol.world_seed, "fit")
+    world_key = {"world_seed": protocol.world_seed, "capture": p["capture"], "fit": p["fit"]}
+
+    def fit_job(name: str, dataset: Path, label: str, scene: Path, config=fit, key=world_key, roads=None) -> Job:
+        return Job(name, key, partial(fit_and_bake, dataset, out / "fields" / label, scene, config, fit_seed, quiet,
+                                      roads, refit), rerun=refit)
+
+    world: list[Job] = []
+    if aerial is None:
+        scenarios = list(protocol.scenarios)
+        towns = {k: out / "towns" / f"s{k}" for k in scenarios}
+        scenes = {k: out / "scenes" / f"aerial{k}" for k in scenarios}
+        world += [Job(f"town{k}", {"scenario": k, "world_seed": protocol.world_seed, "capture": p["capture"]},
+                      partial(make_town, towns[k], k, protocol.world_seed, protocol.capture, quiet),
+                      rerun=only == "town") for k in scenarios]
+        first = scenarios[0]
+        gv_scene = out / "scenes" / f"ground{first}"
+        noprior_scene = out / "scenes" / f"aerial{first}_noprior"
+        fields = {f"aerial{k}": f"field{k}" for k in scenarios}
+        if only != "town":
+            world += [fit_job(f"field{k}", towns[k] / "aerial", f"aerial{k}", scenes[k]) for k in scenarios]
+        if only in (None, "field", "driving"):  # the GV methods' field
+            world.append(fit_job(f"gv{first}", towns[first] / "ground", f"ground{first}", gv_scene))
+        if only in (None, "field"):  # the report's street views
+            noprior = replace(fit, road_prior=False)
+            world.append(fit_job(f"field{first}_noprior", towns[first] / "aerial", f"aerial{first}_noprior",
+                                 noprior_scene, noprior, {**world_key, "fit": noprior.to_dict()}))
+            fields[f"aerial{first}_noprior"] = f"field{first}_noprior"
+        source: dict[str, Any] = {"scenarios": scenarios}
+        real = "reference"
+    else:
+        dataset = Path(aerial)
+        dataset = dataset.parent if dataset.name == "transforms.json" else dataset
+        scenarios, scenes, gv_scene, noprior_scene, fields = [1], {1: out / "scenes" / "own"}, None, None, {}
+        source = {"aerial": str(dataset.resolve()), "roads": str(Path(roads).resolve()) if roads else None}
+        if only != "town":
+            world.append(fit_job("field_own", dataset, "own", scenes[1], key={**world_key, **source}, roads=roads))
+            fields["own"] = "field_own"
+        # a reference town to deploy in comes with the capture's scene.json, beside its road network
+        road_file = Path(roads) if roads else dataset / ROADS_FILE
+        real = "reference" if (road_file.parent / SCENE_FILE).exists() else "surface"
+
+    base = {**world_key, **source}
+    drive_key = {k: v for k, v in p["driving"].items() if k != "routes"}  # each route is a stage of its own
+    experiments: list[tuple[int, str, Any, Job]] = []
+    for seed in protocol.experiment_seeds() if only in (None, "driving", "localization") else []:
+        policies = out / "policies" / f"seed{seed}"
+        if only in (None, "driving"):
+            experiments += [(seed, "driving", route, Job(
+                f"driving_{route_tag(route)}_seed{seed}", {**base, "driving": drive_key, "route": route, "seed": seed},
+                partial(driving_experiment, protocol.driving, route, scenes[scenarios[0]], gv_scene, real,
+                        policies=policies, seed=seed), rerun=only is not None)) for route in protocol.driving.routes]
+        if only in (None, "localization"):
+            experiments += [(seed, "localization", k, Job(
+                f"localization{k}_seed{seed}", {**base, "localization": p["localization"], "scenario": k, "seed": seed},
+                partial(localization_experiment, protocol.localization, scenes[k], real, networks=policies, seed=seed),
+                rerun=only is not None)) for k in scenarios]
+    return Plan(world, experiments, scenes, gv_scene, noprior_scene, fields, real, source)
 
 
 def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command: str = "",
@@ -56,112 +162,58 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
     The experiments (every seed's driving and localization stages) run in ``workers`` processes (default: one
     per core), each on one thread, so that a seed's numbers do not depend on the machine's core count.
     """
-    if only is not None and only not in ONLY:
-        raise ConfigError(f"reproduce: only={only!r}, expected one of {ONLY}")
     out = Path(out)
-    stages = Stages(out, quiet)
-    p = protocol.to_dict()
     t_start = time.perf_counter()
-    fit, capture = protocol.fit, protocol.capture
-    noprior = replace(fit, road_prior=False)
-    gv_scene: Path | None = None
-    noprior_scene: Path | None = None
-    world = {"seed": protocol.seed, "capture": p["capture"], "fit": p["fit"]}
-    refit = only == "field"
-    fields: dict[str, dict] = {}  # the aerial fields' stage results, for the report's street table
-    if aerial is None:
-        scenarios = list(protocol.scenarios)
-        towns = {k: out / "towns" / f"s{k}" for k in scenarios}
-        scenes = {k: out / "scenes" / f"aerial{k}" for k in scenarios}
-        for k in scenarios:
-            stages.run(f"town{k}", {"scenario": k, "seed": protocol.seed, "capture": p["capture"]},
-                       partial(make_town, towns[k], k, protocol.seed, capture, quiet), rerun=only == "town")
-        if only == "town":
-            return {"stages": stages.ran}
-        for k in scenarios:
-            fields[f"aerial{k}"] = stages.run(
-                f"field{k}", world, partial(fit_and_bake, towns[k] / "aerial", out / "fields" / f"aerial{k}", scenes[k],
-                                            fit, quiet, fresh=refit), rerun=refit)
-        first = scenarios[0]
-        gv_scene = out / "scenes" / f"ground{first}"
-        noprior_scene = out / "scenes" / f"aerial{first}_noprior"
-        if only != "localization":  # the GV methods' field
-            stages.run(f"gv{first}", world, partial(fit_and_bake, towns[first] / "ground",
-                                                    out / "fields" / f"ground{first}", gv_scene, fit, quiet,
-                                                    fresh=refit), rerun=refit)
-        if only in (None, "field"):  # the report's street views
-            fields[f"aerial{first}_noprior"] = stages.run(
-                f"field{first}_noprior", {**world, "fit": noprior.to_dict()},
-                partial(fit_and_bake, towns[first] / "aerial", out / "fields" / f"aerial{first}_noprior", noprior_scene,
-                        noprior, quiet, fresh=refit), rerun=refit)
-        source: dict[str, Any] = {"scenarios": scenarios}
-    else:
-        dataset = Path(aerial)
-        dataset = dataset.parent if dataset.name == "transforms.json" else dataset
-        first, scenarios = 1, [1]
-        scenes = {1: out / "scenes" / "own"}
-        source = {"aerial": str(dataset.resolve()), "roads": str(Path(roads).resolve()) if roads else None}
-        fields["own"] = stages.run("field_own", {"fit": p["fit"], **source},
-                   partial(fit_and_bake, dataset, out / "fields" / "own", scenes[1], fit, quiet, roads, refit),
-                   rerun=refit)
-    real = "reference" if (scenes[first] / "scene.json").exists() else "field"
-    if only == "field":
+    todo = plan(out, protocol, quiet, aerial, roads, only)
+    stages = Stages(out, quiet)
+    world = {job.name: stages.run(job.name, job.key, job.fn, rerun=job.rerun) for job in todo.world}
+    if only in ("town", "field"):
         return {"stages": stages.ran}
-
-    base = {**world, **source}
-    seeds = protocol.experiment_seeds()
-    # the experiments, once per seed, on the shared towns and fields: (seed, table, row, stage job)
-    jobs: list[tuple[int, str, Any, tuple]] = []
-    for seed in seeds:
-        ps = protocol.with_seeds(experiments=seed)
-        pd = ps.to_dict()
-        drive_key = {k: v for k, v in pd["driving"].items() if k != "routes"}  # each route is a stage of its own
-        if only in (None, "driving"):
-            jobs += [(seed, "driving", route, (f"driving_{route_tag(route)}_seed{seed}",
-                                               {**base, "driving": drive_key, "route": route},
-                                               partial(driving_experiment, ps.driving, route, scenes[first], gv_scene,
-                                                       real, policies=out / "policies" / f"seed{seed}")))
-                     for route in ps.driving.routes]
-        if only in (None, "localization"):
-            jobs += [(seed, "localization", k, (f"localization{k}_seed{seed}",
-                                                {**base, "localization": pd["localization"], "scenario": k},
-                                                partial(localization_experiment, ps.localization, scenes[k], real,
-                                                        networks=out / "policies" / f"seed{seed}")))
-                     for k in scenarios]
-    done = stages.run_many([job for *_, job in jobs], rerun=only is not None, workers=workers)
-    runs: dict[int, dict] = {seed: {"driving": {}, "localization": {}} for seed in seeds}
-    for seed, table, row, (name, *_) in jobs:
-        runs[seed][table][row] = done[name]
+    done = stages.run_many([(j.name, j.key, j.fn) for *_, j in todo.experiments], rerun=only is not None,
+                           workers=workers)
     if only is not None:
         return {"stages": stages.ran}
+    runs: dict[int, dict] = {seed: {"driving": {}, "localization": {}} for seed in protocol.experiment_seeds()}
+    for seed, table, row, job in todo.experiments:
+        runs[seed][table][row] = done[job.name]
+    results = _results(protocol, todo, world, runs, command)
+    results["stage_seconds"], results["wall_seconds"] = dict(stages.seconds), time.perf_counter() - t_start
+    _write_report(out, protocol, todo, runs, results)
+    stages.log(f"report: {out / 'report.md'}")
+    return results
 
-    routes = protocol.driving.routes
+
+def _results(protocol: Protocol, todo: Plan, world: dict[str, dict], runs: dict[int, dict], command: str) -> dict:
+    """results.json's tables: every seed's, and their means with the spread."""
+    routes, seeds = protocol.driving.routes, protocol.experiment_seeds()
     per_seed = {str(seed): {"table_i": {str(k): v["table"] for k, v in r["localization"].items()},
                             "table_ii": {str(t): {"route": route, **r["driving"][route]["table"]}
                                          for t, route in enumerate(routes, 1)},
                             "sanity": {route: r["driving"][route]["sanity"] for route in routes}}
                 for seed, r in runs.items()}
-    results: dict[str, Any] = {
-        "format": RESULTS_FORMAT, "format_version": RESULTS_VERSION, "command": command, "protocol": p,
-        "source": source, "deployed_in": real, "seeds": seeds, "world_seed": protocol.seed,
-        "versions": report.versions(),
-        "table_i": report.aggregate([r["table_i"] for r in per_seed.values()]),
-        "table_ii": report.aggregate([r["table_ii"] for r in per_seed.values()]),
-        "sanity": report.aggregate([r["sanity"] for r in per_seed.values()]),
+    metrics = {label: world[name]["metrics"] for label, name in todo.fields.items()}
+    return {
+        "format": RESULTS_FORMAT, "format_version": RESULTS_VERSION, "command": command,
+        "protocol": protocol.to_dict(), "source": todo.source, "deployed_in": todo.real, "seeds": seeds,
+        "world_seed": protocol.world_seed, "versions": versions(),
+        "table_i": aggregate([r["table_i"] for r in per_seed.values()]),
+        "table_ii": aggregate([r["table_ii"] for r in per_seed.values()]),
+        "sanity": aggregate([r["sanity"] for r in per_seed.values()]),
         "runs": per_seed,
-        "fields": {name: {"aerial_psnr": r["metrics"]["aerial_holdout"]["psnr"], **r["metrics"].get("street", {})}
-                   for name, r in fields.items()},
-        "stage_seconds": dict(stages.seconds), "wall_seconds": time.perf_counter() - t_start}
-    driving = runs[seeds[0]]["driving"]  # the figures show the first seed's drives
-    report.trajectories_figure(out / "trajectories.png", scenes[first], driving, routes)
-    results["street_views"] = noprior_scene is not None and real == "reference"
-    if noprior_scene is not None and real == "reference":
-        report.street_views(out / "street_views.png", scenes[first], noprior_scene, routes[0])
-    best = report.best_drive(per_seed[str(seeds[0])]["table_ii"])
-    report.drive_gif(out / "best_method.gif", scenes[first], driving[best[1]]["paths"][best[2]], best[1], real)
-    results["best"] = {"trajectory": best[0], "route": best[1], "method": best[2], "seed": seeds[0]}
-    atomic_write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
-    atomic_write_bytes(out / "report.md", report.report_markdown(results).encode())
-    stages.log(f"report: {out / 'report.md'}")
-    return results
+        "fields": {label: {"aerial_psnr": m["aerial_holdout"]["psnr"], **m.get("street", {})}
+                   for label, m in metrics.items()}}
 
+
+def _write_report(out: Path, protocol: Protocol, todo: Plan, runs: dict[int, dict], results: dict) -> None:
+    """The figures (the first seed's drives), the GIF of the best drive, results.json and report.md."""
+    routes, seed = protocol.driving.routes, protocol.experiment_seeds()[0]
+    scene, driving = todo.scenes[todo.first], runs[seed]["driving"]
+    figures.trajectories_figure(out / "trajectories.png", scene, driving, routes)
+    results["street_views"] = todo.noprior_scene is not None and todo.real == "reference"
+    if todo.noprior_scene is not None and todo.real == "reference":
+        figures.street_views(out / "street_views.png", scene, todo.noprior_scene, routes[0])
+    best = best_drive(results["runs"][str(seed)]["table_ii"])
+    figures.drive_gif(out / "best_method.gif", scene, driving[best[1]]["paths"][best[2]], best[1], todo.real)
+    results["best"] = {"trajectory": best[0], "route": best[1], "method": best[2], "seed": seed}
+    atomic_write_bytes(out / "results.json", json.dumps(results, indent=1).encode())
+    atomic_write_bytes(out / "report.md", report_markdown(results).encode())

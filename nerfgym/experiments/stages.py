@@ -13,8 +13,9 @@ from pathlib import Path
 
 from nerfgym.io import atomic_write_bytes
 
-# 3: scenes carry the surface bake (surface.npz), so stages cached before it are recomputed
-STAGE_FORMAT, STAGE_VERSION = "nerfgym.reproduce_stage", 3
+# 3: scenes carry the surface bake (surface.npz); 4: every stage's seed derives from the protocol's two
+# (nerfgym.experiments.seeds). Stages cached by an older version are recomputed.
+STAGE_FORMAT, STAGE_VERSION = "nerfgym.reproduce_stage", 4
 
 
 class Stages:

@@ -9,7 +9,8 @@ from nerfgym.field.config import FieldConfig
 
 
 def make_town(folder: Path, scenario: int, seed: int, capture: CaptureConfig, quiet: bool = True) -> dict:
-    """Build scenario ``scenario`` of the reference town and capture it (aerial and ground) into ``folder``."""
+    """Build scenario ``scenario`` of the reference town of seed ``seed`` (the world's) and capture it (aerial and
+    ground) into ``folder``."""
     from nerfgym.capture import capture_town
     from nerfgym.town import TownConfig
 
@@ -18,16 +19,16 @@ def make_town(folder: Path, scenario: int, seed: int, capture: CaptureConfig, qu
     return {"folder": str(folder), "seconds": times}
 
 
-def fit_and_bake(dataset: Path, run: Path, scene: Path, fit: FieldConfig, quiet: bool = True,
+def fit_and_bake(dataset: Path, run: Path, scene: Path, fit: FieldConfig, seed: int, quiet: bool = True,
                  roads: str | Path | None = None, fresh: bool = False) -> dict:
-    """Fit a field to ``dataset`` into ``run`` (resuming its checkpoint, unless ``fresh``), evaluate it, bake it
-    into ``scene``."""
+    """Fit a field to ``dataset`` with ``seed`` into ``run`` (resuming its checkpoint, unless ``fresh``), evaluate
+    it, bake it into ``scene``."""
+    from nerfgym.bake import bake_run
     from nerfgym.field.backend import CHECKPOINT
-    from nerfgym.field.bake import bake_run
     from nerfgym.field.evaluate import evaluate
     from nerfgym.field.trainer import Trainer
 
-    trainer = Trainer(dataset, run, fit, roads=roads)
+    trainer = Trainer(dataset, run, fit, roads=roads, seed=seed)
     if fresh:
         (Path(run) / CHECKPOINT).unlink(missing_ok=True)
     trainer.resume()

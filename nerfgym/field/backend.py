@@ -34,16 +34,17 @@ def choose_backend(name: str) -> str:
         return "voxel"
 
 
-def make_backend(cfg: FieldConfig, box: np.ndarray, ground_colour: np.ndarray) -> Any:
+def make_backend(cfg: FieldConfig, box: np.ndarray, ground_colour: np.ndarray, seed: int = 0) -> Any:
     """A fresh field of ``cfg``'s backend over ``box`` (2, 3) [m], with background ground colour (3,) in [0, 1]:
-    a :class:`~nerfgym.field.voxel.VoxelField` or a :class:`~nerfgym.field.hashgrid.HashGridField`."""
+    a :class:`~nerfgym.field.voxel.VoxelField` or a :class:`~nerfgym.field.hashgrid.HashGridField` (whose
+    initialisation and sampling ``seed`` seeds; the voxel grid starts from constants)."""
     if choose_backend(cfg.backend) == "voxel":
         from nerfgym.field.voxel import VoxelField
 
         return VoxelField(cfg, box, ground_colour)
     from nerfgym.field.hashgrid import HashGridField
 
-    return HashGridField(cfg, box, ground_colour)
+    return HashGridField(cfg, box, ground_colour, seed)
 
 
 def pixel_directions(camera: Camera) -> np.ndarray:

@@ -23,8 +23,6 @@ class FieldConfig:
     backend: str = "auto"
     """"voxel" (fused numba kernels, the CPU default), "hashgrid" (torch, the paper's model and the
     GPU path) or "auto" (hashgrid on CUDA when a GPU is present, voxel otherwise)."""
-    seed: int = 0
-    """Seed of ray sampling, jitter and initialisation."""
     max_steps: int = 4000
     """Training steps."""
     max_minutes: float = 10.0
@@ -155,7 +153,9 @@ class FieldConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> FieldConfig:
-        """The config a dict (a checkpoint's) describes; fields it predates take their defaults."""
+        """The config a dict (a checkpoint's) describes; fields it predates take their defaults (``seed``, which
+        older checkpoints kept here, is now the trainer's argument)."""
+        d = {k: v for k, v in d.items() if k != "seed"}
         names = {f.name for f in fields(cls)}
         if set(d) - names:
             raise ConfigError(f"FieldConfig: unknown field(s) {sorted(set(d) - names)}")

@@ -92,12 +92,12 @@ class HashField(nn.Module):
 class HashGridField:
     """Same interface as :class:`~nerfgym.field.voxel.VoxelField`; arrays in and out are NumPy."""
 
-    def __init__(self, config: FieldConfig, box: np.ndarray, background_ground: np.ndarray) -> None:
+    def __init__(self, config: FieldConfig, box: np.ndarray, background_ground: np.ndarray, seed: int = 0) -> None:
         config.refuse_voxel_only("hashgrid")
         self.config = config
         self.lr = config.lr or LR
         self.device = _device()
-        gen = torch.Generator().manual_seed(config.seed)
+        gen = torch.Generator().manual_seed(seed)
         self.model = HashField(gen).to(self.device)
         self.ema = HashField(gen).to(self.device)
         self.ema.load_state_dict(self.model.state_dict())
@@ -107,7 +107,7 @@ class HashGridField:
         extent = box[1] - box[0]
         self.occ_shape = tuple(int(max(1, round(OCC_RES * e / extent.max()))) for e in extent)
         self.occ_density = torch.full(self.occ_shape, 1e3, device=self.device)  # everything occupied at first
-        self.gen = torch.Generator(device=self.device).manual_seed(config.seed + 1)
+        self.gen = torch.Generator(device=self.device).manual_seed(seed + 1)
         self.background = tuple(np.asarray(c, np.float64) for c in (config.sky_zenith, config.sky_horizon,
                                                                      background_ground))
         self.step = 0

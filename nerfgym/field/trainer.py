@@ -37,6 +37,7 @@ from nerfgym.field.rays import (
     world_rays,
 )
 from nerfgym.io import atomic_write_json, write_npz_artifact
+from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
 
 
 def scene_box(ds: Dataset) -> np.ndarray:
@@ -73,40 +74,46 @@ class _Adam:
         self.x -= lr * (self.m / (1 - betas[0] ** self.t)) / (np.sqrt(self.v / (1 - betas[1] ** self.t)) + 1e-12)
 
 
+def checkpoint_seed(header: dict) -> int:
+    """The fit's seed a checkpoint header holds (older checkpoints kept it inside their config)."""
+    return int(header.get("seed", header["config"].get("seed", 0)))
+
+
 class Trainer:
     """Holds the dataset, the field, the pose corrections and the RNG; :meth:`run` trains."""
 
     def __init__(self, dataset: str | os.PathLike, out: str | os.PathLike, config: FieldConfig,
-                 roads: str | os.PathLike | None = None) -> None:
+                 roads: str | os.PathLike | None = None, seed: int = 0) -> None:
+        """``seed``: of ray sampling, jitter and initialisation (kept in the checkpoint beside the config)."""
         from nerfgym.town.roads import load_road_network
 
-        self.config, self.out = config, Path(out)
+        self.config, self.out, self.seed = config, Path(out), seed
         self.dataset_path = Path(dataset).resolve()
         self.ds = load_transforms(self.dataset_path)
         self.camera = self.ds.camera(0)
         self.box = scene_box(self.ds)
         self.train_idx, self.held_idx = split(len(self.ds), config.holdout_every)
-        self.rng = np.random.default_rng(config.seed)
+        self.rng = np.random.default_rng(seed)
         self.images = self.ds.images.astype(np.float32) / 255.0
         self.dirs_cam = pixel_directions(self.camera)
-        self.roads_path = Path(roads).resolve() if roads else self.ds.path.parent / "road_network.json"
+        self.roads_path = Path(roads).resolve() if roads else self.ds.path.parent / ROADS_FILE
         self.road = load_road_network(self.roads_path) if config.road_prior else None
         # what a bake copies into the scene folder, kept in the checkpoint so that the run stands alone
         meta = self.ds.metadata
         self.town = meta.get("config", {}).get("town") if isinstance(meta, dict) else None
         self.road_network_json, self.scene_json = (
             p.read_bytes().decode() if p.exists() else None
-            for p in (self.roads_path, self.roads_path.parent / "scene.json"))
+            for p in (self.roads_path, self.roads_path.parent / SCENE_FILE))
         train_img = self.ds.images[self.train_idx]
         self.road_colour = (estimate_road_colour(self.road, train_img, self.ds.c2w[self.train_idx], self.camera,
-                                                 np.random.default_rng([config.seed, 1]))
+                                                 np.random.default_rng([seed, 1]))
                             if self.road is not None else None)
         ground = (estimate_border_colour(self.box, config.ground_band, train_img, self.ds.c2w[self.train_idx],
-                                         self.camera, np.random.default_rng([config.seed, 2]))
+                                         self.camera, np.random.default_rng([seed, 2]))
                   if config.ground_band > 0 else None)
         if ground is None:  # no band asked for, or no view sees it: the median of every pixel
             ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
-        self.field = make_backend(config, self.box, ground)
+        self.field = make_backend(config, self.box, ground, seed)
         self.poses = _Adam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
         self.history: list[dict] = []
@@ -117,14 +124,15 @@ class Trainer:
         """The trainer of a run folder, restored from its checkpoint and the dataset that names (which must
         be where it was)."""
         header, _ = read_checkpoint(Path(run) / CHECKPOINT, arrays=False)
-        trainer = cls(header["dataset"], run, FieldConfig.from_dict(header["config"]), roads=header.get("roads"))
+        trainer = cls(header["dataset"], run, FieldConfig.from_dict(header["config"]), roads=header.get("roads"),
+                      seed=checkpoint_seed(header))
         trainer.resume()
         return trainer
 
     def header(self) -> dict:
         """The checkpoint's JSON header: the training state, and what baking needs (:mod:`nerfgym.field.run`)."""
         return {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "config": self.config.to_dict(),
-                "dataset": str(self.dataset_path), "roads": str(self.roads_path), "step": self.step,
+                "seed": self.seed, "dataset": str(self.dataset_path), "roads": str(self.roads_path), "step": self.step,
                 "elapsed": self.elapsed,
                 "eval_seconds": self.eval_seconds,
                 "backend": type(self.field).__name__, "box": self.box.tolist(),
@@ -146,8 +154,9 @@ class Trainer:
             return False
         header, arrays = read_checkpoint(path)
         saved = FieldConfig.from_dict(header["config"])  # lr: 0.1 before lr=0 meant "the backend's own", still so
-        if replace(saved, lr=saved.lr or self.field.lr) != replace(self.config, lr=self.field.lr):
-            raise ArtifactError(f"{path}: was written with another config; fit into a new --out folder, "
+        if (replace(saved, lr=saved.lr or self.field.lr) != replace(self.config, lr=self.field.lr)
+                or checkpoint_seed(header) != self.seed):
+            raise ArtifactError(f"{path}: was written with another config or seed; fit into a new --out folder, "
                                 "or pass the same options")
         self.field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})
         self.poses = _Adam(arrays["poses/x"], arrays["poses/m"], arrays["poses/v"], header["pose_t"])

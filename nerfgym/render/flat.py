@@ -1,7 +1,7 @@
 """The trivial renderer that serves tests: a flat ground (road grey, grass green) under a sky gradient.
 
 Same ``render`` interface as :class:`~nerfgym.render.reference.ReferenceRenderer` and
-:class:`~nerfgym.render.baked.BakedRenderer`, from nothing but the road graph.
+:class:`~nerfgym.render.volumetric.VolumetricRenderer`, from nothing but the road graph.
 """
 
 from __future__ import annotations

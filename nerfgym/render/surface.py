@@ -1,10 +1,11 @@
-"""The env's default renderer: an opaque surface bake (:class:`nerfgym.grid.SurfaceField`), one hit per ray.
+"""The env's default ``renderer="surface"``: the surface bake (:class:`nerfgym.scene_folder.SurfaceField`), one hit
+per ray.
 
 A ray leaps through empty space by each cell's chessboard distance to the nearest solid cell: the cube of
 cells closer than that is empty, so the ray jumps to where it leaves that cube, and near a surface (distance
 1) this is an exact voxel traversal. It stops at the first solid cell and takes that cell's colour for the
 axis of the face it entered through, or at the ground plane z = 0 and takes its column's colour; depth comes
-from the hit. :func:`nerfgym.field.bake.bake_surface` makes one from a fitted field.
+from the hit. :func:`nerfgym.bake.bake_surface` makes one from a fitted field.
 
 Why hand-written kernels: no library traverses a voxel grid by distance leaps on the CPU. Embree casts
 against meshes; a mesh of the grid's faces (with per-face colours) is the alternative, not built because
@@ -18,7 +19,8 @@ import numpy as np
 from numba import njit, prange
 
 from nerfgym.cameras import Camera
-from nerfgym.grid import SurfaceField, background, box_interval, camera_ray
+from nerfgym.grid import background, box_interval, camera_ray
+from nerfgym.scene_folder import SurfaceField
 
 MAX_LEAPS = 2048  # a ray that has not hit anything after this many leaps sees the background
 NUDGE = 1e-6  # [m] past a cube's face, so that the next leap starts in the next cell
@@ -130,7 +132,7 @@ def _render(c2w, dirs_cam, dist, index, colours, ground_colours, lo, hi, zenith,
 
 
 class SurfaceRenderer:
-    """Renders a :class:`SurfaceField`; the same ``render`` interface as the reference and baked renderers."""
+    """Renders a :class:`SurfaceField`; the same ``render`` interface as the reference and volumetric renderers."""
 
     def __init__(self, surface: SurfaceField) -> None:
         self.surface = surface

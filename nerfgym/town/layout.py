@@ -15,13 +15,12 @@ from highway_env.road.road import RoadNetwork
 
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.io import read_artifact, write_artifact
+from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
 from nerfgym.town.config import TownConfig
 from nerfgym.town.roads import build_road_network, intersection_centres, load_road_network, save_road_network
 
 SCENE_FORMAT = "nerfgym.scene"
 SCENE_FORMAT_VERSION = 1
-SCENE_FILE = "scene.json"
-ROADS_FILE = "road_network.json"
 
 LOT_GAP = 0.04  # [m] minimum grass between a house and its lot's edge
 WALL_COLOURS = [(0.86, 0.80, 0.68), (0.78, 0.52, 0.40), (0.92, 0.90, 0.86), (0.62, 0.70, 0.78),

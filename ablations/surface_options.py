@@ -10,7 +10,7 @@ reference town's boxes and gables voxelised into the same cells) and with colour
 at the bake's street poses (not the test views): how much of the gap is geometry, and how much the colours.
 These rows read the reference town, so they are diagnostics, not a bake a user gets.
 
-Run: python benchmarks/bench_surface_options.py --run runs/field1
+Run: python ablations/surface_options.py --run runs/field1
 """
 
 from __future__ import annotations
@@ -23,21 +23,21 @@ from pathlib import Path
 
 import numpy as np
 
+from nerfgym.bake import SurfaceBakeConfig, bake_surface, bake_volumetric, fit_colours, street_poses, street_views
 from nerfgym.data.transforms import load_transforms
-from nerfgym.field.bake import SurfaceBakeConfig, bake, bake_surface, fit_colours, street_poses, street_views
 from nerfgym.field.metrics import psnr
 from nerfgym.field.run import load_field
 from nerfgym.field.street import class_metrics, spread
 from nerfgym.field.trainer import split
-from nerfgym.grid import SurfaceField, surface_cells
-from nerfgym.render.baked import BakedRenderer
 from nerfgym.render.reference import ReferenceRenderer
 from nerfgym.render.surface import SurfaceRenderer
+from nerfgym.render.volumetric import VolumetricRenderer
+from nerfgym.scene_folder import SurfaceField, surface_cells
 from nerfgym.town.config import CLASSES
 from nerfgym.town.layout import Town
 from nerfgym.town.roads import load_road_network
 
-COMMAND = "python benchmarks/bench_surface_options.py"
+COMMAND = "python ablations/surface_options.py"
 OPTIONS = {
     "defaults": {},
     "threshold 5 /m": {"threshold": 5.0},
@@ -75,8 +75,8 @@ def main() -> None:
     truth_depth = ground.depth[pick]
     cam = ground.camera(0)
     margin = 1 if fitted.config.haze_threshold > 0 else 4  # as bake_run does
-    volumetric = BakedRenderer(bake(raw, fitted.box, step, fitted.field.background, {},
-                                    fitted.config.occupancy_threshold, margin=margin))
+    volumetric = VolumetricRenderer(bake_volumetric(raw, fitted.box, step, fitted.field.background, {},
+                                                    fitted.config.occupancy_threshold, margin=margin))
 
     def row(name: str, rgb: np.ndarray, depth: np.ndarray, seconds: float | None) -> None:
         m = class_metrics(rgb / 255.0, depth, np.isfinite(depth).astype(float), truth / 255.0, truth_depth, labels)
@@ -89,7 +89,7 @@ def main() -> None:
     print(f"{len(pick)} ground-capture views ({cam.width}x{cam.height}) of {ground.path}; PSNR [dB] against them")
     print("| bake | all | " + " | ".join(heads) + " | road depth MAE [m] | bake [s] |")
     print("|---|---|" + "---|" * len(heads) + "---|---|")
-    row("volumetric (baked.npz)", *volumetric.render(poses, cam), None)
+    row("volumetric (volumetric.npz)", *volumetric.render(poses, cam), None)
     if args.only is not None:
         args.only.append("defaults")
     for name, opts in OPTIONS.items():

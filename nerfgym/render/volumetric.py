@@ -1,9 +1,10 @@
-"""The fast renderer the env uses: a baked field (:class:`nerfgym.grid.BakedField`), sphere-traced.
+"""The env's ``renderer="volumetric"``: the volumetric bake (:class:`nerfgym.scene_folder.VolumetricField`),
+ray-marched.
 
-The baked grid holds, at the vertices of a grid spanning the scene box, the field's raw density and
-colour (the convention and file of :mod:`nerfgym.grid`), each quantised to one byte, plus each cell's
-distance to the nearest seen and the nearest dense cell, so that rays leap through empty space and take
-long samples through thin fog. :func:`nerfgym.field.bake.bake` makes one from a fitted field.
+The bake holds, at the vertices of a grid spanning the scene box, the field's raw density and colour (the
+convention of :mod:`nerfgym.grid`), each quantised to one byte, plus each cell's distance to the nearest seen
+and the nearest dense cell, so that rays leap through empty space and take long samples through thin fog.
+:func:`nerfgym.bake.bake_volumetric` makes one from a fitted field.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import numpy as np
 from numba import njit, prange
 
 from nerfgym.cameras import Camera
-from nerfgym.grid import COLOUR_RANGE, BakedField, background, box_interval, camera_ray, density
+from nerfgym.grid import background, box_interval, camera_ray, density
+from nerfgym.scene_folder import COLOUR_RANGE, VolumetricField
 
 SPAN_ALPHA = 0.05  # a long sample through fog absorbs at most about this much
 T_MIN = 1e-3  # transmittance under which a ray stops: invisible in a uint8 image
@@ -145,13 +147,13 @@ def _render(c2w, dirs_cam, grid, empty, column, dense, lo, hi, step, max_span, o
         out_depth[n, q] = acc_d / (1.0 - T) / norm if T < 0.5 else np.inf
 
 
-class BakedRenderer:
-    """Renders a :class:`BakedField`; the same ``render`` interface as the reference renderer."""
+class VolumetricRenderer:
+    """Renders a :class:`VolumetricField`; the same ``render`` interface as the reference renderer."""
 
-    def __init__(self, baked: BakedField) -> None:
-        self.baked = baked
-        self._tables = _tables(baked.density_range, baked.step)
-        self._column = column_distance(baked.empty, baked.box)
+    def __init__(self, field: VolumetricField) -> None:
+        self.field = field
+        self._tables = _tables(field.density_range, field.step)
+        self._column = column_distance(field.empty, field.box)
         self._dirs: dict[Camera, np.ndarray] = {}
 
     def render(self, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
@@ -163,7 +165,7 @@ class BakedRenderer:
         n, p = len(c2w), len(dirs)
         rgb = np.empty((n, p, 3), np.uint8)
         depth = np.empty((n, p), np.float32)
-        b = self.baked
+        b = self.field
         _render(c2w, dirs, b.grid, b.empty, self._column, b.dense, b.box[0], b.box[1], b.step, b.max_span,
                 *self._tables, *b.background, rgb, depth)
         return rgb.reshape(n, camera.height, camera.width, 3), depth.reshape(n, camera.height, camera.width)

@@ -4,10 +4,10 @@ On the towns and fields of a finished ``nerfgym reproduce`` run (full protocol, 
 method's driving stage (:func:`nerfgym.experiments.driving_experiment`: the same data, network, budget and
 deployment on the real car) with ``BCConfig.brightness`` set, and sets it beside the run's own stage record of
 the same route and seed, made by the same code without it (stages reproduce bit for bit:
-``compare_reports.py --stages``). Prints interventions, position and yaw RMSE per route and seed, then the mean
+``nerfgym compare A B --stages``). Prints interventions, position and yaw RMSE per route and seed, then the mean
 over the seeds and the ratio of the yaw RMSEs.
 
-Run: python benchmarks/bench_brightness.py OUT [--quick] [--method Ours+GV] [--brightness 0.2] [--seeds 0 1 2]
+Run: python ablations/brightness.py OUT [--quick] [--method Ours+GV] [--brightness 0.2] [--seeds 0 1 2]
 """
 
 from __future__ import annotations
@@ -22,17 +22,18 @@ import numpy as np
 
 from nerfgym.experiments.driving import driving_experiment, route_tag
 from nerfgym.experiments.protocol import Protocol
+from nerfgym.experiments.records import driving_row
 from nerfgym.experiments.stages import one_thread
 
-COMMAND = "python benchmarks/bench_brightness.py"
-METRICS = ("interventions", "position_rmse_m", "yaw_rmse_deg")
+COMMAND = "python ablations/brightness.py"
+METRICS = ("interventions", "position_rmse_m", "course_rmse_deg")
 
 
 def rerun(out: Path, quick: bool, route: str, seed: int, method: str, brightness: float) -> dict:
     """``method``'s Table II row on ``route`` with ``seed``, trained with brightness augmentation."""
-    p = (Protocol.quick() if quick else Protocol.full()).with_seeds(experiments=seed).driving
+    p = (Protocol.quick() if quick else Protocol.full()).driving
     r = driving_experiment(p, route, out / "scenes" / "aerial1", out / "scenes" / "ground1", methods=(method,),
-                           bc={"brightness": brightness})
+                           bc={"brightness": brightness}, seed=seed)
     return r["table"][method]
 
 
@@ -62,14 +63,14 @@ def main() -> None:
     pairs = {}
     for (route, seed), new in zip(jobs, rows, strict=True):
         stage = args.out / "stages" / f"driving_{route_tag(route)}_seed{seed}.json"
-        old = json.loads(stage.read_text())["result"]["table"][args.method]
+        old = driving_row(json.loads(stage.read_text())["result"]["table"][args.method])
         pairs.setdefault(route, []).append((old, new))
         print(f"| {route} | {seed} | " + " | ".join(f"{old[m]:.3g} / {new[m]:.3g}" for m in METRICS) + " |")
     print("\nmean over the seeds, without / with (yaw ratio with / without):")
     for route, runs in pairs.items():
         mean = {m: (np.mean([o[m] for o, _ in runs]), np.mean([n[m] for _, n in runs])) for m in METRICS}
         print(f"- {route}: " + ", ".join(f"{m} {a:.3g} / {b:.3g}" for m, (a, b) in mean.items())
-              + f" (yaw ratio {mean['yaw_rmse_deg'][1] / mean['yaw_rmse_deg'][0]:.2f})")
+              + f" (yaw ratio {mean['course_rmse_deg'][1] / mean['course_rmse_deg'][0]:.2f})")
     print(f"reproduce: {COMMAND} {args.out}{' --quick' if args.quick else ''} --method {args.method} "
           f"--brightness {args.brightness} --routes {' '.join(args.routes)} --seeds {' '.join(map(str, args.seeds))}")
 

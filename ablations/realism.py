@@ -10,7 +10,7 @@ The peer of each row is the row before it, in the same run. Printed: each method
 RMSE, mean ± standard deviation over the seeds, per trajectory. The runs go side by side, one per core, each on
 one thread, as in ``nerfgym reproduce`` (cached in OUT/realism/stages).
 
-Run: python benchmarks/bench_realism.py --run OUT [--quick | --full] [--seeds 2]
+Run: python ablations/realism.py --run OUT [--quick | --full] [--seeds 2]
 (OUT: a ``nerfgym reproduce --quick --out OUT`` folder, whose scenes/aerial1 and scenes/ground1 it drives.)
 """
 
@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from nerfgym.envs.config import RealCar
+from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments import Protocol
 from nerfgym.experiments.driving import PAPER_METHODS, driving_experiment
 from nerfgym.experiments.stages import Stages
 
-COMMAND = "python benchmarks/bench_realism.py"
+COMMAND = "python ablations/realism.py"
 
 
 def tag(setting: str) -> str:
@@ -47,9 +47,9 @@ def main() -> None:
     settings = {"before": replace(protocol, noise=0.1, wander=0.0, car=RealCar.ideal()),
                 "human demos": replace(protocol, car=RealCar.ideal()),
                 "human demos, real car": protocol}
-    jobs = [(f"{tag(name)}_{route}_seed{seed}", {"driving": asdict(replace(p, seed=seed)), "route": route,
+    jobs = [(f"{tag(name)}_{route}_seed{seed}", {"driving": asdict(p), "seed": seed, "route": route,
                                                   "scene": str(scene)},
-             partial(driving_experiment, replace(p, seed=seed), route, scene, gv))
+             partial(driving_experiment, p, route, scene, gv, seed=seed))
             for name, p in settings.items() for route in protocol.routes for seed in range(args.seeds)]
     done = Stages(Path(args.run) / "realism", quiet=True).run_many(jobs)  # one process per core, cached in OUT
     print("| trajectory | setting | " + " | ".join(PAPER_METHODS) + " |")

@@ -15,7 +15,7 @@ the expert's drive of ``--route`` in the reference town with each:
 It prints each variant's position and yaw RMSE on the drive, its training time, the town's width and the
 error relative to it.
 
-Run: python benchmarks/bench_pose_baseline.py [--views 4000 --epochs 100 --seed 0]  (the full protocol's)
+Run: python ablations/pose_baseline.py [--views 4000 --epochs 100 --seed 0]  (the full protocol's)
 """
 
 from __future__ import annotations
@@ -29,12 +29,13 @@ import numpy as np
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.bc import BCConfig
 from nerfgym.agents.expert import rollout
-from nerfgym.agents.localize import drivable_poses, pose_rmse, route_poses, train_pose
+from nerfgym.agents.posenet import train_pose
+from nerfgym.agents.poses import drivable_poses, pose_rmse, route_poses
 from nerfgym.envs.city import NerfCityEnv
 from nerfgym.experiments.driving import route_arg
 from nerfgym.town.routes import Route
 
-COMMAND = "python benchmarks/bench_pose_baseline.py"
+COMMAND = "python ablations/pose_baseline.py"
 
 
 def main() -> None:

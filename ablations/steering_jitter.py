@@ -3,11 +3,12 @@
 Deploys one saved policy of a ``nerfgym reproduce`` run (OUT/policies/seedS/ROUTE_METHOD.pt) along its route in
 the reference town, as Table II does (the safety driver, the protocol's real car), and again with its steering
 passed through an exponential moving average (``--smoothing``: the weight of the previous command), and on the
-ideal car. Prints interventions, yaw RMSE (all steps and in lane, as ``yaw_breakdown.py``), and the RMS change of
-the commanded steering angle from one step to the next; ratios are against the unsmoothed policy on the real car in
-the same run. ``--ablate`` adds the real car without each of its imperfections in turn.
+ideal car. Prints interventions, Table II's yaw RMSE (``course_rmse_deg``) and its in-lane part (as ``nerfgym table
+--yaw-split``), and the RMS change of the commanded steering angle from one step to the next; ratios are against the
+unsmoothed policy on the real car in the same run. ``--ablate`` adds the real car without each of its imperfections
+in turn.
 
-Run: python benchmarks/bench_steering_jitter.py OUT/policies/seed0/loop_Ours+GV.pt [--smoothing 0.3 0.5]
+Run: python ablations/steering_jitter.py OUT/policies/seed0/loop_Ours+GV.pt [--smoothing 0.3 0.5]
 """
 
 from __future__ import annotations
@@ -22,9 +23,9 @@ import numpy as np
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.bc import BCPolicy
 from nerfgym.agents.deploy import deploy, yaw_breakdown
-from nerfgym.envs.config import RealCar
+from nerfgym.envs.realcar import RealCar
 
-COMMAND = "python benchmarks/bench_steering_jitter.py"
+COMMAND = "python ablations/steering_jitter.py"
 
 
 class Smoothed:
@@ -74,9 +75,9 @@ def main() -> None:
         r = deploy(driver, route, "reference", seed=args.seed, **where, **car.options())
         yaw = yaw_breakdown(r["path"], line)
         jitter = float(np.degrees(max_steer * np.sqrt(np.mean(np.diff(driver.commands) ** 2))))
-        base = base or r["yaw_rmse_deg"]
-        print(f"| {name} | {r['interventions']} | {r['yaw_rmse_deg']:.2f} | {yaw['in lane']:.2f} | {jitter:.1f} "
-              f"| {r['yaw_rmse_deg'] / base:.2f} |")
+        base = base or r["course_rmse_deg"]
+        print(f"| {name} | {r['interventions']} | {r['course_rmse_deg']:.2f} | {yaw['in lane']:.2f} | {jitter:.1f} "
+              f"| {r['course_rmse_deg'] / base:.2f} |")
     print(f"reproduce: {COMMAND} {args.policy} --smoothing {' '.join(map(str, args.smoothing))}".rstrip()
           + f" --seed {args.seed}" + (" --ablate" if args.ablate else ""))
 

@@ -1,0 +1,58 @@
+"""The simulated IMU: a gyro and a wheel-speed sensor measured along a true drive, and odometry alone.
+
+Reads true poses (T, 3) [x [m], y [m], yaw [rad]] sampled every ``dt`` [s]; writes the gyro's yaw rates
+[rad/s] and the wheel speeds [m/s] between them, (T-1,) each: noisy, the gyro with a constant bias and the
+wheel speed with a scale error, both drawn once per drive from :class:`ImuConfig`'s seed. The EKF
+(:mod:`nerfgym.agents.ekf`) and the map-based localizer integrate them; :func:`dead_reckoning` integrates
+them alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nerfgym.errors import ConfigError
+from nerfgym.town.routes import wrap_angle
+
+
+@dataclass(frozen=True)
+class ImuConfig:
+    """The simulated IMU. Rates in rad/s, speeds in m/s."""
+
+    gyro_noise: float = 0.05
+    """Standard deviation of the gyro's white noise per sample [rad/s]."""
+    gyro_bias: float = 0.03
+    """Standard deviation of the gyro's constant bias, drawn once per trajectory [rad/s]."""
+    speed_noise: float = 0.03
+    """Standard deviation of the wheel speed's white noise per sample [m/s]."""
+    speed_scale: float = 0.03
+    """Standard deviation of the wheel speed's scale error, drawn once per trajectory."""
+    seed: int = 0
+    """Seed of the generator that draws the bias, the scale and the noise."""
+
+    def __post_init__(self) -> None:
+        if min(self.gyro_noise, self.gyro_bias, self.speed_noise, self.speed_scale) < 0:
+            raise ConfigError(f"ImuConfig: noise levels must be >= 0, got {self}")
+
+
+def simulate_imu(poses: np.ndarray, dt: float, config: ImuConfig = ImuConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """Gyro yaw rate and wheel speed (T-1,) each, measured between consecutive true poses (T, 3)."""
+    rng = np.random.default_rng(config.seed)
+    true_rate = wrap_angle(np.diff(poses[:, 2])) / dt
+    true_speed = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1) / dt
+    bias, scale = rng.normal(0.0, config.gyro_bias), 1.0 + rng.normal(0.0, config.speed_scale)
+    rate = true_rate + bias + rng.normal(0.0, config.gyro_noise, len(true_rate))
+    speed = true_speed * scale + rng.normal(0.0, config.speed_noise, len(true_speed))
+    return rate, speed
+
+
+def dead_reckoning(start: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: float) -> np.ndarray:
+    """Poses (T, 3) integrated from ``start`` (3,) by the odometry (T-1,) each, as the EKF predicts when no
+    estimate is used: odometry alone, the peer every fused track is judged against."""
+    out = [np.asarray(start, np.float64)]
+    for w, v in zip(rate, speed, strict=True):
+        x, y, yaw = out[-1]
+        out.append(np.array([x + v * np.cos(yaw) * dt, y + v * np.sin(yaw) * dt, wrap_angle(yaw + w * dt)]))
+    return np.array(out)

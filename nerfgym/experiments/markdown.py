@@ -1,0 +1,155 @@
+"""``report.md``: the paper's Tables I and II with its numbers beside ours (mean ± spread over the seeds), the
+paper's order of methods, what each driving method learnt from, the fields' street views and the protocol.
+
+Reads ``results.json``'s content (a dict, :func:`report_markdown`); returns the markdown text, writes no file.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from nerfgym.experiments.driving import DATA, DATA_TEXT
+from nerfgym.experiments.driving import PAPER_METHODS as METHODS
+from nerfgym.experiments.localization import MAP_ROW, ODOMETRY_ROW
+from nerfgym.experiments.tables import PAPER_TABLE_I, PAPER_TABLE_II, TABLE_II_METRICS, rank_check, versus
+
+
+def _cell(v: float | None, digits: int = 2) -> str:
+    return f"{v:.{digits}f}" if v is not None and np.isfinite(v) else "n/a"
+
+
+def _spread(cell: dict, metric: str, digits: int = 2) -> str:
+    """A cell's mean, with its spread over the seeds when there are several: "0.12 ± 0.03"."""
+    runs = cell.get("runs", {}).get(metric, [])
+    sd = cell.get("std", {}).get(metric)
+    text = _cell(cell.get(metric), digits)
+    return text + (f" ± {sd:.{digits}f}" if len(runs) > 1 and sd is not None else "")
+
+
+def report_markdown(results: dict) -> str:
+    """``report.md`` from ``results.json``'s content."""
+    lines = header_lines(results) + table_i_lines(results["table_i"]) + table_ii_lines(results)
+    lines += data_table(results)
+    lines += street_table(results.get("fields", {}))
+    if results["street_views"]:
+        lines += ["Street views along trajectory 1: the aerial field with the road prior | without it | the reference.",
+                  "", "![street views](street_views.png)", ""]
+    lines += ["## The protocol", "", "Every parameter of this run (`Protocol`, nerfgym.experiments.protocol):", "",
+              "```json", json.dumps(results["protocol"], indent=1), "```", ""]
+    return "\n".join(lines)
+
+
+def header_lines(results: dict) -> list[str]:
+    """The report's title and what the run was: command, seeds, versions, times, where it was deployed."""
+    seeds = results["seeds"]
+    return ["# nerfgym reproduce: report", "", f"Command: `{results['command']}`  ",
+            f"Seeds: world {results['world_seed']}, experiments {', '.join(map(str, seeds))} ({len(seeds)} runs of "
+            "every experiment on the same towns and fields)  ",
+            "Versions: " + ", ".join(f"{k} {v}" for k, v in results["versions"].items()), "",
+            f"Wall time: {results['wall_seconds'] / 60:.1f} min this run; the stages took "
+            f"{sum(results['stage_seconds'].values()) / 60:.1f} min when they ran ("
+            + ", ".join(f"{k} {v:.0f} s" for k, v in results["stage_seconds"].items()) + ")", "",
+            "Deployed in: " + ("the reference town." if results["deployed_in"] == "reference"
+                               else "the field (no reference town beside the capture)."), "",
+            "Cells: ours, the mean over the seeds ± the standard deviation, then the paper's figure; (better) or "
+            "(worse) when every seed's figure is under or over the paper's, no mark when the seeds fall on both "
+            "sides.", ""]
+
+
+def table_i_lines(table_i: dict) -> list[str]:
+    """Table I (scenario -> method -> mean cell) beside the paper's, and what its rows are. Its yaw is the body's
+    (``yaw_rmse_deg``)."""
+    lines = ["## Table I: localization (ours | paper)", "",
+             "| scenario | method | position RMSE [m] | yaw RMSE [deg] |", "|---|---|---|---|"]
+    for k, rows in table_i.items():
+        for method, r in rows.items():
+            pi = PAPER_TABLE_I.get(int(k), {}).get(method)
+            ref = [f" \\| {pi[j]:.2f}{versus(r, m, pi[j])}" if pi else ""
+                   for j, m in enumerate(("position_rmse_m", "yaw_rmse_deg"))]
+            lines.append(f"| {k} | {method} | {_spread(r, 'position_rmse_m')}{ref[0]} | "
+                         f"{_spread(r, 'yaw_rmse_deg')}{ref[1]} |")
+    converged = [f"scenario {k}: " + ", ".join("never" if v is None else f"{v:.1f} s"
+                                                 for v in rows[MAP_ROW]["runs"]["converged_after_s"])
+                 for k, rows in table_i.items() if MAP_ROW in rows]
+    return lines + ["", "Baseline, Ours and Ours+IMU are the paper's methods (Ours+IMU starts from the known start "
+                    f"pose). {ODOMETRY_ROW} is Ours+IMU's odometry from the same start, without the camera. Ours+IMU "
+                    "measures the network's error against that odometry over the first 10 s and uses an estimate "
+                    "only while the network is informative and agrees with the motion: one that fails in the town "
+                    f"leaves it at {ODOMETRY_ROW}. Baseline+IMU, not in the paper, is the same filter on Baseline's "
+                    "estimates."
+                    + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the "
+                       "aerial field, started with no pose; its RMSE is after it converged (per seed: "
+                       f"{'; '.join(converged)})." if converged else ""), ""]
+
+
+def table_ii_lines(results: dict) -> list[str]:
+    """Table II (trajectory -> method -> mean cell) beside the paper's, the paper's order of methods, the sanity
+    checks and the best drive. Its "yaw" column is ``course_rmse_deg``: the direction of travel against the route's
+    tangent, the paper's measure of a path."""
+    lines = ["## Table II: end-to-end driving (ours | paper)", "",
+             "| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |", "|---|---|---|---|---|"]
+    ranks = []
+    for t, rows in results["table_ii"].items():
+        route = rows["route"]
+        for method in [m for m in METHODS if m in rows]:
+            r = rows[method]
+            pii = PAPER_TABLE_II.get(int(t), {}).get(method)
+            pr = [f" \\| {pii[j]:.{d}f}{versus(r, m, pii[j])}" if pii else ""
+                  for j, (m, d) in enumerate(zip(TABLE_II_METRICS, (2, 2, 0), strict=True))]
+            lines.append(f"| {t} ({route}) | {method} | {_spread(r, 'position_rmse_m')}{pr[0]} | "
+                         f"{_spread(r, 'course_rmse_deg')}{pr[1]} | {_spread(r, 'interventions', 1)}{pr[2]} |")
+        holds, order = rank_check(rows)
+        ranks.append(f"- trajectory {t} ({route}): {'holds' if holds else 'does not hold'} ({' < '.join(order)})")
+    runs, best = results["runs"], results["best"]
+    first = runs[str(results["seeds"][0])]
+    return lines + [
+        "", "Yaw RMSE in Table II: the car's direction of travel against the route's tangent (`course_rmse_deg` in "
+        "results.json; the body's yaw differs by the slip angle in curves: `body_yaw_rmse_deg`).", "",
+        "The paper's order of methods (Ours+GV best, then Imit+GV and Ours, Imit worst), by the mean "
+        "interventions, then the mean position RMSE:", *ranks, "",
+        "Sanity, per seed: " + "; ".join(
+            f"{route}: expert " + "/".join(str(r["sanity"][route]["expert"]["interventions"]) for r in runs.values())
+            + " interventions, random " + "/".join(str(r["sanity"][route]["random"]["interventions"])
+                                                  for r in runs.values())
+            for route in first["sanity"]),
+        f"Best drive (seed {best['seed']}): trajectory {best['trajectory']} ({best['route']}), {best['method']}: "
+        "`best_method.gif`.", "",
+        "![trajectories](trajectories.png)", ""]
+
+
+def data_table(results: dict) -> list[str]:
+    """The report's lines on what data each method of Table II learnt from, and how much of it."""
+    first = next(iter(results["table_ii"].values()))
+    p = results["protocol"]["driving"]
+    lines = ["## What each driving method learnt from", "",
+             "| method | data | samples (trajectory 1) |", "|---|---|---|"]
+    for m in [m for m in METHODS if m in first]:
+        lines.append(f"| {m} | {'; '.join(DATA_TEXT[d] for d in DATA[m])} | {_cell(first[m]['samples'], 0)} |")
+    car = ", ".join(f"{k} {v}" for k, v in p["car"].items())
+    return lines + ["", f"{p['demos']} demos per route and source; the human-like demos wander {p['wander']} m "
+                        f"(standard deviation of the lateral drift), injected steering noise {p['noise']}; "
+                        f"{p['augment']['views']} perturbation views per field. Deployed on the real car ({car}; "
+                        "nerfgym.envs.realcar.RealCar, zeros with --ideal-car).", ""]
+
+
+STREET_CLASSES = ("sky", "road", "sidewalk", "vegetation", "house")
+
+
+def street_table(fields: dict) -> list[str]:
+    """The report's lines on the aerial fields' street views: PSNR per class against the ground capture, and the
+    cross-domain retrieval error (``fields``: name -> held-out aerial PSNR and the field's street metrics)."""
+    if not fields:
+        return []
+    lines = ["## The fields' street views (against the reference town's ground capture)", "",
+             "| field | aerial PSNR | street PSNR | " + " | ".join(STREET_CLASSES) + " | retrieval median [m] |",
+             "|---" * (4 + len(STREET_CLASSES)) + "|"]
+    for name, f in fields.items():
+        classes, retrieval = f.get("classes", {}), f.get("retrieval", {})
+        cells = [_cell(classes[c]["psnr"], 1) if c in classes else "n/a" for c in STREET_CLASSES]
+        lines.append(f"| {name} | {_cell(f['aerial_psnr'], 1)} | {_cell(f.get('psnr', np.nan), 1)} | "
+                     + " | ".join(cells) + f" | {_cell(retrieval.get('median_m', np.nan))} |")
+    return lines + ["", "PSNR [dB] per semantic class, pooled over the class's pixels in the ground capture's views; "
+                        "retrieval: each reference view's nearest field view on a 0.1 m grid of lane poses, by "
+                        "normalised 16x12 pixels, and the distance between the two cameras.", ""]

@@ -1,0 +1,94 @@
+"""The report's readers and writers on the committed reports: ``nerfgym compare``'s function, ``nerfgym table``'s,
+the old key of Table II's yaw metric, and ``report.md``'s tables."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from nerfgym.errors import ArtifactError
+from nerfgym.experiments.compare import compare
+from nerfgym.experiments.markdown import report_markdown
+from nerfgym.experiments.records import driving_row, load_results
+from nerfgym.experiments.table_ii import print_table
+
+REPORTS = Path(__file__).resolve().parents[1] / "docs" / "reports"
+QUICK, FULL = REPORTS / "quick", REPORTS / "full"  # quick: results.json only; full: stages/ too
+
+
+def test_a_run_is_the_same_as_itself_and_a_changed_cell_is_named(tmp_path, capsys):
+    assert compare(QUICK, QUICK) == 0
+    assert " 0 differ" in capsys.readouterr().out
+    results = json.loads((QUICK / "results.json").read_text())
+    results["runs"]["1"]["table_ii"]["2"]["Ours"]["position_rmse_m"] += 0.25
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    assert compare(QUICK, tmp_path) == 1
+    out = capsys.readouterr().out
+    assert " 1 differ" in out and "position_rmse_m: largest difference 0.25 (runs/1/table_ii/2/Ours)" in out
+    results["seeds"] = [0]
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    with pytest.raises(ArtifactError, match="different seeds"):
+        compare(QUICK, tmp_path)
+
+
+def test_the_old_key_of_the_course_error_is_the_same_metric(tmp_path):
+    """A run recorded with Table II's ``course_rmse_deg`` under its old name compares equal to one with the new
+    name; Table I's ``yaw_rmse_deg`` (the body's) is left alone."""
+    results = json.loads((QUICK / "results.json").read_text())
+    for run in results["runs"].values():
+        for row in run["table_ii"].values():
+            for method in [m for m in row if m != "route"]:
+                row[method]["course_rmse_deg"] = row[method].pop("yaw_rmse_deg")
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    assert compare(QUICK, tmp_path) == 0
+    loaded = load_results(QUICK)
+    cell = loaded["table_ii"]["1"]["Ours+GV"]
+    assert cell["course_rmse_deg"] == pytest.approx(sum(cell["runs"]["course_rmse_deg"]) / 2)
+    assert "course_rmse_deg" in cell["std"] and "yaw_rmse_deg" not in set(cell) | set(cell["std"]) | set(cell["runs"])
+    table_i = loaded["table_i"]["1"]["Ours"]
+    assert "yaw_rmse_deg" in table_i and "course_rmse_deg" not in table_i
+    new = {"course_rmse_deg": 2.0, "yaw_rmse_deg": 9.0}  # a record with both keeps the new one, as it is
+    assert driving_row(new) == new and driving_row({"yaw_rmse_deg": 3.0}) == {"course_rmse_deg": 3.0}
+
+
+def test_stage_records_compare_with_themselves_and_name_a_changed_path(tmp_path, capsys):
+    (tmp_path / "stages").mkdir()
+    for name in ("driving_loop_seed0", "field1"):
+        shutil.copy(FULL / "stages" / f"{name}.json", tmp_path / "stages")
+    assert compare(FULL, tmp_path, stages=True) == 0
+    assert "the 2 stages both hold: driving_loop_seed0, field1" in capsys.readouterr().out
+    record = json.loads((tmp_path / "stages" / "driving_loop_seed0.json").read_text())
+    record["result"]["table"]["Imit"]["interventions"] += 1
+    record["seconds"] += 100.0  # how long a stage took is not a result
+    (tmp_path / "stages" / "driving_loop_seed0.json").write_text(json.dumps(record))
+    assert compare(FULL, tmp_path, stages=True) == 1
+    assert "interventions: largest difference 1 (driving_loop_seed0/table/Imit)" in capsys.readouterr().out
+
+
+def test_table_ii_over_seeds_from_the_stage_records(capsys):
+    print_table(FULL)
+    out = capsys.readouterr().out
+    for route in ("1 (loop)", "2 (outer)", "3 (zigzag)"):
+        assert sum(line.startswith(f"| {route} |") for line in out.splitlines()) == 4, route
+    # seeds 0-2 of the committed full run, its mean ± std beside the paper's figure (benchmarks/RESULTS.md)
+    assert "| 1 (loop) | Ours+GV | 0.05 ± 0.01 \\| 0.11 (better) | 10.00 ± 3.51 \\| 2.21 (worse) |" in out
+    assert "seeds [0, 1, 2]" in out and "- zigzag: does not hold" in out and "yaw RMSE, all" not in out
+
+
+def test_table_ii_yaw_split(capsys):
+    print_table(FULL, yaw_split=True)
+    out = capsys.readouterr().out
+    assert "in lane (within 0.1 m)" in out and out.rstrip().endswith("nerfgym table " + str(FULL) + " --yaw-split")
+    # the expert never leaves its lane; Ours+GV's excursions carry about 40% of its squared error on loop
+    assert "| loop | expert | 2.37 ± 0.02 | 2.37 ± 0.02 | 0.000 ± 0.000 | 0.00 ± 0.00 |" in out
+    assert "| loop | Ours+GV | 8.85 ± 3.30 | 6.71 ± 1.27 | 0.041 ± 0.038 | 0.38 ± 0.21 |" in out
+
+
+def test_report_markdown_gives_the_committed_tables():
+    """``report.md``'s Table I and II rows from the committed results.json are the committed report's rows."""
+    text = report_markdown(load_results(QUICK))
+    committed = (QUICK / "report.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith(("| 1 ", "| 2 ", "| 3 "))]
+    assert len(rows) > 12 and all(row in committed for row in rows)
+    assert "`course_rmse_deg` in results.json" in text and "nan" not in text
