@@ -33,13 +33,29 @@ class BCConfig:
     brightness: float = 0.0
     """Photometric augmentation: each training image's brightness is scaled by exp(N(0, brightness)) every time
     it is drawn, as a camera's auto-exposure does (``CityConfig.exposure``); 0: none."""
+    contrast: float = 0.0
+    """Photometric augmentation: each drawn image's contrast about its mean is scaled by exp(N(0, contrast))."""
+    colour: float = 0.0
+    """Photometric augmentation: each drawn image's channels are scaled by exp(N(0, colour)) each (colour
+    balance)."""
+    noise: float = 0.0
+    """Photometric augmentation: Gaussian pixel noise of this standard deviation [grey levels of 255]."""
+    standardize: bool = False
+    """The network standardises each image's channels before its trunk (:class:`~nerfgym.agents.models.DriveNet`)."""
+    downsample: int = 1
+    """The network area-averages its input by this factor first (1: the full image)."""
     seed: int = 0
 
     def __post_init__(self) -> None:
         if (self.epochs < 1 or self.batch < 1 or not 0 <= self.holdout < 1 or not self.lr > 0
-                or (self.lr_final is not None and not 0 <= self.lr_final <= self.lr) or not self.brightness >= 0):
-            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0, lr_final in [0, lr], holdout in [0, 1) and "
-                              f"brightness >= 0 expected, got {self}")
+                or (self.lr_final is not None and not 0 <= self.lr_final <= self.lr)
+                or min(self.brightness, self.contrast, self.colour, self.noise) < 0 or self.downsample < 1):
+            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0, lr_final in [0, lr], holdout in [0, 1), "
+                              f"brightness, contrast, colour, noise >= 0 and downsample >= 1 expected, got {self}")
+
+    @property
+    def photometric(self) -> bool:
+        return bool(self.brightness or self.contrast or self.colour or self.noise)
 
 
 class BCPolicy:
@@ -86,11 +102,31 @@ def load_network(path: str | os.PathLike, fmt: str, version: int, what: str) -> 
         raise ArtifactError(f"{path}: format {got}, expected {fmt!r} version {version}")
     try:
         shape, weights = data["config"]["image_shape"], data["state_dict"]
-        net = DriveNet(int(weights["head.4.bias"].shape[0]), shape[0], shape[1])
+        net = DriveNet(int(weights["head.4.bias"].shape[0]), shape[0], shape[1],
+                       bool(data["config"].get("standardize", False)), int(data["config"].get("downsample", 1)))
         net.load_state_dict(weights)
     except (KeyError, RuntimeError, TypeError) as e:
         raise ArtifactError(f"{path}: {what} checkpoint's config or weights do not fit the network ({e})") from None
     return net.eval(), data["config"]
+
+
+def photometric(images: torch.Tensor, config: BCConfig, rng: np.random.Generator) -> torch.Tensor:
+    """A batch (B, H, W, 3) uint8 with ``config``'s photometric augmentation drawn per image: float in [0, 255].
+    Each of brightness, contrast, colour and noise draws only when it is on, so that turning one on leaves the
+    others' draws, and the training order, as they were."""
+    b = len(images)
+    x = images.float()
+    if config.brightness:
+        x = x * torch.from_numpy(np.exp(rng.normal(0.0, config.brightness, b)).astype(np.float32))[:, None, None, None]
+    if config.contrast:
+        gain = torch.from_numpy(np.exp(rng.normal(0.0, config.contrast, b)).astype(np.float32))[:, None, None, None]
+        mean = x.mean((1, 2, 3), keepdim=True)
+        x = mean + (x - mean) * gain
+    if config.colour:
+        x = x * torch.from_numpy(np.exp(rng.normal(0.0, config.colour, (b, 3))).astype(np.float32))[:, None, None, :]
+    if config.noise:
+        x = x + torch.from_numpy(rng.normal(0.0, config.noise, x.shape).astype(np.float32))
+    return x.clamp(0, 255)
 
 
 def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss: str = "l1",
@@ -111,7 +147,7 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
     n_val = int(round(config.holdout * len(images)))
     val, train = torch.from_numpy(order[:n_val]), order[n_val:]
     x, y = torch.from_numpy(images), torch.from_numpy(targets)
-    net = DriveNet(targets.shape[1], images.shape[1], images.shape[2])
+    net = DriveNet(targets.shape[1], images.shape[1], images.shape[2], config.standardize, config.downsample)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     steps = config.epochs * max(1, -(-len(train) // config.batch))
     sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=config.lr_final)
@@ -128,10 +164,9 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
         losses = []
         for a in range(0, len(perm), config.batch):
             idx = torch.from_numpy(perm[a:a + config.batch])
-            xb = x[idx]
-            if config.brightness:
-                gain = np.exp(rng.normal(0.0, config.brightness, len(idx))).astype(np.float32)
-                xb = (xb.float() * torch.from_numpy(gain)[:, None, None, None]).clamp(0, 255)
+            if len(idx) < 2:  # BatchNorm needs two values per channel, and a small input leaves one per image
+                continue
+            xb = photometric(x[idx], config, rng) if config.photometric else x[idx]
             batch_loss = error(net(xb), y[idx])
             opt.zero_grad()
             batch_loss.backward()

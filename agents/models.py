@@ -16,16 +16,31 @@ def conv_trunk(in_channels: int = 3) -> nn.Sequential:
 
 
 class DriveNet(nn.Module):
-    """images (B, H, W, 3) uint8 -> (B, outputs)."""
+    """images (B, H, W, 3) uint8 (or float in [0, 255]) -> (B, outputs).
 
-    def __init__(self, outputs: int, height: int = 64, width: int = 64) -> None:
+    ``standardize``: each image's channels are brought to zero mean and unit variance (its own statistics) before
+    the trunk, so that the network sees the scene's structure rather than its exposure or colour balance.
+    ``downsample``: the image is area-averaged by this factor first (the fine detail, where a field differs most
+    from the town, is gone); the trunk then sees (H / downsample, W / downsample).
+    """
+
+    def __init__(self, outputs: int, height: int = 64, width: int = 64, standardize: bool = False,
+                 downsample: int = 1) -> None:
         super().__init__()
+        self.standardize, self.downsample = standardize, downsample
         self.trunk = conv_trunk()
-        with torch.no_grad():
-            n = self.trunk(torch.zeros(1, 3, height, width)).shape[1]
+        n = 8 * -(-(height // downsample) // 32) * -(-(width // downsample) // 32)  # each stride-2 conv: ceil(n / 2)
         self.head = nn.Sequential(nn.Linear(n, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, outputs))
 
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
+    def inputs(self, images: torch.Tensor) -> torch.Tensor:
+        """What the trunk sees of images (B, H, W, 3): (B, 3, H / downsample, W / downsample) float."""
         x = images.permute(0, 3, 1, 2).float() / 255.0
-        return self.head(self.trunk(x))
+        if self.downsample > 1:
+            x = nn.functional.avg_pool2d(x, self.downsample)
+        if self.standardize:
+            x = (x - x.mean((2, 3), keepdim=True)) / (x.std((2, 3), keepdim=True) + 1e-3)
+        return x
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.head(self.trunk(self.inputs(images)))
 

@@ -1,7 +1,8 @@
 """Localization in the reference town: the pose network alone, and fused with an IMU in an EKF.
 
 Trains the pose network on field views at poses drawn over every lane of the default town, then
-drives the expert along a route in the *reference* town, regresses the pose from each frame, and
+drives the expert along a route in the *reference* town on the real car (``RealCar``: its camera's noise,
+exposure and blur are what the network sees), regresses the pose from each frame, and
 filters those estimates with a simulated gyro and wheel-speed sensor, starting from the drive's known
 start pose (tracking, not global localization): the localization experiment of ``nerfgym reproduce``
 (:func:`nerfgym.experiments.localization_experiment`) for "Ours". Prints the position and yaw RMSE of

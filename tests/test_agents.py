@@ -146,8 +146,42 @@ def test_brightness_augmentation_steadies_the_policy_under_exposure_changes(view
 
     plain, augmented = shift(0.0), shift(0.3)
     assert augmented < 0.7 * plain, (plain, augmented)
-    with pytest.raises(ConfigError, match="brightness >= 0"):
+    with pytest.raises(ConfigError, match="brightness, contrast, colour, noise >= 0"):
         BCConfig(brightness=-0.1)
+
+
+def test_photometric_augmentation_draws_each_part_only_when_on():
+    import torch
+
+    from nerfgym.agents.bc import BCConfig, photometric
+
+    images = torch.from_numpy(np.random.default_rng(0).integers(40, 200, (8, 16, 16, 3), dtype=np.uint8))
+    base = images.float()
+    for change in ({"brightness": 0.3}, {"contrast": 0.3}, {"colour": 0.3}, {"noise": 8.0}):
+        a = photometric(images, BCConfig(**change), np.random.default_rng(1))
+        b = photometric(images, BCConfig(**change), np.random.default_rng(1))
+        assert torch.equal(a, b) and not torch.equal(a, base), change  # seeded, and it changes the images
+        assert 0 <= float(a.min()) and float(a.max()) <= 255
+    contrast = photometric(images, BCConfig(contrast=0.3), np.random.default_rng(1))
+    assert torch.allclose(contrast.mean((1, 2, 3)), base.mean((1, 2, 3)), atol=3.0)  # contrast keeps the mean
+    assert not BCConfig().photometric
+
+
+def test_a_standardising_network_ignores_exposure_and_colour_balance():
+    """With ``standardize`` what the trunk sees does not move when an image's exposure or a channel's gain does
+    (below saturation); without it, it does. ``downsample`` shrinks it."""
+    import torch
+
+    from nerfgym.agents.models import DriveNet
+
+    images = torch.from_numpy(np.random.default_rng(0).uniform(30, 120, (4, 64, 64, 3)).astype(np.float32))
+    changed = images * torch.tensor([1.6, 1.2, 1.9])
+    net = DriveNet(4, standardize=True, downsample=4)
+    assert net.inputs(images).shape == (4, 3, 16, 16) and net(images).shape == (4, 4)
+    standardized = net.inputs(images)  # zero mean and unit variance per image and channel, so of order 1
+    assert float((net.inputs(changed) - standardized).abs().max()) < 0.03 * float(standardized.abs().max())
+    plain = DriveNet(4)
+    assert float((plain.inputs(changed) - plain.inputs(images)).abs().max()) > 0.1
 
 
 def test_bc_policy_runs_in_sb3_evaluate_policy_and_drives(views):

@@ -12,6 +12,7 @@ from nerfgym.experiments.compare import compare
 from nerfgym.experiments.markdown import report_markdown
 from nerfgym.experiments.records import driving_row, load_results
 from nerfgym.experiments.table_ii import print_table
+from nerfgym.experiments.tables import paired_verdict, table_i_claims
 
 REPORTS = Path(__file__).resolve().parents[1] / "docs" / "reports"
 QUICK, FULL = REPORTS / "quick", REPORTS / "full"  # quick: results.json only; full: stages/ too
@@ -92,3 +93,19 @@ def test_report_markdown_gives_the_committed_tables():
     rows = [line for line in text.splitlines() if line.startswith(("| 1 ", "| 2 ", "| 3 "))]
     assert len(rows) > 12 and all(row in committed for row in rows)
     assert "`course_rmse_deg` in results.json" in text and "nan" not in text
+
+
+def test_a_verdict_needs_a_sign_test_to_say_holds_or_fails():
+    assert paired_verdict([True] * 5).startswith("holds (5 of 5")
+    assert paired_verdict([False] * 6).startswith("fails (0 of 6")
+    assert paired_verdict([True, True, False, True]) == "undecided at 4 runs (3 held)"
+    assert paired_verdict([True] * 4).startswith("undecided")  # 4 of 4 is p = 0.0625 one-sided
+    assert paired_verdict([]) == "undecided at 0 runs (0 held)"
+
+
+def test_table_i_claims_of_the_committed_full_report():
+    """The committed full report (3 scenarios x 3 seeds): IMU fusion improved Ours in every run, and neither Ours
+    nor Ours+IMU came near Baseline."""
+    claims = dict(table_i_claims(load_results(FULL)["runs"]))
+    verdicts = [v.split(" (")[0] for v in claims.values()]
+    assert verdicts == ["fails", "holds", "fails"], claims

@@ -1,6 +1,7 @@
-"""Table I, localization: Baseline (a pose network trained on reference-town views), Ours (the same network
-trained on aerial-field views at the same poses) and Ours+IMU (Ours fused with a simulated gyro and wheel
-odometry in an EKF), judged along the expert's drive of a route in the reference town."""
+"""Table I, localization, as the paper ran it: Baseline (a pose network trained on frames of human-like drives of
+the route in the reference town, through the real car's camera), Ours (the same network trained on aerial-field
+views over every lane) and Ours+IMU (Ours fused with a simulated gyro and wheel odometry in an EKF), judged
+along the expert's drive of the route in the reference town, through the real car's camera."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from nerfgym.envs.city import NerfCityEnv
+from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments.driving import route_arg
 from nerfgym.experiments.protocol import LocalizationProtocol
 from nerfgym.experiments.seeds import experiment_seeds
@@ -41,41 +43,46 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     import gymnasium as gym
 
     import nerfgym  # noqa: F401  (registers NerfCity-v0)
-    from nerfgym.agents.bc import BCConfig
     from nerfgym.agents.ekf import EKFConfig, PoseEKF, track
     from nerfgym.agents.expert import rollout
     from nerfgym.agents.imu import ImuConfig, dead_reckoning, simulate_imu
     from nerfgym.agents.posenet import train_pose
-    from nerfgym.agents.poses import drivable_poses, pose_rmse, route_poses
+    from nerfgym.agents.poses import pose_rmse
 
     p, seeds = protocol, experiment_seeds(seed)
     scene_arg = None if scene is None else str(scene)
     city = NerfCityEnv(scene=scene_arg)  # the field, the camera and the road graph
-    road = city.scene.road
-    if p.sampling == "route":  # as the paper: the networks learn from drives of the trajectory
-        route = Route.build(road, route_arg(p.route))
-        width = float(road.get_lane(route.lanes[0]).width_at(0.0))
-        poses = route_poses(route, p.views, np.random.default_rng(seeds["poses"]), width)
-        val = route_poses(route, max(64, p.views // 8), np.random.default_rng(seeds["val_poses"]), width)
-    else:
-        poses = drivable_poses(road, p.views, np.random.default_rng(seeds["poses"]))
-        val = drivable_poses(road, max(64, p.views // 8), np.random.default_rng(seeds["val_poses"]))
-    drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0),
-                    seed=seeds["drive"])
+    car = p.car if real == "reference" else RealCar.ideal()  # the real car's camera is the real town's
+    n_val = max(64, p.views // 8)
+
+    def reference(**options):
+        return gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer="reference",
+                        **car.options(), **options)
+
+    def training_views(method: str) -> tuple[np.ndarray, ...]:
+        """(images, poses) to train on and (images, poses) held out, for ``method``."""
+        if method == "Baseline":  # the paper's manually driven data: whole drives of the route in the real town
+            return (*drive_frames(reference(start=0.0), p.views, p.wander, seeds["poses"]),
+                    *drive_frames(reference(start=0.0), n_val, p.wander, seeds["val_poses"]))
+        poses, val = (sample_poses(city, p, n, np.random.default_rng(seeds[s]))
+                      for n, s in ((p.views, "poses"), (n_val, "val_poses")))
+        return city.views(poses, p.renderer), poses, city.views(val, p.renderer), val
+
+    drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0,
+                             **car.options()), seed=seeds["drive"])
     frames, truth = np.stack(drive.observations), drive.poses()
     dt = city.config.dt
     imu = ImuConfig(seed=seeds["imu"])
     rate, speed = simulate_imu(truth, dt, imu)  # the odometry both Ours+IMU and the map-based row integrate
     table, paths, ekf = {}, {"truth": truth.tolist()}, {}
-    renders = {"Baseline": "reference", "Ours": "surface"}
-    for method in [m for m in methods if real == "reference" or renders[m] == "surface"]:
-        cfg = BCConfig(epochs=p.epochs, lr_final=p.lr_final, seed=seeds["training"])
-        net, _ = train_pose(city.views(poses, renders[method]), poses, city.scene.bounds, cfg, progress=False)
+    for method in [m for m in methods if real == "reference" or m == "Ours"]:
+        images, poses, val_images, val = training_views(method)
+        net, _ = train_pose(images, poses, city.scene.bounds, p.training(seeds["training"]), progress=False)
         if networks is not None:
             net.save(networks / f"pose_{'default' if scene is None else scene.name}_{method}.pt")
         estimates = net.predict(frames)
         table[method], paths[method] = pose_rmse(estimates, truth), estimates.tolist()
-        meas_std = net.error_std(city.views(val, renders[method]), val)
+        meas_std = net.error_std(val_images, val)
         ekf_filter = PoseEKF(meas_std, imu, EKFConfig(reinit_after=None))
         fused, stats = track(ekf_filter, estimates, rate, speed, dt, start=truth[0])
         table[f"{method}+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
@@ -94,3 +101,30 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
                           "converged_after_s": None if k is None else round(k * dt, 2)}
         paths[MAP_ROW] = found.tolist()
     return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real}
+
+
+def sample_poses(city: NerfCityEnv, protocol: LocalizationProtocol, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3) poses for Ours' field views: over every lane of ``city``'s town, or along the protocol's route."""
+    from nerfgym.agents.poses import drivable_poses, route_poses
+
+    road = city.scene.road
+    if protocol.sampling == "lanes":
+        return drivable_poses(road, n, rng)
+    route = Route.build(road, route_arg(protocol.route))
+    return route_poses(route, n, rng, float(road.get_lane(route.lanes[0]).width_at(0.0)))
+
+
+def drive_frames(env, n: int, wander: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` frames (n, H, W, 3) uint8 and their true poses (n, 3), drawn at random from human-like drives of
+    ``env``'s route (:func:`~nerfgym.agents.demos.collect_rollouts` with ``wander``; each drive from the route's
+    start, so that they cover all of it), driven until there are ``n`` of them."""
+    from nerfgym.agents.demos import collect_rollouts, demo_arrays
+
+    images: list[np.ndarray] = []
+    poses: list[np.ndarray] = []
+    while (have := sum(len(i) for i in images)) < n:
+        data = demo_arrays(collect_rollouts(env, 1, seed + len(images), wander=wander))
+        images.append(data["images"])
+        poses.append(data["poses"])
+    pick = np.random.default_rng(seed).permutation(have)[:n]
+    return np.concatenate(images)[pick], np.concatenate(poses)[pick]

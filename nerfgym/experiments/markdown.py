@@ -13,7 +13,14 @@ import numpy as np
 from nerfgym.experiments.driving import DATA, DATA_TEXT
 from nerfgym.experiments.driving import PAPER_METHODS as METHODS
 from nerfgym.experiments.localization import MAP_ROW, ODOMETRY_ROW
-from nerfgym.experiments.tables import PAPER_TABLE_I, PAPER_TABLE_II, TABLE_II_METRICS, rank_check, versus
+from nerfgym.experiments.tables import (
+    PAPER_TABLE_I,
+    PAPER_TABLE_II,
+    TABLE_II_METRICS,
+    rank_check,
+    table_i_claims,
+    versus,
+)
 
 
 def _cell(v: float | None, digits: int = 2) -> str:
@@ -30,7 +37,7 @@ def _spread(cell: dict, metric: str, digits: int = 2) -> str:
 
 def report_markdown(results: dict) -> str:
     """``report.md`` from ``results.json``'s content."""
-    lines = header_lines(results) + table_i_lines(results["table_i"]) + table_ii_lines(results)
+    lines = header_lines(results) + table_i_lines(results["table_i"]) + claims_lines(results) + table_ii_lines(results)
     lines += data_table(results)
     lines += street_table(results.get("fields", {}))
     if results["street_views"]:
@@ -82,6 +89,16 @@ def table_i_lines(table_i: dict) -> list[str]:
                     + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the "
                        "aerial field, started with no pose; its RMSE is after it converged (per seed: "
                        f"{'; '.join(converged)})." if converged else ""), ""]
+
+
+def claims_lines(results: dict) -> list[str]:
+    """Table I's claims, each with its verdict over the paired runs (a one-sided sign test,
+    :func:`~nerfgym.experiments.tables.paired_verdict`)."""
+    claims = table_i_claims(results["runs"])
+    if not claims:
+        return []
+    return (["### Table I's claims", "", "| claim | verdict (sign test over scenarios x seeds) |", "|---|---|"]
+            + [f"| {claim} | {verdict} |" for claim, verdict in claims] + [""])
 
 
 def table_ii_lines(results: dict) -> list[str]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, replace
+from typing import TYPE_CHECKING
 
 from nerfgym.agents.augment import AugmentConfig
 from nerfgym.capture import CaptureConfig
@@ -18,6 +19,9 @@ from nerfgym.envs.config import BAKES, RENDERER_ALIASES
 from nerfgym.envs.realcar import RealCar
 from nerfgym.errors import ConfigError
 from nerfgym.field.config import FieldConfig
+
+if TYPE_CHECKING:
+    from nerfgym.agents.bc import BCConfig
 
 TINY_ROUTE = "0,0 1,0 1,1"  # two streets and a left turn: 4.9 m, a third of the loop
 
@@ -57,20 +61,47 @@ class DrivingProtocol:
 
 @dataclass(frozen=True)
 class LocalizationProtocol:
-    """Table I: the pose networks and the EKF, per scenario."""
+    """Table I as the paper ran it: the pose networks, the EKF and the test drive, per scenario.
+
+    Ours learns from field views over every lane of the town; Baseline from human-like drives of the route in the
+    reference town, seen through the real car's camera (the paper's manually driven data); both are tested on
+    the expert's drive of the route in the reference town, through that camera. Both get the same views budget
+    and the same input and augmentation options below.
+    """
 
     route: str = "outer"
     """The route the expert drives in the reference town; every frame of it is localized."""
     views: int = 4000
-    """Training views of each pose network."""
-    sampling: str = "route"
-    """Where their poses are drawn: "route", along the route that is then localized, across the lane and in
-    heading, as the paper's networks learnt from drives of the trajectory; "lanes", over every lane of the town
-    (a harder task: Baseline 0.36 m off against 0.14 along the route, ablations/pose_baseline.py)."""
+    """Training views of each pose network (Ours: field renders; Baseline: frames of its drives)."""
+    sampling: str = "lanes"
+    """Where Ours' poses are drawn: "lanes", over every lane of the town ("all feasible locations of the ground
+    robot", the paper's protocol); "route", along the route that is then localized (an easier ablation)."""
+    renderer: str = "surface"
+    """Which bake of the field Ours' views are rendered from: "surface" ("field" is an alias) or "volumetric"."""
+    wander: float = 0.05
+    """Baseline's drives are driven as a person drives: a slow lateral drift of this standard deviation [m] that
+    the driver corrects, as Table II's reference demos (``collect_demos(wander=...)``)."""
+    car: RealCar = RealCar()
+    """The real car of the test drive and of Baseline's drives (its camera noise, exposure and motion blur are
+    what the networks see in the town); ``RealCar.ideal()``: clean renders."""
     epochs: int = 100
     """Training epochs of each pose network."""
     lr_final: float | None = 1e-4
     """The learning rate decays (cosine) from 1e-2 to this; None: constant."""
+    standardize: bool = True
+    """Each input image's channels standardised by its own mean and std (``BCConfig.standardize``). Measured
+    (``ablations/pose_levers.py``, benchmarks/RESULTS.md 2026-12-18): Ours 3.57 -> 3.25 m and Baseline 0.10 ->
+    0.08 m at the full budget, Ours 3.49 -> 2.75 m at the quick one."""
+    downsample: int = 1
+    """Inputs area-averaged by this factor before the network (``BCConfig.downsample``)."""
+    brightness: float = 0.0
+    """Photometric augmentation of every training image, as ``BCConfig.brightness``."""
+    contrast: float = 0.0
+    """As ``BCConfig.contrast``."""
+    colour: float = 0.0
+    """As ``BCConfig.colour``."""
+    noise: float = 0.0
+    """As ``BCConfig.noise`` [grey levels]."""
     particles: int = 3000
     """Particles of the map-based localizer while lost (``MCLConfig.particles``; 0: no map-based row)."""
 
@@ -79,8 +110,20 @@ class LocalizationProtocol:
             raise ConfigError(f"LocalizationProtocol: particles >= 0 expected, got {self.particles}")
         if self.sampling not in ("route", "lanes"):
             raise ConfigError(f"LocalizationProtocol.sampling: 'route' or 'lanes' expected, got {self.sampling!r}")
-        if self.views < 1 or self.epochs < 1:
-            raise ConfigError(f"LocalizationProtocol: views >= 1 and epochs >= 1 expected, got {self}")
+        if RENDERER_ALIASES.get(self.renderer, self.renderer) not in BAKES:
+            raise ConfigError(f"LocalizationProtocol.renderer: one of {BAKES} or an alias {tuple(RENDERER_ALIASES)} "
+                              f"expected, got {self.renderer!r}")
+        if self.views < 1 or self.epochs < 1 or self.wander < 0:
+            raise ConfigError(f"LocalizationProtocol: views >= 1, epochs >= 1 and wander >= 0 expected, got {self}")
+        self.training(0)  # the network options' own checks
+
+    def training(self, seed: int) -> BCConfig:
+        """The pose networks' training config (both methods alike), seeded with ``seed``."""
+        from nerfgym.agents.bc import BCConfig  # torch, only when a network trains
+
+        return BCConfig(epochs=self.epochs, lr_final=self.lr_final, standardize=self.standardize,
+                        downsample=self.downsample, brightness=self.brightness, contrast=self.contrast,
+                        colour=self.colour, noise=self.noise, seed=seed)
 
 
 @dataclass(frozen=True)

@@ -86,3 +86,35 @@ def best_drive(table_ii: dict) -> tuple[str, str, str]:
     cells = [(r[m]["interventions"], r[m]["position_rmse_m"], t, r["route"], m)
              for t, r in table_ii.items() for m in METHODS if m in r]
     return min(cells)[2:]
+
+
+def paired_verdict(better: list[bool], alpha: float = 0.05) -> str:
+    """A claim's verdict from paired runs (same seed, same scenario or trajectory), each True where the claim held:
+    "holds" or "fails" when a one-sided sign test rejects chance at ``alpha``, else "undecided at N runs"."""
+    from scipy.stats import binomtest
+
+    n, k = len(better), sum(better)
+    if n and binomtest(k, n, 0.5, alternative="greater").pvalue < alpha:
+        return f"holds ({k} of {n} runs)"
+    if n and binomtest(k, n, 0.5, alternative="less").pvalue < alpha:
+        return f"fails ({k} of {n} runs)"
+    return f"undecided at {n} runs ({k} held)"
+
+
+# Table I's claims (the paper's text): the pairs compared in each run, and how
+TABLE_I_CLAIMS = (
+    ("Ours is comparable to Baseline (position RMSE within 1.5x Baseline's)", "Ours", "Baseline", 1.5),
+    ("IMU fusion improves Ours (Ours+IMU's position RMSE below Ours')", "Ours+IMU", "Ours", 1.0),
+    ("Ours+IMU beats Baseline (position RMSE below Baseline's)", "Ours+IMU", "Baseline", 1.0),
+)
+
+
+def table_i_claims(runs: dict) -> list[tuple[str, str]]:
+    """(claim, verdict) of each of ``TABLE_I_CLAIMS`` over every run (``results.json``'s ``runs``: seed ->
+    ``table_i``: scenario -> method -> cell), each scenario and seed a pair."""
+    out = []
+    for claim, a, b, factor in TABLE_I_CLAIMS:
+        better = [rows[a]["position_rmse_m"] < factor * rows[b]["position_rmse_m"]
+                  for run in runs.values() for rows in run["table_i"].values() if a in rows and b in rows]
+        out.append((claim, paired_verdict(better)))
+    return out
