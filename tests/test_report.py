@@ -35,17 +35,17 @@ def test_a_run_is_the_same_as_itself_and_a_changed_cell_is_named(tmp_path, capsy
 
 def test_the_old_key_of_the_course_error_is_the_same_metric(tmp_path):
     """A run recorded with Table II's ``course_rmse_deg`` under its old name compares equal to one with the new
-    name; Table I's ``yaw_rmse_deg`` (the body's) is left alone."""
-    results = json.loads((QUICK / "results.json").read_text())
+    name; Table I's ``yaw_rmse_deg`` (the body's) is left alone. The committed full report has the old name."""
+    results = json.loads((FULL / "results.json").read_text())
     for run in results["runs"].values():
         for row in run["table_ii"].values():
             for method in [m for m in row if m != "route"]:
-                row[method]["course_rmse_deg"] = row[method].pop("yaw_rmse_deg")
+                row[method]["course_rmse_deg"] = row[method].pop("yaw_rmse_deg")  # the new name
     (tmp_path / "results.json").write_text(json.dumps(results))
-    assert compare(QUICK, tmp_path) == 0
-    loaded = load_results(QUICK)
+    assert compare(FULL, tmp_path) == 0
+    loaded = load_results(FULL)
     cell = loaded["table_ii"]["1"]["Ours+GV"]
-    assert cell["course_rmse_deg"] == pytest.approx(sum(cell["runs"]["course_rmse_deg"]) / 2)
+    assert cell["course_rmse_deg"] == pytest.approx(sum(cell["runs"]["course_rmse_deg"]) / 3)
     assert "course_rmse_deg" in cell["std"] and "yaw_rmse_deg" not in set(cell) | set(cell["std"]) | set(cell["runs"])
     table_i = loaded["table_i"]["1"]["Ours"]
     assert "yaw_rmse_deg" in table_i and "course_rmse_deg" not in table_i
