@@ -5,57 +5,18 @@ from __future__ import annotations
 
 import io
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from nerfgym.agents.bc_config import BCConfig
 from nerfgym.agents.models import DriveNet
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.io import atomic_write_bytes
 
 POLICY_FORMAT, POLICY_VERSION = "nerfgym.bc_policy", 1
-
-
-@dataclass(frozen=True)
-class BCConfig:
-    epochs: int = 100
-    """Passes over the training split."""
-    lr: float = 1e-2
-    """Adam learning rate."""
-    batch: int = 64
-    """Images per step."""
-    lr_final: float | None = None
-    """Learning rate at the last epoch, reached by cosine decay; None: constant ``lr``."""
-    holdout: float = 0.1
-    """Share of the data kept out of training to report the validation loss."""
-    brightness: float = 0.0
-    """Photometric augmentation: each training image's brightness is scaled by exp(N(0, brightness)) every time
-    it is drawn, as a camera's auto-exposure does (``CityConfig.exposure``); 0: none."""
-    contrast: float = 0.0
-    """Photometric augmentation: each drawn image's contrast about its mean is scaled by exp(N(0, contrast))."""
-    colour: float = 0.0
-    """Photometric augmentation: each drawn image's channels are scaled by exp(N(0, colour)) each (colour
-    balance)."""
-    noise: float = 0.0
-    """Photometric augmentation: Gaussian pixel noise of this standard deviation [grey levels of 255]."""
-    standardize: bool = False
-    """The network standardises each image's channels before its trunk (:class:`~nerfgym.agents.models.DriveNet`)."""
-    downsample: int = 1
-    """The network area-averages its input by this factor first (1: the full image)."""
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if (self.epochs < 1 or self.batch < 1 or not 0 <= self.holdout < 1 or not self.lr > 0
-                or (self.lr_final is not None and not 0 <= self.lr_final <= self.lr)
-                or min(self.brightness, self.contrast, self.colour, self.noise) < 0 or self.downsample < 1):
-            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0, lr_final in [0, lr], holdout in [0, 1), "
-                              f"brightness, contrast, colour, noise >= 0 and downsample >= 1 expected, got {self}")
-
-    @property
-    def photometric(self) -> bool:
-        return bool(self.brightness or self.contrast or self.colour or self.noise)
 
 
 class BCPolicy:

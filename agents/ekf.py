@@ -79,14 +79,13 @@ class PoseEKF:
     agree with each other once each is carried to now by the odometry since its frame (all within the gate of
     their mean): a consistent story, not one outlier, is what it restarts onto.
 
-    ``imu`` (None: the default :class:`~nerfgym.agents.imu.ImuConfig`) gives the process noise and the priors of
+    ``imu`` (:class:`~nerfgym.agents.imu.ImuConfig`, the simulated sensor's) gives the process noise and the priors of
     the bias and the scale. After each frame, ``pose`` (3,) is the filter's estimate and ``stats()`` its counts.
     """
 
     H = np.eye(3, 5)  # the estimates measure x, y and yaw
 
-    def __init__(self, meas_std: np.ndarray, imu: ImuConfig | None = None, config: EKFConfig = EKFConfig()) -> None:
-        imu = imu or ImuConfig()
+    def __init__(self, meas_std: np.ndarray, imu: ImuConfig = ImuConfig(), config: EKFConfig = EKFConfig()) -> None:
         self.floor = np.asarray(meas_std, np.float64)
         self.imu, self.config = imu, config
         self.Q = np.diag([imu.speed_noise**2, imu.gyro_noise**2])  # of the wheel speed [m/s] and the gyro [rad/s]

@@ -52,6 +52,3 @@ class SurfaceBakeConfig:
         if self.carve < 0 or self.carve_margin <= 0:
             raise ConfigError(f"SurfaceBakeConfig: carve >= 0 and carve_margin > 0 expected, got carve={self.carve}, "
                               f"carve_margin={self.carve_margin}")
-
-
-SURFACE_DEFAULTS = SurfaceBakeConfig()  # the default options, shared by the bake functions' default arguments

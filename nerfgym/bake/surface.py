@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from nerfgym.bake.colours import colour_codes, fit_colours, street_poses, street_views
-from nerfgym.bake.config import SURFACE_DEFAULTS, SurfaceBakeConfig
+from nerfgym.bake.config import SurfaceBakeConfig
 from nerfgym.grid import density
 from nerfgym.scene_folder import SurfaceField, surface_cells
 
@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 
 def bake_surface(raw: np.ndarray, box: np.ndarray, background, config: dict, volumetric: VolumetricRenderer | None,
                  road: RoadNetwork | None, aerial: Dataset | None = None,
-                 options: SurfaceBakeConfig = SURFACE_DEFAULTS) -> SurfaceField:
+                 options: SurfaceBakeConfig = SurfaceBakeConfig()) -> SurfaceField:
     """Opaque surfaces of a raw grid (nx, ny, nz, 4) float32 over the ground plane z = 0: solid cells, roofs
     filled down to the ground, floaters dropped, nothing on ``road``'s drivable surface, what ``aerial``'s views
     see through carved (by ``volumetric``'s depth), and the colours of each

@@ -1,6 +1,6 @@
 """The protocol of ``nerfgym reproduce``: the sizes and seeds of every stage, as typed dataclasses.
 
-``Protocol.full()`` is the paper's protocol at our scale, ``Protocol.quick()`` a smaller one (about 14
+``Protocol.full()`` is the paper's protocol at our scale, ``Protocol.quick()`` a smaller one (about 15
 minutes on 2 cores with its 2 seeds), ``Protocol.tiny()`` a toy one for tests. The protocol holds two seeds,
 ``Protocol.world_seed`` (the towns and the fits) and ``Protocol.seed`` (the experiments run in that world, once
 per seed of ``Protocol.experiment_seeds()``); every stage's own seed derives from one of them in
@@ -11,17 +11,14 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, replace
-from typing import TYPE_CHECKING
 
 from nerfgym.agents.augment import AugmentConfig
+from nerfgym.agents.bc_config import BCConfig
 from nerfgym.capture import CaptureConfig
 from nerfgym.envs.config import BAKES, RENDERER_ALIASES
 from nerfgym.envs.realcar import RealCar
 from nerfgym.errors import ConfigError
 from nerfgym.field.config import FieldConfig
-
-if TYPE_CHECKING:
-    from nerfgym.agents.bc import BCConfig
 
 TINY_ROUTE = "0,0 1,0 1,1"  # two streets and a left turn: 4.9 m, a third of the loop
 
@@ -119,8 +116,6 @@ class LocalizationProtocol:
 
     def training(self, seed: int) -> BCConfig:
         """The pose networks' training config (both methods alike), seeded with ``seed``."""
-        from nerfgym.agents.bc import BCConfig  # torch, only when a network trains
-
         return BCConfig(epochs=self.epochs, lr_final=self.lr_final, standardize=self.standardize,
                         downsample=self.downsample, brightness=self.brightness, contrast=self.contrast,
                         colour=self.colour, noise=self.noise, seed=seed)
