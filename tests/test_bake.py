@@ -114,3 +114,13 @@ def test_a_scene_baked_before_the_rename_still_renders(tmp_path):
                     for env in envs]
     assert np.array_equal(np.stack(observations[0]), np.stack(observations[1]))
     assert np.stack(observations[0]).std() > 1  # a picture, not a constant
+
+
+def test_rebaking_an_old_scene_folder_leaves_one_volumetric_bake(tiny_run, tmp_path):
+    """Baking into a folder made before the rename replaces its ``baked.npz`` rather than leaving it beside the new
+    ``volumetric.npz``."""
+    out = tmp_path / "scene"
+    out.mkdir()
+    (out / LEGACY_VOLUMETRIC_FILE).write_bytes(b"an older bake")
+    bake_run(tiny_run[0], out, surface=None)
+    assert (out / VOLUMETRIC_FILE).is_file() and not (out / LEGACY_VOLUMETRIC_FILE).exists()

@@ -12,18 +12,26 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
-from nerfgym.bake.config import SURFACE_DEFAULTS, SurfaceBakeConfig
+from nerfgym.bake.config import SurfaceBakeConfig
 from nerfgym.bake.surface import bake_surface
 from nerfgym.bake.volumetric import bake_volumetric
 from nerfgym.errors import ArtifactError
 from nerfgym.field.run import CHECKPOINT, load_field
 from nerfgym.io import atomic_write_bytes
 from nerfgym.render.volumetric import VolumetricRenderer
-from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE, SURFACE_FILE, VOLUMETRIC_FILE, SurfaceField, VolumetricField
+from nerfgym.scene_folder import (
+    LEGACY_VOLUMETRIC_FILE,
+    ROADS_FILE,
+    SCENE_FILE,
+    SURFACE_FILE,
+    VOLUMETRIC_FILE,
+    SurfaceField,
+    VolumetricField,
+)
 
 
 def bake_run(run: str | os.PathLike, out: str | os.PathLike,
-             surface: SurfaceBakeConfig | None = SURFACE_DEFAULTS) -> tuple[VolumetricField, SurfaceField | None]:
+             surface: SurfaceBakeConfig | None = SurfaceBakeConfig()) -> tuple[VolumetricField, SurfaceField | None]:
     """Freeze ``run``'s field (its EMA weights) into ``out/volumetric.npz`` and ``out/surface.npz`` (opaque
     surfaces, unless ``surface`` is None); write the road network and, when the dataset came from a reference
     town, its ``scene.json`` beside them. Needs the run folder alone; the surfaces' colours are fitted to its
@@ -46,6 +54,7 @@ def bake_run(run: str | os.PathLike, out: str | os.PathLike,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     volumetric.save(out / VOLUMETRIC_FILE)
+    (out / LEGACY_VOLUMETRIC_FILE).unlink(missing_ok=True)  # an older bake's, which would sit beside it unread
     atomic_write_bytes(out / ROADS_FILE, fitted.road_network_json.encode())
     if fitted.scene_json is not None:
         atomic_write_bytes(out / SCENE_FILE, fitted.scene_json.encode())
