@@ -128,6 +128,12 @@ def test_non_finite_and_non_numbers_are_refused(sub, flag, action, text):
     assert_refused(sub, flag, *parse(sub, *flag_args(action, text))[:2])
 
 
+@pytest.mark.parametrize(("sub", "flag", "action"), FLAGS)
+def test_a_lone_double_dash_is_refused(sub, flag, action):
+    """``--x=--``, which argparse turns into an empty list without calling the flag's type."""
+    assert_refused(sub, flag, *parse(sub, *flag_args(action, "--"))[:2])
+
+
 @pytest.mark.parametrize(("sub", "flag", "action"), [p for p in FLAGS if kind(*p.values[:2]) is int])
 @SETTINGS
 @given(value=st.floats(-1e6, 1e6).filter(lambda v: not v.is_integer()))

@@ -27,7 +27,7 @@ def add_reproduce(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, help="report folder")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--quick", dest="mode", action="store_const", const="quick",
-                      help="small budgets (about 14 minutes on 2 cores)")
+                      help="small budgets (about 15 minutes on 2 cores)")
     mode.add_argument("--tiny", dest="mode", action="store_const", const="tiny",
                       help="a toy configuration of the whole protocol (tests; minutes)")
     parser.set_defaults(mode="full")
