@@ -31,9 +31,8 @@ class CommandParser(argparse.ArgumentParser):
     def parse_known_args(self, args=None, namespace=None):  # typeshed's overloads: left untyped
         namespace, extras = super().parse_known_args(args, namespace)
         for action in self._actions:  # argparse turns "--x=--" into [] without calling the flag's type
-            if action.nargs is None and action.option_strings and isinstance(getattr(namespace, action.dest), list):
-                self.error(f"argument {action.option_strings[0]}: expected one value, got "
-                           f"{getattr(namespace, action.dest)!r}")
+            if action.nargs is None and action.option_strings and getattr(namespace, action.dest) == []:
+                self.error(f"argument {action.option_strings[0]}: expected one value, got none")
         if self.configure is not None:
             self.configure(self, namespace)
         return namespace, extras
