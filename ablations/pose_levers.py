@@ -24,13 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
+from nerfgym.agents.bc_config import Photometric
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments import Protocol
 from nerfgym.experiments.localization import localization_experiment
 from nerfgym.experiments.stages import Stages
 
 COMMAND = "python ablations/pose_levers.py"
-PHOTOMETRIC = {"brightness": 0.3, "contrast": 0.2, "colour": 0.1, "noise": 4.0}
+PHOTOMETRIC = {"photometric": Photometric(brightness=0.3, contrast=0.2, colour=0.1, noise=4.0)}
 
 
 def levers(views: int) -> dict[str, dict]:
@@ -42,7 +43,7 @@ def levers(views: int) -> dict[str, dict]:
         "volumetric bake": {"renderer": "volumetric"},
         "standardize": {"standardize": True},
         "downsample 4": {"downsample": 4},
-        "brightness 0.3": {"brightness": 0.3},
+        "brightness 0.3": {"photometric": Photometric(brightness=0.3)},
         "photometric": PHOTOMETRIC,
         f"views x4 ({4 * views})": {"views": 4 * views},
         "standardize + downsample 4": {"standardize": True, "downsample": 4},

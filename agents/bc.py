@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from nerfgym.agents.bc_config import BCConfig
+from nerfgym.agents.bc_config import BCConfig, Photometric
 from nerfgym.agents.models import DriveNet
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.io import atomic_write_bytes
@@ -71,8 +71,8 @@ def load_network(path: str | os.PathLike, fmt: str, version: int, what: str) -> 
     return net.eval(), data["config"]
 
 
-def photometric(images: torch.Tensor, config: BCConfig, rng: np.random.Generator) -> torch.Tensor:
-    """A batch (B, H, W, 3) uint8 with ``config``'s photometric augmentation drawn per image: float in [0, 255].
+def photometric(images: torch.Tensor, config: Photometric, rng: np.random.Generator) -> torch.Tensor:
+    """A batch (B, H, W, 3) uint8 with ``config``'s augmentation drawn per image: float in [0, 255].
     Each of brightness, contrast, colour and noise draws only when it is on, so that turning one on leaves the
     others' draws, and the training order, as they were."""
     b = len(images)
@@ -127,7 +127,7 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
             idx = torch.from_numpy(perm[a:a + config.batch])
             if len(idx) < 2:  # BatchNorm needs two values per channel, and a small input leaves one per image
                 continue
-            xb = photometric(x[idx], config, rng) if config.photometric else x[idx]
+            xb = photometric(x[idx], config.photometric, rng) if config.photometric.on else x[idx]
             batch_loss = error(net(xb), y[idx])
             opt.zero_grad()
             batch_loss.backward()

@@ -133,38 +133,40 @@ def test_bc_two_epochs_lower_the_loss_and_round_trip(views, tmp_path):
 
 
 def test_brightness_augmentation_steadies_the_policy_under_exposure_changes(views):
-    from nerfgym.agents.bc import BCConfig, train_bc
+    from nerfgym.agents.bc import BCConfig, Photometric, train_bc
     from nerfgym.errors import ConfigError
 
     images = views["images"][:200].astype(np.float32)
     dark, light = (np.clip(images * g, 0, 255).astype(np.uint8) for g in (np.exp(-0.3), np.exp(0.3)))
 
     def shift(brightness: float) -> float:  # how far the steering moves between a dark and a light exposure
-        policy, _ = train_bc(views["images"], views["actions"], BCConfig(epochs=5, brightness=brightness),
-                             progress=False)
+        config = BCConfig(epochs=5, photometric=Photometric(brightness))
+        policy, _ = train_bc(views["images"], views["actions"], config, progress=False)
         return float(np.abs(policy.predict(dark)[0] - policy.predict(light)[0]).mean())
 
     plain, augmented = shift(0.0), shift(0.3)
     assert augmented < 0.7 * plain, (plain, augmented)
     with pytest.raises(ConfigError, match="brightness, contrast, colour, noise >= 0"):
-        BCConfig(brightness=-0.1)
+        Photometric(brightness=-0.1)
+    with pytest.raises(ConfigError, match="BCConfig.photometric: a Photometric expected"):
+        BCConfig(photometric={"brightness": 0.2})
 
 
 def test_photometric_augmentation_draws_each_part_only_when_on():
     import torch
 
-    from nerfgym.agents.bc import BCConfig, photometric
+    from nerfgym.agents.bc import Photometric, photometric
 
     images = torch.from_numpy(np.random.default_rng(0).integers(40, 200, (8, 16, 16, 3), dtype=np.uint8))
     base = images.float()
     for change in ({"brightness": 0.3}, {"contrast": 0.3}, {"colour": 0.3}, {"noise": 8.0}):
-        a = photometric(images, BCConfig(**change), np.random.default_rng(1))
-        b = photometric(images, BCConfig(**change), np.random.default_rng(1))
+        a = photometric(images, Photometric(**change), np.random.default_rng(1))
+        b = photometric(images, Photometric(**change), np.random.default_rng(1))
         assert torch.equal(a, b) and not torch.equal(a, base), change  # seeded, and it changes the images
         assert 0 <= float(a.min()) and float(a.max()) <= 255
-    contrast = photometric(images, BCConfig(contrast=0.3), np.random.default_rng(1))
+    contrast = photometric(images, Photometric(contrast=0.3), np.random.default_rng(1))
     assert torch.allclose(contrast.mean((1, 2, 3)), base.mean((1, 2, 3)), atol=3.0)  # contrast keeps the mean
-    assert not BCConfig().photometric
+    assert not Photometric().on and Photometric(noise=1.0).on
 
 
 def test_a_standardising_network_ignores_exposure_and_colour_balance():

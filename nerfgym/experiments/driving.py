@@ -68,15 +68,14 @@ def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car
 def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None = None,
                        gv_scene: Path | None = None, real: str = "reference",
                        methods: tuple[str, ...] = PAPER_METHODS, policies: Path | None = None,
-                       bc: dict | None = None, seed: int = 0) -> dict:
+                       seed: int = 0) -> dict:
     """Train every method of ``methods`` that the data allows on ``route`` and deploy each in ``real``, as the
     experiment run ``seed`` (each part seeded by its stream of :func:`nerfgym.experiments.seeds.experiment_seeds`).
 
     ``scene``: the aerial field's scene folder (None: the default town); ``gv_scene``: the ground-view
     field's (None: no GV methods). ``real``: "reference" (the reference town: every method, deployed
     there) or "surface" (a user's capture with no reference town: the field-trained methods only, driven
-    in the field). Policies are saved into ``policies`` when given. ``bc``: more :class:`BCConfig` fields for
-    every method's training (an ablation outside the protocol, e.g. ``{"brightness": 0.2}``).
+    in the field). Policies are saved into ``policies`` when given.
 
     Returns ``table`` (a row per method: RMSEs, interventions, samples, steps), ``sanity`` (the expert
     and a random policy), ``paths`` (every driven path, the expert's included) and ``deployed_in``.
@@ -85,7 +84,7 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
 
     import nerfgym  # noqa: F401  (registers NerfCity-v0)
     from nerfgym.agents.augment import augmentation_views
-    from nerfgym.agents.bc import BCConfig, train_bc
+    from nerfgym.agents.bc import train_bc
     from nerfgym.agents.demos import collect_demos
 
     p, where = protocol, route_arg(route)
@@ -118,8 +117,7 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     for method in chosen:
         images = np.concatenate([data[part]["images"] for part in DATA[method]])
         actions = np.concatenate([data[part]["actions"] for part in DATA[method]])
-        bc_config = BCConfig(epochs=p.epochs, seed=seeds["training"], **(bc or {}))
-        policy, _ = train_bc(images, actions, bc_config, progress=False)
+        policy, _ = train_bc(images, actions, p.training(seeds["training"]), progress=False)
         if policies is not None:
             policy.save(policies / f"{route_tag(route)}_{method}.pt")
         row = deploy_row(policy, route, real, scene, seeds["deploy"], car)

@@ -13,7 +13,7 @@ import json
 from dataclasses import asdict, dataclass, replace
 
 from nerfgym.agents.augment import AugmentConfig
-from nerfgym.agents.bc_config import BCConfig
+from nerfgym.agents.bc_config import BCConfig, Photometric
 from nerfgym.capture import CaptureConfig
 from nerfgym.envs.config import BAKES, RENDERER_ALIASES
 from nerfgym.envs.realcar import RealCar
@@ -47,6 +47,14 @@ class DrivingProtocol:
     in the reference town only; ``RealCar.ideal()`` (``--ideal-car``): the simulator's perfect car."""
     renderer: str = "surface"
     """Which bake of a field the field-trained methods learn from: "surface" ("field" is an alias) or "volumetric"."""
+    photometric: Photometric = Photometric(brightness=0.2)
+    """Photometric augmentation of every method's training images alike (the real car's auto-exposure changes
+    the town's brightness from frame to frame). Chosen by measurement: benchmarks/RESULTS.md, "Photometric
+    augmentation of Table II's methods"."""
+
+    def training(self, seed: int) -> BCConfig:
+        """Every steering network's training config (all methods alike), seeded with ``seed``."""
+        return BCConfig(epochs=self.epochs, photometric=self.photometric, seed=seed)
 
     def __post_init__(self) -> None:
         if RENDERER_ALIASES.get(self.renderer, self.renderer) not in BAKES:
@@ -91,14 +99,9 @@ class LocalizationProtocol:
     0.08 m at the full budget, Ours 3.49 -> 2.75 m at the quick one."""
     downsample: int = 1
     """Inputs area-averaged by this factor before the network (``BCConfig.downsample``)."""
-    brightness: float = 0.0
-    """Photometric augmentation of every training image, as ``BCConfig.brightness``."""
-    contrast: float = 0.0
-    """As ``BCConfig.contrast``."""
-    colour: float = 0.0
-    """As ``BCConfig.colour``."""
-    noise: float = 0.0
-    """As ``BCConfig.noise`` [grey levels]."""
+    photometric: Photometric = Photometric()
+    """Photometric augmentation of both networks' training images, the twin of ``DrivingProtocol.photometric``.
+    Measured (``ablations/pose_levers.py``): it does not help Ours once the inputs are standardised."""
     particles: int = 3000
     """Particles of the map-based localizer while lost (``MCLConfig.particles``; 0: no map-based row)."""
 
@@ -117,8 +120,7 @@ class LocalizationProtocol:
     def training(self, seed: int) -> BCConfig:
         """The pose networks' training config (both methods alike), seeded with ``seed``."""
         return BCConfig(epochs=self.epochs, lr_final=self.lr_final, standardize=self.standardize,
-                        downsample=self.downsample, brightness=self.brightness, contrast=self.contrast,
-                        colour=self.colour, noise=self.noise, seed=seed)
+                        downsample=self.downsample, photometric=self.photometric, seed=seed)
 
 
 @dataclass(frozen=True)
