@@ -6,11 +6,12 @@ car is farther than ``intervention_lateral`` from the route's centre line, or it
 puts it back on the nearest centre-line point, heading along the route, and counts one
 intervention. Path RMSE, over every step of the run: ``position_rmse_m``, the distance to the centre
 line, and ``course_rmse_deg`` (Table II's yaw), the angle between the car's direction of travel (its
-course) and the line's tangent. ``body_yaw_rmse_deg`` is the angle between the car's body and the
-tangent. The two differ because the bicycle model's reference point is mid-wheelbase, where the
-direction of travel is the body's yaw plus the slip angle ``atan(tan(steering) / 2)`` (up to 20 deg
-in a tight corner): a car exactly on the line travels along its tangent with its body off it in every
-curve. (Table I's ``yaw_rmse_deg``, in :mod:`nerfgym.agents.poses`, is a third quantity: an
+course: the direction from one pose of the driven path to the next, :func:`course_errors`) and the line's
+tangent at the step's midpoint; the safety driver's resets are not steps. ``body_yaw_rmse_deg`` is the angle
+between the car's body and the tangent. The two differ because the bicycle model's reference point is
+mid-wheelbase, where the direction of travel is the body's yaw plus the slip angle ``atan(tan(steering) / 2)``
+(up to 20 deg in a tight corner): a car exactly on the line travels along its tangent with its body off it in
+every curve. (Table I's ``yaw_rmse_deg``, in :mod:`nerfgym.agents.poses`, is a third quantity: an
 estimated body yaw against the true one.)
 """
 
@@ -22,7 +23,6 @@ import gymnasium as gym
 import numpy as np
 
 from nerfgym.agents.expert import rollout
-from nerfgym.envs.car import slip_angle
 from nerfgym.errors import ConfigError
 from nerfgym.town.routes import Route, wrap_angle
 
@@ -80,23 +80,35 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
         return float(np.degrees(np.sqrt(np.mean(np.square(angles)))))
 
     lateral = [i["lateral_error"] for i in infos]
+    path = np.stack(start + [i["pose"] for i in infos])
+    course = course_errors(path, env.route)[0]
     return {"route": route, "renderer": renderer, "interventions": interventions,
             "position_rmse_m": float(np.sqrt(np.mean(np.square(lateral)))),
-            "course_rmse_deg": rms_deg([i["heading_error"] + float(slip_angle(i["steering"])) for i in infos]),
+            "course_rmse_deg": rms_deg(list(course)),
             "body_yaw_rmse_deg": rms_deg([i["heading_error"] for i in infos]),
-            "steps": len(infos), "finished": finished, "safety_driver": asdict(safety),
-            "path": np.stack(start + [i["pose"] for i in infos])}
+            "steps": len(infos), "finished": finished, "safety_driver": asdict(safety), "path": path}
+
+
+RESET_STEP, RESET_TURN = 0.12, 0.3  # [m], [rad]: a driven step is about speed * dt = 0.05 m and turns < 0.1 rad
+
+
+def course_errors(path: np.ndarray, route: Route) -> tuple[np.ndarray, np.ndarray]:
+    """The course error [rad] of each driven step of a path (T, 3) [x, y, yaw] along ``route``: the direction from
+    one pose to the next (the bicycle model's ``yaw + slip``, exactly) against the route's tangent at the step's
+    midpoint; and the lateral offset [m] there. A step longer than ``RESET_STEP`` or turning more than
+    ``RESET_TURN`` is the safety driver's reset (back on the line, heading along it) and is left out."""
+    step = np.diff(path[:, :2], axis=0)
+    drive = (np.linalg.norm(step, axis=1) < RESET_STEP) & (np.abs(wrap_angle(np.diff(path[:, 2]))) < RESET_TURN)
+    idx, lateral = route.project(0.5 * (path[1:, :2] + path[:-1, :2]))
+    return wrap_angle(np.arctan2(step[:, 1], step[:, 0]) - route.heading[idx])[drive], lateral[drive]
 
 
 def yaw_breakdown(path: np.ndarray, route: Route, lane: float = 0.1) -> dict[str, float]:
-    """Yaw RMSE [deg] of one driven path (T, 3) [x, y, yaw] along ``route``, from the direction
-    of travel between consecutive poses: over all steps, over those within ``lane`` [m] of the centre line, and
-    the out-of-lane steps' share of the steps and of the squared error. A step longer than 0.12 m (a normal one
-    is speed * dt = 0.05 m) is the safety driver's reset and is left out."""
-    step = np.diff(path[:, :2], axis=0)
-    drive = np.linalg.norm(step, axis=1) < 0.12
-    idx, lateral = route.project(0.5 * (path[1:, :2] + path[:-1, :2]))  # at each step's midpoint
-    err2 = np.degrees(wrap_angle(np.arctan2(step[:, 1], step[:, 0]) - route.heading[idx]))[drive] ** 2
-    inside = np.abs(lateral[drive]) <= lane
+    """Course RMSE [deg] of one driven path (T, 3) [x, y, yaw] along ``route`` (:func:`course_errors`): over all
+    steps (``course_rmse_deg``), over those within ``lane`` [m] of the centre line, and the out-of-lane steps'
+    share of the steps and of the squared error."""
+    err, lateral = course_errors(path, route)
+    err2 = np.degrees(err) ** 2
+    inside = np.abs(lateral) <= lane
     return {"all": float(np.sqrt(err2.mean())), "in lane": float(np.sqrt(err2[inside].mean())),
             "out": float(1 - inside.mean()), "out share": float(err2[~inside].sum() / err2.sum())}

@@ -97,16 +97,16 @@ def test_pose_network_loss_falls_and_round_trips(tmp_path):
 def test_safety_driver_counts_interventions():
     import gymnasium as gym
 
-    from nerfgym.agents.deploy import deploy, yaw_breakdown
+    from nerfgym.agents.deploy import course_errors, deploy, yaw_breakdown
 
     expert = deploy(None, "loop", renderer="flat")
     assert expert["finished"] and expert["interventions"] == 0 and expert["position_rmse_m"] < 0.05
     # on the line, the car travels along the tangent while its body is off by the slip angle in curves
     assert expert["course_rmse_deg"] < 3.0 < expert["body_yaw_rmse_deg"]  # 2.56 and 5.13 deg measured
-    # the same angle from the driven path alone; never out of its lane
+    # the yaw split of the driven path is Table II's figure; never out of its lane
     route = gym.make("NerfCity-v0", route="loop", renderer="flat").unwrapped.route
     split = yaw_breakdown(expert["path"], route)
-    assert abs(split["all"] - expert["course_rmse_deg"]) < 0.5
+    assert split["all"] == expert["course_rmse_deg"]
     assert split["out"] == 0 and split["in lane"] == split["all"]
 
     class Left:
@@ -116,6 +116,8 @@ def test_safety_driver_counts_interventions():
     left = deploy(Left(), "loop", renderer="flat")
     assert left["interventions"] >= 10 and left["position_rmse_m"] > expert["position_rmse_m"]
     assert yaw_breakdown(left["path"], route)["out"] > 0.2  # it leaves its lane before every intervention
+    # the steps left out of the course error are the safety driver's resets, one per intervention
+    assert len(course_errors(left["path"], route)[0]) == left["steps"] - left["interventions"]
 
 
 def test_sb3_vec_env_resets_in_the_same_step():

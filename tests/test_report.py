@@ -12,7 +12,7 @@ from nerfgym.experiments.compare import compare
 from nerfgym.experiments.markdown import report_markdown
 from nerfgym.experiments.records import driving_row, load_results
 from nerfgym.experiments.table_ii import print_table
-from nerfgym.experiments.tables import paired_verdict, table_i_claims
+from nerfgym.experiments.tables import better_drive, claims, paired_verdict
 
 REPORTS = Path(__file__).resolve().parents[1] / "docs" / "reports"
 QUICK, FULL = REPORTS / "quick", REPORTS / "full"  # quick: results.json only; full: stages/ too
@@ -74,7 +74,8 @@ def test_table_ii_over_seeds_from_the_stage_records(capsys):
         assert sum(line.startswith(f"| {route} |") for line in out.splitlines()) == 4, route
     # seeds 0-2 of the committed full run, its mean ± std beside the paper's figure (benchmarks/RESULTS.md)
     assert "| 1 (loop) | Ours+GV | 0.05 ± 0.01 \\| 0.11 (better) | 10.00 ± 3.51 \\| 2.21 (worse) |" in out
-    assert "seeds [0, 1, 2]" in out and "- zigzag: does not hold" in out and "yaw RMSE, all" not in out
+    assert "seeds [0, 1, 2]" in out and "yaw RMSE, all" not in out
+    assert "- Ours+GV is the best method: undecided at 9 runs (2 held)" in out  # paired, route by route
 
 
 def test_table_ii_yaw_split(capsys):
@@ -103,9 +104,25 @@ def test_a_verdict_needs_a_sign_test_to_say_holds_or_fails():
     assert paired_verdict([]) == "undecided at 0 runs (0 held)"
 
 
-def test_table_i_claims_of_the_committed_full_report():
-    """The committed full report (3 scenarios x 3 seeds): IMU fusion improved Ours in every run, and neither Ours
-    nor Ours+IMU came near Baseline."""
-    claims = dict(table_i_claims(load_results(FULL)["runs"]))
-    verdicts = [v.split(" (")[0] for v in claims.values()]
-    assert verdicts == ["fails", "holds", "fails"], claims
+def test_the_claims_of_the_committed_full_report():
+    """The committed full report (3 scenarios x 3 seeds): IMU fusion improved Ours in every run, neither Ours nor
+    Ours+IMU came near Baseline, and no Table II claim is decided at 9 runs."""
+    verdicts = {c["claim"].split(" (")[0]: c["verdict"].split(" (")[0].split(" at")[0]
+                for c in claims(load_results(FULL))}
+    assert verdicts["IMU fusion improves Ours"] == "holds"
+    assert verdicts["Ours is comparable to Baseline"] == verdicts["Ours+IMU beats Baseline"] == "fails"
+    assert verdicts["Ours+GV is the best method"] == verdicts["Ours needs fewer interventions than Imit"] == "undecided"
+
+
+def test_a_drive_with_fewer_interventions_wins_then_the_lower_rmse():
+    a, b = {"interventions": 0, "position_rmse_m": 0.3}, {"interventions": 1, "position_rmse_m": 0.1}
+    assert better_drive(a, b) and not better_drive(b, a)
+    assert better_drive({**a, "position_rmse_m": 0.2}, a) and not better_drive(a, a)
+
+
+def test_the_road_prior_claim_pairs_the_fields_view_by_view():
+    fields = {"aerial1": {"psnr": 21.0, "view_psnr": [21.0] * 10}, "aerial2": {"psnr": 20.0},
+              "aerial1_noprior": {"psnr": 19.0, "view_psnr": [19.0] * 9 + [22.0]}}
+    prior = [c for c in claims({"runs": {}, "table_i": {}, "table_ii": {}, "fields": fields})
+             if c["claim"].startswith("The road prior")][0]
+    assert prior["verdict"] == "holds (9 of 10 runs)" and prior["ours"] == "aerial1 21.0 dB, aerial1_noprior 19.0 dB"

@@ -110,9 +110,9 @@ def test_own_capture_without_a_reference_town(tmp_path):
     assert "no reference town" in (out / "report.md").read_text()
 
 
-def test_seeds_spread_marks_and_rank():
-    """The report's arithmetic: means with spread, marks only where every seed agrees, the paper's order."""
-    from nerfgym.experiments.tables import aggregate, rank_check, versus
+def test_seeds_spread_marks_and_claims():
+    """The report's arithmetic: means with spread, marks only where every seed agrees, claims decided by pairs."""
+    from nerfgym.experiments.tables import CLAIMS, aggregate, versus
 
     def row(imit, imit_gv, ours, ours_gv):
         return {"route": "loop", **{m: {"interventions": n, "position_rmse_m": 0.1, "converged_after_s": None}
@@ -126,5 +126,7 @@ def test_seeds_spread_marks_and_rank():
     assert versus(mean["Imit"], "interventions", 10) == " (better)"  # 9 and 7 are both under 10
     assert versus(mean["Imit"], "interventions", 8) == ""  # one seed either side
     assert versus(mean["Ours+GV"], "interventions", 0.0) == ""  # 1 and 0: not every seed is over 0
-    assert rank_check(mean) == (True, ["Ours+GV", "Imit+GV", "Ours", "Imit"])
-    assert rank_check(aggregate([row(1, 3, 4, 2)]))[0] is False  # Imit best: the order does not hold
+    best = [c for c in CLAIMS if c.text == "Ours+GV is the best method"][0]
+    runs = {"runs": {s: {"table_ii": {"1": r}} for s, r in enumerate((row(9, 3, 4, 1), row(7, 2, 5, 0),
+                                                                      row(1, 3, 4, 2)))}}
+    assert best.pairs(runs) == [True, True, False]  # in the third, Imit drove best

@@ -1,5 +1,6 @@
 """``report.md``: the paper's Tables I and II with its numbers beside ours (mean ± spread over the seeds), the
-paper's order of methods, what each driving method learnt from, the fields' street views and the protocol.
+paper's claims with their verdicts over paired runs, what each driving method
+learnt from, the fields' street views and the protocol.
 
 Reads ``results.json``'s content (a dict, :func:`report_markdown`); returns the markdown text, writes no file.
 """
@@ -17,8 +18,7 @@ from nerfgym.experiments.tables import (
     PAPER_TABLE_I,
     PAPER_TABLE_II,
     TABLE_II_METRICS,
-    rank_check,
-    table_i_claims,
+    claims,
     versus,
 )
 
@@ -37,7 +37,7 @@ def _spread(cell: dict, metric: str, digits: int = 2) -> str:
 
 def report_markdown(results: dict) -> str:
     """``report.md`` from ``results.json``'s content."""
-    lines = header_lines(results) + table_i_lines(results["table_i"]) + claims_lines(results) + table_ii_lines(results)
+    lines = header_lines(results) + table_i_lines(results["table_i"]) + table_ii_lines(results) + claims_lines(results)
     lines += data_table(results)
     lines += street_table(results.get("fields", {}))
     if results["street_views"]:
@@ -92,22 +92,22 @@ def table_i_lines(table_i: dict) -> list[str]:
 
 
 def claims_lines(results: dict) -> list[str]:
-    """Table I's claims, each with its verdict over the paired runs (a one-sided sign test,
-    :func:`~nerfgym.experiments.tables.paired_verdict`)."""
-    claims = table_i_claims(results["runs"])
-    if not claims:
-        return []
-    return (["### Table I's claims", "", "| claim | verdict (sign test over scenarios x seeds) |", "|---|---|"]
-            + [f"| {claim} | {verdict} |" for claim, verdict in claims] + [""])
+    """The paper's claims (:data:`~nerfgym.experiments.tables.CLAIMS`): the paper's figures, ours, and a verdict
+    over the paired runs (a one-sided sign test, :func:`~nerfgym.experiments.tables.paired_verdict`)."""
+    return (["## The paper's claims", "",
+             "Each claim is decided over paired runs, never by means: the same seed on the same scenario (Table I) or "
+             "trajectory (Table II), or the same ground view (the road prior). A Table II drive beats another with "
+             "fewer interventions, or as many and a lower position RMSE. Figures are per scenario or trajectory.", "",
+             "| claim | paper | ours (mean over seeds) | verdict (one-sided sign test, 5%) |", "|---|---|---|---|"]
+            + [f"| {c['claim']} | {c['paper']} | {c['ours']} | {c['verdict']} |" for c in claims(results)] + [""])
 
 
 def table_ii_lines(results: dict) -> list[str]:
-    """Table II (trajectory -> method -> mean cell) beside the paper's, the paper's order of methods, the sanity
+    """Table II (trajectory -> method -> mean cell) beside the paper's, the sanity
     checks and the best drive. Its "yaw" column is ``course_rmse_deg``: the direction of travel against the route's
     tangent, the paper's measure of a path."""
     lines = ["## Table II: end-to-end driving (ours | paper)", "",
              "| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |", "|---|---|---|---|---|"]
-    ranks = []
     for t, rows in results["table_ii"].items():
         route = rows["route"]
         for method in [m for m in METHODS if m in rows]:
@@ -117,15 +117,11 @@ def table_ii_lines(results: dict) -> list[str]:
                   for j, (m, d) in enumerate(zip(TABLE_II_METRICS, (2, 2, 0), strict=True))]
             lines.append(f"| {t} ({route}) | {method} | {_spread(r, 'position_rmse_m')}{pr[0]} | "
                          f"{_spread(r, 'course_rmse_deg')}{pr[1]} | {_spread(r, 'interventions', 1)}{pr[2]} |")
-        holds, order = rank_check(rows)
-        ranks.append(f"- trajectory {t} ({route}): {'holds' if holds else 'does not hold'} ({' < '.join(order)})")
     runs, best = results["runs"], results["best"]
     first = runs[str(results["seeds"][0])]
     return lines + [
         "", "Yaw RMSE in Table II: the car's direction of travel against the route's tangent (`course_rmse_deg` in "
         "results.json; the body's yaw differs by the slip angle in curves: `body_yaw_rmse_deg`).", "",
-        "The paper's order of methods (Ours+GV best, then Imit+GV and Ours, Imit worst), by the mean "
-        "interventions, then the mean position RMSE:", *ranks, "",
         "Sanity, per seed: " + "; ".join(
             f"{route}: expert " + "/".join(str(r["sanity"][route]["expert"]["interventions"]) for r in runs.values())
             + " interventions, random " + "/".join(str(r["sanity"][route]["random"]["interventions"])

@@ -6,10 +6,11 @@ through :mod:`.records`, and with the yaw split the scene the routes were driven
 the default town) for the routes' centre lines; prints markdown tables, writes nothing.
 
 - Table II: every seed's rows aggregated as the report does (mean ± std, the paper's figure, marked only where
-  every seed is on one side), and the paper's order of methods checked per route.
+  every seed is on one side), and the paper's claims on Table II with their verdicts over the paired runs (the
+  report's ``CLAIMS``).
 - The yaw split (:func:`nerfgym.agents.deploy.yaw_breakdown`): from each driven path, the angle between the
   direction of travel (between consecutive poses) and the route's tangent at the nearest centre-line point, over
-  every step (``all``, close to Table II's ``course_rmse_deg``, which takes the slip angle from the steering),
+  every step (``all``: Table II's ``course_rmse_deg``, the same function of the same path),
   over the steps within ``LANE`` of the centre line (``in lane``), and the share of steps outside it (``out``)
   and of the squared error they carry (``out share``): the in-lane driving against the excursions the safety
   driver ends. The expert's row is the floor a policy that imitates it can reach.
@@ -24,14 +25,14 @@ import numpy as np
 from nerfgym.errors import ArtifactError
 from nerfgym.experiments.records import driving_tables
 from nerfgym.experiments.stages import driving_records
-from nerfgym.experiments.tables import PAPER_TABLE_II, TABLE_II_METRICS, aggregate, rank_check, versus
+from nerfgym.experiments.tables import CLAIMS, PAPER_TABLE_II, TABLE_II_METRICS, aggregate, paired_verdict, versus
 
 TRAJECTORY = {"loop": 1, "outer": 2, "zigzag": 3}  # the report's numbering of the paper's trajectories
 LANE = 0.1  # [m] the in-lane band around the centre line: half SafetyDriver.intervention_lateral
 
 
 def print_table(run: Path, yaw_split: bool = False) -> None:
-    """Print Table II over the seeds of ``run``'s driving stages and the paper's order of methods; with
+    """Print Table II over the seeds of ``run``'s driving stages and the verdicts of the paper's claims on it; with
     ``yaw_split``, then the yaw split of every method's (and the expert's) driven paths."""
     runs = driving_tables(Path(run))
     if not runs:
@@ -39,7 +40,6 @@ def print_table(run: Path, yaw_split: bool = False) -> None:
                             "of a nerfgym reproduce run")
     print("| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |")
     print("|---|---|---|---|---|")
-    ranks = []
     for route in sorted(runs, key=lambda r: TRAJECTORY.get(r, 9)):
         k = TRAJECTORY.get(route)
         row = aggregate([runs[route][s] for s in sorted(runs[route])])
@@ -50,11 +50,11 @@ def print_table(run: Path, yaw_split: bool = False) -> None:
                 text = f"{cell[metric]:.{digits}f} ± {cell['std'][metric]:.{digits}f}"
                 figures.append(text if paper is None else f"{text} \\| {paper[i]}{versus(cell, metric, paper[i])}")
             print(f"| {k} ({route}) | {method} | " + " | ".join(figures) + " |")
-        holds, order = rank_check(row)
-        ranks.append(f"- {route}: {'holds' if holds else 'does not hold'} ({' < '.join(order)})")
     seeds = sorted({s for r in runs.values() for s in r})
-    print(f"\nseeds {seeds}; the paper's order of methods (Ours+GV, then Imit+GV and Ours, then Imit):")
-    print("\n".join(ranks))
+    paired = {"runs": {s: {"table_ii": {route: runs[route][s] for route in runs if s in runs[route]}} for s in seeds}}
+    print(f"\nseeds {seeds}; the paper's claims, over the paired runs (route and seed):")
+    for claim in [c for c in CLAIMS if c.table == "table_ii"]:
+        print(f"- {claim.text}: {paired_verdict(claim.pairs(paired))}")
     if yaw_split:
         print()
         print_yaw_split(Path(run))

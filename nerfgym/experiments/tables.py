@@ -1,6 +1,6 @@
 """The paper's tables and our arithmetic over seeds: the paper's figures (Tables I and II), the mean and spread
-of runs' tables (``aggregate``), the comparison of a cell with the paper's figure (``versus``), the paper's order
-of methods (``rank_check``) and the best drive.
+of runs' tables (``aggregate``), the comparison of a cell with the paper's figure (``versus``), the paper's claims
+and their verdicts over paired runs (``CLAIMS``, ``claims``) and the best drive.
 
 Pure functions of the experiments' tables (dicts as ``results.json`` holds them); reads and writes no file.
 Table II's metrics: ``position_rmse_m`` [m], ``course_rmse_deg`` [deg] (the direction of travel against the
@@ -9,6 +9,8 @@ yaw against the truth).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,21 +68,6 @@ def versus(cell: dict, metric: str, paper: float) -> str:
     return ""
 
 
-RANK = (("Ours+GV",), ("Imit+GV", "Ours"), ("Imit",))  # the paper's order on every trajectory, best first
-
-
-def rank_check(row: dict) -> tuple[bool, list[str]]:
-    """Whether the paper's order of methods (``RANK``) holds on a Table II row (means), by interventions, then
-    position RMSE; and the methods from best to worst."""
-    key = {m: (row[m]["interventions"], row[m]["position_rmse_m"]) for m in METHODS if m in row}
-    order = sorted(key, key=lambda m: key[m])
-    if set(key) != set(METHODS):
-        return False, order
-    holds = all(max(key[m] for m in better) < min(key[m] for m in worse)
-                for i, better in enumerate(RANK) for worse in RANK[i + 1:])
-    return holds, order
-
-
 def best_drive(table_ii: dict) -> tuple[str, str, str]:
     """(trajectory, route, method) of the best drive: fewest interventions, then the lowest position RMSE."""
     cells = [(r[m]["interventions"], r[m]["position_rmse_m"], t, r["route"], m)
@@ -101,20 +88,88 @@ def paired_verdict(better: list[bool], alpha: float = 0.05) -> str:
     return f"undecided at {n} runs ({k} held)"
 
 
-# Table I's claims (the paper's text): the pairs compared in each run, and how
-TABLE_I_CLAIMS = (
-    ("Ours is comparable to Baseline (position RMSE within 1.5x Baseline's)", "Ours", "Baseline", 1.5),
-    ("IMU fusion improves Ours (Ours+IMU's position RMSE below Ours')", "Ours+IMU", "Ours", 1.0),
-    ("Ours+IMU beats Baseline (position RMSE below Baseline's)", "Ours+IMU", "Baseline", 1.0),
+def better_drive(a: dict, b: dict) -> bool:
+    """Drive ``a`` beats drive ``b`` (Table II cells): fewer interventions, or as many and a lower position RMSE (so
+    that two drives with no intervention are still told apart)."""
+    return (a["interventions"], a["position_rmse_m"]) < (b["interventions"], b["position_rmse_m"])
+
+
+def _table_i_pairs(results: dict, a: str, b: str, factor: float = 1.0) -> list[bool]:
+    """Per scenario and seed: ``a``'s position RMSE below ``factor`` times ``b``'s."""
+    return [rows[a]["position_rmse_m"] < factor * rows[b]["position_rmse_m"]
+            for run in results["runs"].values() for rows in run["table_i"].values() if a in rows and b in rows]
+
+
+def _table_ii_pairs(results: dict, a: str, *others: str) -> list[bool]:
+    """Per trajectory and seed: ``a``'s drive beats each of ``others``' (:func:`better_drive`)."""
+    return [all(better_drive(rows[a], rows[b]) for b in others)
+            for run in results["runs"].values() for rows in run["table_ii"].values()
+            if a in rows and all(b in rows for b in others)]
+
+
+def _street_pairs(results: dict) -> list[bool]:
+    """Per ground-capture view: the aerial field with the road prior has a higher street PSNR than without it."""
+    fields = results.get("fields", {})
+    pairs = [(f, fields.get(f"{f}_noprior")) for f in fields if not f.endswith("_noprior")]
+    return [a > b for f, nf in pairs if nf and "view_psnr" in fields[f] and "view_psnr" in nf
+            for a, b in zip(fields[f]["view_psnr"], nf["view_psnr"], strict=True)]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper: ``method`` beats every one of ``others`` in the runs of ``table`` ("table_i": position
+    RMSE below ``factor`` times the other's; "table_ii": :func:`better_drive`; "fields": street PSNR per view)."""
+
+    text: str
+    table: str
+    method: str = ""
+    others: tuple[str, ...] = ()
+    factor: float = 1.0
+
+    def pairs(self, results: dict) -> list[bool]:
+        if self.table == "table_i":
+            return _table_i_pairs(results, self.method, self.others[0], self.factor)
+        if self.table == "table_ii":
+            return _table_ii_pairs(results, self.method, *self.others)
+        return _street_pairs(results)
+
+    def figures(self, results: dict | None) -> str:
+        """The compared figures per scenario or trajectory, "/"-separated: Table I's position RMSE [m], Table II's
+        interventions, the fields' street PSNR [dB]; the paper's when ``results`` is None."""
+        if self.table == "fields":
+            return ("shown, not measured (the paper's figure of street views)" if results is None else
+                    ", ".join(f"{f} {v['psnr']:.1f} dB" for f, v in results.get("fields", {}).items()
+                              if "psnr" in v and (f.endswith("_noprior") or f"{f}_noprior" in results["fields"])))
+        index, digits = (0, 2) if self.table == "table_i" else (2, 1)
+        metric = ("position_rmse_m", "yaw_rmse_deg") if self.table == "table_i" else TABLE_II_METRICS
+        paper: dict = PAPER_TABLE_I if self.table == "table_i" else PAPER_TABLE_II
+
+        def one(m: str) -> str:
+            values = ([r[m][index] for r in paper.values()] if results is None else
+                      [(r.get(m) or {}).get(metric[index]) for r in results[self.table].values()])
+            return f"{m} " + "/".join("n/a" if v is None else f"{v:g}" if results is None else f"{v:.{digits}f}"
+                                      for v in values)
+        return ", ".join(map(one, (self.method, *self.others))) + (" m" if self.table == "table_i" else
+                                                                    " interventions")
+
+
+# The paper's claims, from its text and tables, each decided over paired runs (same seed, same scenario or
+# trajectory) by paired_verdict, never by a difference of means.
+CLAIMS = (
+    Claim("Ours needs fewer interventions than Imit", "table_ii", "Ours", ("Imit",)),
+    Claim("Ground-view augmentation helps Imit (Imit+GV beats Imit)", "table_ii", "Imit+GV", ("Imit",)),
+    Claim("Ours+GV beats Imit+GV", "table_ii", "Ours+GV", ("Imit+GV",)),
+    Claim("Ours+GV is the best method", "table_ii", "Ours+GV", ("Imit", "Imit+GV", "Ours")),
+    Claim("Ours is comparable to Baseline (position RMSE within 1.5x Baseline's)", "table_i", "Ours", ("Baseline",),
+          1.5),
+    Claim("IMU fusion improves Ours (Ours+IMU's position RMSE below Ours')", "table_i", "Ours+IMU", ("Ours",)),
+    Claim("Ours+IMU beats Baseline (position RMSE below Baseline's)", "table_i", "Ours+IMU", ("Baseline",)),
+    Claim("The road prior improves the street views (street PSNR above the field's without it)", "fields"),
 )
 
 
-def table_i_claims(runs: dict) -> list[tuple[str, str]]:
-    """(claim, verdict) of each of ``TABLE_I_CLAIMS`` over every run (``results.json``'s ``runs``: seed ->
-    ``table_i``: scenario -> method -> cell), each scenario and seed a pair."""
-    out = []
-    for claim, a, b, factor in TABLE_I_CLAIMS:
-        better = [rows[a]["position_rmse_m"] < factor * rows[b]["position_rmse_m"]
-                  for run in runs.values() for rows in run["table_i"].values() if a in rows and b in rows]
-        out.append((claim, paired_verdict(better)))
-    return out
+def claims(results: dict) -> list[dict]:
+    """Each of ``CLAIMS`` on ``results.json``'s content: ``claim``, ``paper`` and ``ours`` (the compared figures)
+    and ``verdict`` (:func:`paired_verdict` over the paired runs; over the ground views for the road prior)."""
+    return [{"claim": c.text, "paper": c.figures(None), "ours": c.figures(results),
+             "verdict": paired_verdict(c.pairs(results))} for c in CLAIMS]

@@ -55,14 +55,16 @@ def class_metrics(rgb: np.ndarray, depth: np.ndarray, opacity: np.ndarray, ref: 
 
 def street_metrics(field, gds, n: int = 50) -> tuple[dict, list[tuple[np.ndarray, np.ndarray]]]:
     """Every street figure of ``field`` at ``n`` views of the ground capture ``gds`` (a Dataset): the
-    per-view means ``psnr``, ``ssim``, ``depth_mae``, ``road_psnr``, ``road_depth_mae``, the per-class table
+    per-view means ``psnr`` (each view's in ``view_psnr``), ``ssim``, ``depth_mae``, ``road_psnr``,
+    ``road_depth_mae``, the per-class table
     ``classes`` (:func:`class_metrics`), and the first four (reference, field) image pairs."""
     cam = gds.camera(0)
     pick = spread(len(gds), n)
     rgb, depth, acc = render_views(field, gds.c2w[pick], cam)
     ref = gds.images[pick].astype(np.float64) / 255
     smap = np.stack([ssim_map(a, b) for a, b in zip(rgb, ref, strict=True)])  # per view: ssim() is its mean
-    out: dict = {"psnr": float(np.mean([psnr(a, b) for a, b in zip(rgb, ref, strict=True)])),
+    per_view = [float(psnr(a, b)) for a, b in zip(rgb, ref, strict=True)]
+    out: dict = {"psnr": float(np.mean(per_view)), "view_psnr": per_view,
                  "ssim": float(np.mean(smap.mean(axis=(1, 2))))}
     if gds.depth is not None:
         ref_depth = gds.depth[pick]
