@@ -45,6 +45,8 @@ def levers(views: int) -> dict[str, dict]:
         "downsample 4": {"downsample": 4},
         "brightness 0.3": {"photometric": Photometric(brightness=0.3)},
         "photometric": PHOTOMETRIC,
+        "camera jitter (2 cm, 2 deg, 2 deg)": {"camera_jitter": (0.02, 2.0, 2.0)},
+        "camera jitter (4 cm, 4 deg, 4 deg)": {"camera_jitter": (0.04, 4.0, 4.0)},
         f"views x4 ({4 * views})": {"views": 4 * views},
         "standardize + downsample 4": {"standardize": True, "downsample": 4},
         "standardize + photometric": {"standardize": True, **PHOTOMETRIC},

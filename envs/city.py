@@ -80,10 +80,12 @@ class CityView:
         """(N, 4, 4) c2w of the cameras of cars at ``poses`` (N, 3) [x, y, yaw] (default: the cars now)."""
         return self._fleet.camera_poses(poses)
 
-    def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64) -> np.ndarray:
+    def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64,
+              offsets: np.ndarray | None = None) -> np.ndarray:
         """Camera images (N, H, W, 3) uint8 of cars at ``poses`` (N, 3) [x, y, yaw], rendered ``batch`` at a
-        time by the env's renderer or the scene's ``renderer`` (:data:`~nerfgym.envs.config.RENDERERS`)."""
-        return self._fleet.views(poses, renderer, batch)
+        time by the env's renderer or the scene's ``renderer`` (:data:`~nerfgym.envs.config.RENDERERS`); with
+        ``offsets`` (N, 3), each camera moved up [m], pitched up and rolled [rad] (the car's suspension)."""
+        return self._fleet.views(poses, renderer, batch, offsets)
 
     def _map_frame(self, i: int, obs: Any) -> np.ndarray:
         """The ``rgb_array`` frame of car i, whose observation is ``obs`` (an image or a dict)."""

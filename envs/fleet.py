@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from nerfgym.cameras import offset_c2w
 from nerfgym.envs.car import bicycle_step, footprint
 from nerfgym.envs.config import CityConfig
 from nerfgym.envs.control import decode_action, encode_action, pure_pursuit
@@ -155,11 +156,15 @@ class Fleet:
         x, y, yaw = (self.x, self.y, self.yaw) if poses is None else np.asarray(poses).T
         return self.car_camera.c2w(x, y, yaw)
 
-    def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64) -> np.ndarray:
+    def views(self, poses: np.ndarray, renderer: str | None = None, batch: int = 64,
+              offsets: np.ndarray | None = None) -> np.ndarray:
         """Camera images (N, H, W, 3) uint8 of cars at ``poses`` (N, 3), rendered ``batch`` at a time by the
-        fleet's renderer or the scene's ``renderer`` (:data:`~nerfgym.envs.config.RENDERERS`)."""
+        fleet's renderer or the scene's ``renderer`` (:data:`~nerfgym.envs.config.RENDERERS`), each camera moved
+        by ``offsets`` (N, 3) when given (:func:`~nerfgym.cameras.offset_c2w`)."""
         r = self.renderer if renderer is None else self.scene.renderer(renderer)
         c2w = self.camera_poses(poses)
+        if offsets is not None:
+            c2w = offset_c2w(c2w, offsets)
         return np.concatenate([r.render(c2w[a:a + batch], self.camera)[0] for a in range(0, len(c2w), batch)])
 
     def observe(self) -> Any:

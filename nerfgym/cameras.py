@@ -127,6 +127,20 @@ def poses_from_xyyaw(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, height: floa
     return c2w
 
 
+def offset_c2w(c2w: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Cameras c2w (N, 4, 4) moved by ``offsets`` (N, 3): up by [m], pitched up by [rad] (about the camera's x)
+    and rolled left by [rad] (about its viewing axis), as a car's camera moves on its suspension."""
+    dz, pitch, roll = np.asarray(offsets, np.float64).T
+    cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+    zero, one = np.zeros_like(cp), np.ones_like(cp)
+    rx = np.stack([one, zero, zero, zero, cp, -sp, zero, sp, cp], -1).reshape(-1, 3, 3)
+    rz = np.stack([cr, -sr, zero, sr, cr, zero, zero, zero, one], -1).reshape(-1, 3, 3)
+    out = np.array(c2w, np.float64, copy=True)
+    out[:, :3, :3] = out[:, :3, :3] @ rx @ rz
+    out[:, 2, 3] += dz
+    return out
+
+
 @dataclass(frozen=True)
 class CarCamera:
     """The car's camera: where it sits on the car and how it looks. The one definition that the env's

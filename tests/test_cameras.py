@@ -45,3 +45,19 @@ def test_rotation_vector():
 def test_bad_camera(args):
     with pytest.raises(ConfigError):
         Camera.from_fov(*args)
+
+
+def test_offset_cameras_move_up_pitch_up_and_roll_about_their_own_axes():
+    from nerfgym.cameras import offset_c2w, poses_from_xyyaw
+
+    c2w = poses_from_xyyaw(np.array([1.0, 2.0]), np.array([0.5, -1.0]), np.array([0.3, 2.0]), 0.2, -0.1)
+    assert np.array_equal(offset_c2w(c2w, np.zeros((2, 3))), c2w)
+    up = offset_c2w(c2w, [[0.05, 0.0, 0.0]] * 2)
+    assert np.allclose(up[:, :3, 3] - c2w[:, :3, 3], [0.0, 0.0, 0.05]) and np.allclose(up[:, :3, :3], c2w[:, :3, :3])
+    pitched = offset_c2w(c2w, [[0.0, 0.1, 0.0]] * 2)  # looks 0.1 rad higher: from -0.1 to level
+    assert np.allclose(-pitched[:, 2, 2], 0.0, atol=1e-12)
+    rolled = offset_c2w(c2w, [[0.0, 0.0, 0.2]] * 2)
+    assert np.allclose(rolled[:, :3, 2], c2w[:, :3, 2])  # the viewing axis stays
+    assert np.allclose(np.arcsin(rolled[:, 2, 0] / np.cos(0.1)), 0.2)  # the right axis tilts by the roll
+    for m in (pitched, rolled):
+        assert np.allclose(m[:, :3, :3] @ m[:, :3, :3].transpose(0, 2, 1), np.eye(3))

@@ -64,9 +64,15 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         if method == "Baseline":  # the paper's manually driven data: whole drives of the route in the real town
             return (*drive_frames(reference(start=0.0), p.views, p.wander, seeds["poses"]),
                     *drive_frames(reference(start=0.0), n_val, p.wander, seeds["val_poses"]))
-        poses, val = (sample_poses(city, p, n, np.random.default_rng(seeds[s]))
-                      for n, s in ((p.views, "poses"), (n_val, "val_poses")))
-        return city.views(poses, p.renderer), poses, city.views(val, p.renderer), val
+        return (*field_views(p.views, seeds["poses"]), *field_views(n_val, seeds["val_poses"]))
+
+    def field_views(n: int, stream_seed: int) -> tuple[np.ndarray, np.ndarray]:
+        """Ours' (images, poses): ``n`` field renders, the cameras jittered by ``camera_jitter``."""
+        rng = np.random.default_rng(stream_seed)
+        poses = sample_poses(city, p, n, rng)
+        std = np.array(p.camera_jitter) * (1.0, np.pi / 180, np.pi / 180)
+        offsets = rng.normal(0.0, 1.0, (n, 3)) * std if std.any() else None
+        return city.views(poses, p.renderer, offsets=offsets), poses
 
     drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0,
                              **car.options()), seed=seeds["drive"])

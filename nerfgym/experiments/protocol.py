@@ -99,6 +99,9 @@ class LocalizationProtocol:
     0.08 m at the full budget, Ours 3.49 -> 2.75 m at the quick one."""
     downsample: int = 1
     """Inputs area-averaged by this factor before the network (``BCConfig.downsample``)."""
+    camera_jitter: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Standard deviations of Ours' field cameras' height [m], pitch and roll [deg] about the car's camera, drawn per
+    view as a car's suspension moves it (:func:`~nerfgym.cameras.offset_c2w`); zeros: none."""
     photometric: Photometric = Photometric()
     """Photometric augmentation of both networks' training images, the twin of ``DrivingProtocol.photometric``.
     Measured (``ablations/pose_levers.py``): it does not help Ours once the inputs are standardised."""
@@ -113,8 +116,10 @@ class LocalizationProtocol:
         if RENDERER_ALIASES.get(self.renderer, self.renderer) not in BAKES:
             raise ConfigError(f"LocalizationProtocol.renderer: one of {BAKES} or an alias {tuple(RENDERER_ALIASES)} "
                               f"expected, got {self.renderer!r}")
-        if self.views < 1 or self.epochs < 1 or self.wander < 0:
-            raise ConfigError(f"LocalizationProtocol: views >= 1, epochs >= 1 and wander >= 0 expected, got {self}")
+        if self.views < 1 or self.epochs < 1 or self.wander < 0 or len(self.camera_jitter) != 3 or min(
+                self.camera_jitter) < 0:
+            raise ConfigError(f"LocalizationProtocol: views >= 1, epochs >= 1, wander >= 0 and camera_jitter three "
+                              f"standard deviations >= 0 expected, got {self}")
         self.training(0)  # the network options' own checks
 
     def training(self, seed: int) -> BCConfig:
