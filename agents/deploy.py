@@ -81,7 +81,7 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
 
     lateral = [i["lateral_error"] for i in infos]
     path = np.stack(start + [i["pose"] for i in infos])
-    course = course_errors(path, env.route)[0]
+    course = course_errors(path, env.route)[0]  # type: ignore[attr-defined]
     return {"route": route, "renderer": renderer, "interventions": interventions,
             "position_rmse_m": float(np.sqrt(np.mean(np.square(lateral)))),
             "course_rmse_deg": rms_deg(list(course)),
