@@ -50,7 +50,7 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
     cell = results["table_ii"]["1"]["Ours+GV"]
     assert runs[0] != runs[1] and cell["runs"]["position_rmse_m"] == runs
     assert cell["position_rmse_m"] == pytest.approx(np.mean(runs)) and cell["std"]["position_rmse_m"] > 0
-    assert " ± " in report and "The paper's order of methods" in report and '"wander"' in report
+    assert " ± " in report and "## The paper's claims" in report and '"wander"' in report
     # a rerun finds every stage cached and gives the same tables
     assert main(["reproduce", "--tiny", "--seeds", "2", "--out", str(out), "--quiet"]) == 0
     again = json.loads((out / "results.json").read_text())
