@@ -287,3 +287,21 @@ def test_hashgrid_honours_lr_sparsity_and_occupancy_warmup():
     assert (field.occ_density == 1e3).all()  # no occupancy update before occupancy_warmup
     field.train_step(*_batch(seed=1), 1.0, False)
     assert (field.occ_density < 1e3).any()
+
+
+def test_a_profiled_fit_times_every_part_per_stage_and_fits_the_same_field(tiny_aerial, tmp_path):
+    from nerfgym.field.profile import StepProfile
+
+    config = replace(TINY_FIT, max_steps=64)
+    plain, profiled = (Trainer(tiny_aerial / "aerial", tmp_path / name, config) for name in ("plain", "profiled"))
+    profiled.profile = prof = StepProfile()
+    for tr in (plain, profiled):
+        tr.run(progress=False, save=False)
+    assert np.array_equal(plain.field.grid, profiled.field.grid)  # timing changes nothing
+    assert len(prof.steps) == 2 and list(prof.steps.values()) == [60, 4], dict(prof.steps)  # upsampled at step 60
+    for stage in prof.steps:
+        for part in ("sampling", "kernel", "optimiser", "upkeep", "step"):
+            assert prof.seconds[stage][part] > 0, (stage, part)
+        inner = sum(prof.seconds[stage][p] for p in ("kernel", "optimiser", "EMA", "upkeep"))
+        assert inner <= prof.seconds[stage]["step"]
+    assert sum(prof.calls[s]["evaluation"] for s in prof.steps) == 1  # at step 64, the last

@@ -28,6 +28,7 @@ from nerfgym.field.backend import (
 )
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.metrics import psnr
+from nerfgym.field.profile import StepProfile, timed
 from nerfgym.field.rays import (
     corrected_poses,
     estimate_border_colour,
@@ -117,6 +118,7 @@ class Trainer:
         self.poses = _Adam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
         self.history: list[dict] = []
+        self.profile: StepProfile | None = None  # set to time each part of a step (benchmarks/bench_field.py)
 
     # -- checkpoints -----------------------------------------------------------------------------------
     @classmethod
@@ -212,6 +214,16 @@ class Trainer:
             self.poses.step(grad, self.pose_lr() * (0.1 ** (k / steps)), self.config.betas)
             self.poses.x[self.train_idx] = keep
 
+    def _profile_step(self) -> StepProfile | None:
+        """The profile, told the stage this step runs in and handed to the field; None when off."""
+        if self.profile is None:
+            return None
+        stage = getattr(self.field, "grid", None)
+        self.profile.stage = "x".join(map(str, stage.shape[:3])) if stage is not None else self.config.backend
+        self.profile.steps[self.profile.stage] += 1
+        self.field.profile = self.profile
+        return self.profile
+
     def evaluate_holdout(self) -> float:
         poses = self.current_poses()
         scores = []
@@ -235,17 +247,23 @@ class Trainer:
             if stop_after is not None and steps_here >= stop_after:
                 break
             lr_scale = cfg.lr_final ** (self.step / cfg.max_steps)
-            img, o, d, jitter, rgb, depth, w_rgb, w_depth = self.batch()
+            prof = self._profile_step()
+            with timed(prof, "sampling"):
+                img, o, d, jitter, rgb, depth, w_rgb, w_depth = self.batch()
             refine = cfg.pose_refine and self.step >= cfg.pose_warmup
-            pred, loss, g_o, g_d = self.field.train_step(o, d, jitter, rgb, depth, w_rgb, w_depth, lr_scale, refine)
+            with timed(prof, "step"):
+                pred, loss, g_o, g_d = self.field.train_step(o, d, jitter, rgb, depth, w_rgb, w_depth, lr_scale,
+                                                             refine)
             if refine:
-                self.poses.step(self.pose_gradient(img, d, g_o, g_d), self.pose_lr() * lr_scale, cfg.betas)
-                self.poses.x[self.held_idx] = 0.0  # held-out views are aligned at evaluation, not trained on
+                with timed(prof, "poses"):
+                    self.poses.step(self.pose_gradient(img, d, g_o, g_d), self.pose_lr() * lr_scale, cfg.betas)
+                    self.poses.x[self.held_idx] = 0.0  # held-out views are aligned at evaluation, not trained on
             self.step += 1
             steps_here += 1
             self.elapsed = time.perf_counter() - t_start
             if self.step % cfg.eval_every == 0 or self.step == cfg.max_steps:
-                value = self.evaluate_holdout()
+                with timed(prof, "evaluation"):
+                    value = self.evaluate_holdout()
                 self.history.append({"step": self.step, "seconds": round(self.elapsed, 2),
                                      "train_seconds": round(self.elapsed - self.eval_seconds, 2),
                                      "holdout_psnr": round(value, 3)})

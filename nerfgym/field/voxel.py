@@ -6,6 +6,7 @@ import numpy as np
 
 from nerfgym.field import voxel_kernels as vk
 from nerfgym.field.config import FieldConfig
+from nerfgym.field.profile import StepProfile, timed
 from nerfgym.grid import SOLID, grid_shape, raw_density
 
 LR = 0.1  # Adam's learning rate at step 0 unless FieldConfig.lr says otherwise
@@ -29,6 +30,7 @@ class VoxelField:
         self.stage = 0
         self._allocate(self._shape(config.resolution >> config.coarse_stages))
         self.step = 0
+        self.profile: StepProfile | None = None  # set by the trainer to time each part of a step
 
     # -- grid bookkeeping ----------------------------------------------------------------------------
     def _shape(self, resolution: int) -> tuple[int, int, int]:
@@ -143,17 +145,27 @@ class VoxelField:
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
         counting = cfg.free_space > 0 and self.stage == cfg.coarse_stages
         free = self.free if counting else self._no_free
-        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, cfg.sparsity, self.grid,
-                      self.occ, OCC_DIV,
-                      self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, ray_grads,
-                      rgb, depth, loss, g_o, g_d, free)
-        touched = vk.take_marked(self.mark)
-        lr = np.full(4, self.lr * lr_scale)
-        tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
-        vk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
-                     self.step, tv)
+        with timed(self.profile, "kernel"):
+            vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, cfg.sparsity, self.grid,
+                          self.occ, OCC_DIV,
+                          self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark,
+                          ray_grads, rgb, depth, loss, g_o, g_d, free)
+        with timed(self.profile, "optimiser"):
+            touched = vk.take_marked(self.mark)
+            lr = np.full(4, self.lr * lr_scale)
+            tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
+            vk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
+                         self.step, tv)
         if self.step % EMA_EVERY == 0:  # the EMA, updated every few steps: a dense pass costs like a sparse one
-            vk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**EMA_EVERY)
+            with timed(self.profile, "EMA"):
+                vk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**EMA_EVERY)
+        with timed(self.profile, "upkeep"):
+            self._upkeep(counting)
+        return rgb, loss, g_o, g_d
+
+    def _upkeep(self, counting: bool) -> None:
+        """The occupancy grid, the clearings of the finest stage and the upsampling, each on its schedule."""
+        cfg = self.config
         if self.step % cfg.occupancy_every == 0 and self.step >= cfg.occupancy_warmup:
             self.update_occupancy()
         if self.stage == cfg.coarse_stages and self.step % CLEAR_EVERY == 0:
@@ -165,7 +177,6 @@ class VoxelField:
                 self.carve_free_space()
         if self.stage < cfg.coarse_stages and self.step >= cfg.upsample_steps[self.stage]:
             self.upsample()
-        return rgb, loss, g_o, g_d
 
     def ray_gradients(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth):
         """dL/d(origin), dL/d(direction) (R, 3) of a batch, with the grid left unchanged."""
