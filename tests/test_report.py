@@ -99,7 +99,9 @@ def test_report_markdown_gives_the_committed_tables():
 def test_a_verdict_needs_a_sign_test_to_say_holds_or_fails():
     assert paired_verdict([True] * 5).startswith("holds (5 of 5")
     assert paired_verdict([False] * 6).startswith("fails (0 of 6")
-    assert paired_verdict([True, True, False, True]) == "undecided at 4 runs (3 held)"
+    assert paired_verdict([True, True, False, True]) == ("undecided at 4 runs (3 held; at that rate about 13 runs "
+                                                         "would decide it)")
+    assert paired_verdict([True, False] * 3) == "undecided at 6 runs (3 held)"  # no number of runs decides a coin
     assert paired_verdict([True] * 4).startswith("undecided")  # 4 of 4 is p = 0.0625 one-sided
     assert paired_verdict([]) == "undecided at 0 runs (0 held)"
 

@@ -77,7 +77,8 @@ def best_drive(table_ii: dict) -> tuple[str, str, str]:
 
 def paired_verdict(better: list[bool], alpha: float = 0.05) -> str:
     """A claim's verdict from paired runs (same seed, same scenario or trajectory), each True where the claim held:
-    "holds" or "fails" when a one-sided sign test rejects chance at ``alpha``, else "undecided at N runs"."""
+    "holds" or "fails" when a one-sided sign test rejects chance at ``alpha``, else "undecided at N runs", with the
+    runs that would decide it if it kept holding as often (:func:`runs_to_decide`)."""
     from scipy.stats import binomtest
 
     n, k = len(better), sum(better)
@@ -85,7 +86,23 @@ def paired_verdict(better: list[bool], alpha: float = 0.05) -> str:
         return f"holds ({k} of {n} runs)"
     if n and binomtest(k, n, 0.5, alternative="less").pvalue < alpha:
         return f"fails ({k} of {n} runs)"
-    return f"undecided at {n} runs ({k} held)"
+    need = runs_to_decide(k, n, alpha) if n and 2 * k != n else None
+    rate = "" if not n or 2 * k == n else (f"; at that rate about {need} runs would decide it" if need else
+                                           "; at that rate more than 200 runs would")
+    return f"undecided at {n} runs ({k} held{rate})"
+
+
+def runs_to_decide(k: int, n: int, alpha: float = 0.05, most: int = 200) -> int | None:
+    """The fewest runs at which the sign test decides a claim that holds in the same share k / n of them as now;
+    None when it never does within ``most`` runs (a share of one half never does)."""
+    from scipy.stats import binomtest
+
+    rate = k / n
+    if rate == 0.5:
+        return None
+    side = "greater" if rate > 0.5 else "less"
+    return next((m for m in range(n + 1, most + 1)
+                 if binomtest(round(rate * m), m, 0.5, alternative=side).pvalue < alpha), None)
 
 
 def better_drive(a: dict, b: dict) -> bool:
