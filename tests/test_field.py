@@ -305,3 +305,13 @@ def test_a_profiled_fit_times_every_part_per_stage_and_fits_the_same_field(tiny_
         inner = sum(prof.seconds[stage][p] for p in ("kernel", "optimiser", "EMA", "upkeep"))
         assert inner <= prof.seconds[stage]["step"]
     assert sum(prof.calls[s]["evaluation"] for s in prof.steps) == 1  # at step 64, the last
+
+
+def test_the_road_prior_waits_for_its_warmup(tiny_aerial, tmp_path):
+    tr = Trainer(tiny_aerial / "aerial", tmp_path / "run", replace(TINY_FIT, road_prior_warmup=60))
+    assert tr.road is not None and tr.road_colour is not None
+    assert len(tr.batch()[1]) == TINY_FIT.batch_rays  # image rays only
+    tr.step = 60
+    assert len(tr.batch()[1]) == TINY_FIT.batch_rays + int(TINY_FIT.batch_rays * TINY_FIT.road_prior_fraction)
+    with pytest.raises(ConfigError, match="road_prior_warmup must be >= 0"):
+        replace(TINY_FIT, road_prior_warmup=-1)

@@ -71,6 +71,11 @@ class FieldConfig:
     """Weight of the road-prior rays' colour loss."""
     road_prior_depth_weight: float = 1.0
     """Weight of the road-prior rays' depth loss [1/m^2]."""
+    road_prior_warmup: int = 0
+    """Steps before the road-prior rays join the batches. A prior cast into a coarse grid builds the road's
+    surface from vertices up to a coarse voxel above it, and upsampling keeps them: a slab over every road whose
+    edges the street sees as walls (benchmarks/RESULTS.md, 2026-12-18, "the road prior's slab"). The last of
+    upsample_steps starts it in the finest grid."""
     haze_threshold: float = 0.0
     """Density [1/m] under which the air above each column's topmost surface (5 /m) is emptied, every 64
     steps of the finest stage (0: never). Aerial views barely see a thin haze, street views look through
@@ -124,8 +129,9 @@ class FieldConfig:
         if self.resolution >> self.coarse_stages < 8:
             raise ConfigError(f"FieldConfig: resolution {self.resolution} is too small for {self.coarse_stages} "
                               "coarse stages")
-        if self.free_space < 0:
-            raise ConfigError(f"FieldConfig.free_space must be >= 0, got {self.free_space}")
+        for name in ("free_space", "road_prior_warmup"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"FieldConfig.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("max_steps", "batch_rays", "eval_every", "occupancy_every", "holdout_every", "threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"FieldConfig.{name} must be >= 1, got {getattr(self, name)}")

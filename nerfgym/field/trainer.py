@@ -182,7 +182,8 @@ class Trainer:
         o, d = world_rays(poses, img, self.dirs_cam[pix])
         rgb = self.images.reshape(len(self.ds), -1, 3)[img, pix]
         depth, w_rgb, w_depth = np.zeros(len(img)), np.ones(len(img)), np.zeros(len(img))
-        if prior and self.road is not None and self.road_colour is not None and cfg.road_prior_fraction > 0:
+        if (prior and self.road is not None and self.road_colour is not None and cfg.road_prior_fraction > 0
+                and self.step >= cfg.road_prior_warmup):
             n = max(1, int(cfg.batch_rays * cfg.road_prior_fraction))
             po, pd, pdepth = road_prior_rays(sample_road_points(self.road, n, rng), cfg.road_height)
             o, d = np.concatenate([o, po]), np.concatenate([d, pd])
