@@ -20,7 +20,7 @@ from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.field.backend import CHECKPOINT, read_checkpoint
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.evaluate import evaluate
-from nerfgym.field.rays import estimate_border_colour, road_prior_rays, sample_road_points
+from nerfgym.field.rays import estimate_border_colour, road_prior_rays, sample_road_points, street_prior_rays
 from nerfgym.field.trainer import Trainer
 from nerfgym.field.voxel import VoxelField
 from nerfgym.io import write_npz_artifact
@@ -68,6 +68,24 @@ def test_road_prior_rays_are_normal_and_land_on_the_road(town, renderer):
     assert np.allclose(d, [0, 0, -1]) and np.allclose(o[:, 2], 2.5)
     hit = o + depth[:, None] * d
     assert np.allclose(hit[:, 2], 0.0) and np.allclose(hit[:, :2], pts)
+
+
+def test_street_prior_rays_graze_the_road_and_stay_over_it(town, renderer):
+    from nerfgym.town.roads import drivable_raster, sample_lane_points
+
+    rng = np.random.default_rng(0)
+    pts, heading = sample_lane_points(town.road, 500, rng, lateral_share=1.0)
+    lo = np.array(town.bounds[:2])
+    drivable = (drivable_raster(town.road, town.bounds, 0.01), lo, 0.01)
+    o, d, depth = street_prior_rays(pts, heading, 0.2, rng, drivable)
+    hit = o + depth[:, None] * d
+    assert np.allclose(hit[:, 2], 0.0) and np.allclose(hit[:, :2], pts) and np.allclose(o[:, 2], 0.2)
+    grazing = np.abs(d[:, 2]) < 0.99
+    assert 0.6 < grazing.mean() < 1.0  # in the turns a chord would leave the road: those come straight down
+    assert np.allclose(d[~grazing], [0, 0, -1])
+    for f in (0.25, 0.5, 0.75):  # the ground track of every grazing ray lies on the road
+        track = o[grazing, :2] + f * (pts[grazing] - o[grazing, :2])
+        assert np.isin(renderer.ground.label_at(track), [Label.ROAD, Label.MARKING]).mean() > 0.97
 
 
 def test_checkpoint_carries_config_and_version(tiny_run):

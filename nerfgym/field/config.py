@@ -71,6 +71,11 @@ class FieldConfig:
     """Weight of the road-prior rays' colour loss."""
     road_prior_depth_weight: float = 1.0
     """Weight of the road-prior rays' depth loss [1/m^2]."""
+    road_prior_street: float = 0.0
+    """Share of the road-prior rays that graze the road from a car camera's height (road_prior_street_height)
+    instead of coming straight down (:func:`~nerfgym.field.rays.street_prior_rays`); 0: none."""
+    road_prior_street_height: float = 0.2
+    """Height [m] the grazing prior rays start from (the car camera's)."""
     road_prior_warmup: int = 0
     """Steps before the road-prior rays join the batches. A prior cast into a coarse grid builds the road's
     surface from vertices up to a coarse voxel above it, and upsampling keeps them: a slab over every road whose
@@ -129,6 +134,9 @@ class FieldConfig:
         if self.resolution >> self.coarse_stages < 8:
             raise ConfigError(f"FieldConfig: resolution {self.resolution} is too small for {self.coarse_stages} "
                               "coarse stages")
+        if not 0 <= self.road_prior_street <= 1 or self.road_prior_street_height <= 0:
+            raise ConfigError(f"FieldConfig: road_prior_street in [0, 1] and road_prior_street_height > 0 expected, "
+                              f"got {self.road_prior_street} and {self.road_prior_street_height}")
         for name in ("free_space", "road_prior_warmup"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"FieldConfig.{name} must be >= 0, got {getattr(self, name)}")

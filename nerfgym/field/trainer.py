@@ -34,11 +34,12 @@ from nerfgym.field.rays import (
     estimate_border_colour,
     estimate_road_colour,
     road_prior_rays,
-    sample_road_points,
+    street_prior_rays,
     world_rays,
 )
 from nerfgym.io import atomic_write_json, write_npz_artifact
 from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
+from nerfgym.town.roads import sample_lane_points
 
 
 def scene_box(ds: Dataset) -> np.ndarray:
@@ -86,7 +87,7 @@ class Trainer:
     def __init__(self, dataset: str | os.PathLike, out: str | os.PathLike, config: FieldConfig,
                  roads: str | os.PathLike | None = None, seed: int = 0) -> None:
         """``seed``: of ray sampling, jitter and initialisation (kept in the checkpoint beside the config)."""
-        from nerfgym.town.roads import load_road_network
+        from nerfgym.town.roads import drivable_raster, load_road_network
 
         self.config, self.out, self.seed = config, Path(out), seed
         self.dataset_path = Path(dataset).resolve()
@@ -99,6 +100,8 @@ class Trainer:
         self.dirs_cam = pixel_directions(self.camera)
         self.roads_path = Path(roads).resolve() if roads else self.ds.path.parent / ROADS_FILE
         self.road = load_road_network(self.roads_path) if config.road_prior else None
+        self.drivable = None if self.road is None or not config.road_prior_street else (  # 1 cm cells
+            drivable_raster(self.road, (*self.box[0, :2], *self.box[1, :2]), 0.01), self.box[0, :2], 0.01)
         # what a bake copies into the scene folder, kept in the checkpoint so that the run stands alone
         meta = self.ds.metadata
         self.town = meta.get("config", {}).get("town") if isinstance(meta, dict) else None
@@ -185,7 +188,13 @@ class Trainer:
         if (prior and self.road is not None and self.road_colour is not None and cfg.road_prior_fraction > 0
                 and self.step >= cfg.road_prior_warmup):
             n = max(1, int(cfg.batch_rays * cfg.road_prior_fraction))
-            po, pd, pdepth = road_prior_rays(sample_road_points(self.road, n, rng), cfg.road_height)
+            # sample_road_points' draws, with the lanes' headings
+            points, heading = sample_lane_points(self.road, n, rng, lateral_share=1.0)
+            po, pd, pdepth = road_prior_rays(points, cfg.road_height)
+            k = int(round(n * cfg.road_prior_street))
+            if k and self.drivable is not None:
+                po[:k], pd[:k], pdepth[:k] = street_prior_rays(points[:k], heading[:k], cfg.road_prior_street_height,
+                                                               rng, self.drivable)
             o, d = np.concatenate([o, po]), np.concatenate([d, pd])
             rgb = np.concatenate([rgb, np.tile(self.road_colour, (n, 1))])
             depth = np.concatenate([depth, pdepth])
