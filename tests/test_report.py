@@ -35,15 +35,15 @@ def test_a_run_is_the_same_as_itself_and_a_changed_cell_is_named(tmp_path, capsy
 
 def test_the_old_key_of_the_course_error_is_the_same_metric(tmp_path):
     """A run recorded with Table II's ``course_rmse_deg`` under its old name compares equal to one with the new
-    name; Table I's ``yaw_rmse_deg`` (the body's) is left alone. The committed full report has the old name."""
+    name; Table I's ``yaw_rmse_deg`` (the body's) is left alone. The committed full report has the new name."""
     results = json.loads((FULL / "results.json").read_text())
     for run in results["runs"].values():
         for row in run["table_ii"].values():
             for method in [m for m in row if m != "route"]:
-                row[method]["course_rmse_deg"] = row[method].pop("yaw_rmse_deg")  # the new name
+                row[method]["yaw_rmse_deg"] = row[method].pop("course_rmse_deg")  # the old name
     (tmp_path / "results.json").write_text(json.dumps(results))
     assert compare(FULL, tmp_path) == 0
-    loaded = load_results(FULL)
+    loaded = load_results(tmp_path)
     cell = loaded["table_ii"]["1"]["Ours+GV"]
     assert cell["course_rmse_deg"] == pytest.approx(sum(cell["runs"]["course_rmse_deg"]) / 3)
     assert "course_rmse_deg" in cell["std"] and "yaw_rmse_deg" not in set(cell) | set(cell["std"]) | set(cell["runs"])
@@ -73,18 +73,19 @@ def test_table_ii_over_seeds_from_the_stage_records(capsys):
     for route in ("1 (loop)", "2 (outer)", "3 (zigzag)"):
         assert sum(line.startswith(f"| {route} |") for line in out.splitlines()) == 4, route
     # seeds 0-2 of the committed full run, its mean ± std beside the paper's figure (benchmarks/RESULTS.md)
-    assert "| 1 (loop) | Ours+GV | 0.05 ± 0.01 \\| 0.11 (better) | 10.00 ± 3.51 \\| 2.21 (worse) |" in out
+    assert "| 1 (loop) | Ours+GV | 0.04 ± 0.01 \\| 0.11 (better) | 3.34 ± 0.04 \\| 2.21 (worse) |" in out
     assert "seeds [0, 1, 2]" in out and "yaw RMSE, all" not in out
-    assert "- Ours+GV is the best method: undecided at 9 runs (2 held)" in out  # paired, route by route
+    assert "- Ours+GV is the best method: undecided at 9 runs (2 held" in out  # paired, route by route
 
 
 def test_table_ii_yaw_split(capsys):
     print_table(FULL, yaw_split=True)
     out = capsys.readouterr().out
     assert "in lane (within 0.1 m)" in out and out.rstrip().endswith("nerfgym table " + str(FULL) + " --yaw-split")
-    # the expert never leaves its lane; Ours+GV's excursions carry about 40% of its squared error on loop
-    assert "| loop | expert | 2.37 ± 0.02 | 2.37 ± 0.02 | 0.000 ± 0.000 | 0.00 ± 0.00 |" in out
-    assert "| loop | Ours+GV | 8.85 ± 3.30 | 6.71 ± 1.27 | 0.041 ± 0.038 | 0.38 ± 0.21 |" in out
+    # neither the expert nor Ours+GV leaves its lane on loop; the split's "all" is Table II's course RMSE
+    assert "| loop | expert | 2.40 ± 0.02 | 2.40 ± 0.02 | 0.000 ± 0.000 | 0.00 ± 0.00 |" in out
+    assert "| loop | Ours+GV | 3.34 ± 0.04 | 3.34 ± 0.04 | 0.000 ± 0.000 | 0.00 ± 0.00 |" in out
+    assert "| 1 (loop) | Ours+GV | 0.04 ± 0.01 \\| 0.11 (better) | 3.34 ± 0.04 \\|" in out
 
 
 def test_report_markdown_gives_the_committed_tables():
@@ -107,11 +108,12 @@ def test_a_verdict_needs_a_sign_test_to_say_holds_or_fails():
 
 
 def test_the_claims_of_the_committed_full_report():
-    """The committed full report (3 scenarios x 3 seeds): IMU fusion improved Ours in every run, neither Ours nor
-    Ours+IMU came near Baseline, and no Table II claim is decided at 9 runs."""
+    """The committed full report (3 scenarios x 3 seeds): neither Ours nor Ours+IMU came near Baseline, the road
+    prior improved every street view, and no Table II claim is decided at 9 runs."""
     verdicts = {c["claim"].split(" (")[0]: c["verdict"].split(" (")[0].split(" at")[0]
                 for c in claims(load_results(FULL))}
-    assert verdicts["IMU fusion improves Ours"] == "holds"
+    assert verdicts["IMU fusion improves Ours"] == "undecided"  # Ours+IMU is the IMU alone: no estimate fused
+    assert verdicts["The road prior improves the street views"] == "holds"
     assert verdicts["Ours is comparable to Baseline"] == verdicts["Ours+IMU beats Baseline"] == "fails"
     assert verdicts["Ours+GV is the best method"] == verdicts["Ours needs fewer interventions than Imit"] == "undecided"
 
