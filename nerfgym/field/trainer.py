@@ -225,13 +225,12 @@ class Trainer:
             self.poses.x[self.train_idx] = keep
 
     def _profile_step(self) -> StepProfile | None:
-        """The profile, told the stage this step runs in and handed to the field; None when off."""
+        """The profile, told the stage this step runs in; None when off."""
         if self.profile is None:
             return None
         stage = getattr(self.field, "grid", None)
         self.profile.stage = "x".join(map(str, stage.shape[:3])) if stage is not None else self.config.backend
         self.profile.steps[self.profile.stage] += 1
-        self.field.profile = self.profile
         return self.profile
 
     def evaluate_holdout(self) -> float:
@@ -251,6 +250,8 @@ class Trainer:
         cfg = self.config
         bar = tqdm(total=cfg.max_steps, initial=self.step, desc="fit", unit="step", disable=not progress)
         last_ckpt = time.perf_counter()
+        if self.profile is not None:
+            self.field.profile = self.profile  # the field times its own parts
         t_start = time.perf_counter() - self.elapsed
         steps_here = 0
         while self.step < cfg.max_steps and self.elapsed < cfg.max_minutes * 60:
