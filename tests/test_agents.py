@@ -65,6 +65,22 @@ def test_filtered_expert_drives_each_route_in_both_renderers(route, renderer):
     assert np.sqrt(np.mean(np.square(lateral))) < 0.05
 
 
+def test_the_driving_protocols_lookahead_reaches_the_expert():
+    """DrivingProtocol.lookahead goes to every env of the experiment; a shorter one cuts the loop's corners less
+    (the expert's course RMSE on the ideal car: 1.97 deg at 0.3 m, 2.49 at the default 0.4)."""
+    from nerfgym.agents.deploy import deploy
+    from nerfgym.errors import ConfigError
+    from nerfgym.experiments.protocol import DrivingProtocol
+
+    assert DrivingProtocol().env_options() == {}
+    options = DrivingProtocol(lookahead=0.3).env_options()
+    short, default = deploy(None, "loop", **options), deploy(None, "loop")
+    assert short["interventions"] == default["interventions"] == 0
+    assert short["course_rmse_deg"] < default["course_rmse_deg"] - 0.3
+    with pytest.raises(ConfigError, match="lookahead"):
+        DrivingProtocol(lookahead=0.0)
+
+
 def test_expert_drives_a_vector_env():
     venv = gym.make_vec("NerfCity-v0", num_envs=3, renderer="flat")
     expert = PurePursuitExpert(venv)

@@ -52,14 +52,15 @@ class RandomPolicy:
         return self.rng.uniform(-1, 1, 1).astype(np.float32), None
 
 
-def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car: RealCar | None = None) -> dict:
+def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car: RealCar | None = None,
+               **options) -> dict:
     """Deploy ``policy`` (None: the expert) along ``route`` in ``real`` ("reference" or "surface") of ``scene``, on
-    ``car`` (None: the ideal car): interventions, position RMSE, course and body yaw RMSE (see
-    :mod:`nerfgym.agents.deploy`), steps and the driven path (T, 3) as a list."""
+    ``car`` (None: the ideal car), with the env's ``options``: interventions, position RMSE, course and body yaw
+    RMSE (see :mod:`nerfgym.agents.deploy`), steps and the driven path (T, 3) as a list."""
     from nerfgym.agents.deploy import deploy
 
     r = deploy(policy, route_arg(route), real, seed=seed, scene=None if scene is None else str(scene),
-               **(car or RealCar.ideal()).options())
+               **(car or RealCar.ideal()).options(), **options)
     return {"position_rmse_m": r["position_rmse_m"], "course_rmse_deg": r["course_rmse_deg"],
             "body_yaw_rmse_deg": r["body_yaw_rmse_deg"], "interventions": r["interventions"], "steps": r["steps"],
             "path": r["path"].tolist()}
@@ -90,9 +91,10 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     p, where = protocol, route_arg(route)
     seeds = experiment_seeds(seed)
     scene_arg = None if scene is None else str(scene)
+    opts = p.env_options()
 
     def env(s: str | None, renderer: str):
-        return gym.make("NerfCity-v0", scene=s, route=where, renderer=renderer, start=0.0)
+        return gym.make("NerfCity-v0", scene=s, route=where, renderer=renderer, start=0.0, **opts)
 
     available = {"field_demos", "field_perturbations"}
     if real == "reference":
@@ -120,13 +122,13 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
         policy, _ = train_bc(images, actions, p.training(seeds["training"]), progress=False)
         if policies is not None:
             policy.save(policies / f"{route_tag(route)}_{method}.pt")
-        row = deploy_row(policy, route, real, scene, seeds["deploy"], car)
+        row = deploy_row(policy, route, real, scene, seeds["deploy"], car, **opts)
         paths[method] = row.pop("path")
         table[method] = {**row, "samples": len(images)}
-    expert = deploy_row(None, route, real, scene, seeds["deploy"], car)
-    rand = deploy_row(RandomPolicy(seeds["random_policy"]), route, real, scene, seeds["deploy"], car)
+    expert = deploy_row(None, route, real, scene, seeds["deploy"], car, **opts)
+    rand = deploy_row(RandomPolicy(seeds["random_policy"]), route, real, scene, seeds["deploy"], car, **opts)
     paths["expert"] = expert["path"]
-    sanity = {name: {"interventions": r["interventions"], "position_rmse_m": r["position_rmse_m"]}
+    sanity = {name: {key: r[key] for key in ("interventions", "position_rmse_m", "course_rmse_deg")}
               for name, r in (("expert", expert), ("random", rand))}
     return {"table": table, "sanity": sanity, "paths": paths, "deployed_in": real}
 

@@ -51,6 +51,13 @@ class DrivingProtocol:
     """Photometric augmentation of every method's training images alike (the real car's auto-exposure changes
     the town's brightness from frame to frame). Chosen by measurement: benchmarks/RESULTS.md, "Photometric
     augmentation of Table II's methods"."""
+    lookahead: float | None = None
+    """The pure-pursuit expert's lookahead [m] in every env of the experiment: its demos, its labels of the
+    perturbation views and its own deployed row (``EnvConfig.lookahead``); None: the env's default."""
+
+    def env_options(self) -> dict:
+        """Options of every env the experiment makes (``gym.make`` and ``deploy``)."""
+        return {} if self.lookahead is None else {"lookahead": self.lookahead}
 
     def training(self, seed: int) -> BCConfig:
         """Every steering network's training config (all methods alike), seeded with ``seed``."""
@@ -59,9 +66,10 @@ class DrivingProtocol:
     def __post_init__(self) -> None:
         if RENDERER_ALIASES.get(self.renderer, self.renderer) not in BAKES:
             raise ConfigError(f"DrivingProtocol: renderer={self.renderer!r}, expected one of {BAKES}")
-        if not self.routes or self.demos < 1 or self.epochs < 1 or self.noise < 0 or self.wander < 0:
-            raise ConfigError(f"DrivingProtocol: routes, demos >= 1, epochs >= 1, noise >= 0 and wander >= 0 "
-                              f"expected, got {self}")
+        if (not self.routes or self.demos < 1 or self.epochs < 1 or self.noise < 0 or self.wander < 0
+                or (self.lookahead is not None and self.lookahead <= 0)):
+            raise ConfigError(f"DrivingProtocol: routes, demos >= 1, epochs >= 1, noise >= 0, wander >= 0 and "
+                              f"lookahead > 0 or None expected, got {self}")
 
 
 @dataclass(frozen=True)
