@@ -8,17 +8,19 @@ With ``--profile``: where the default fit's time goes instead. ``nerfgym fit``'s
 steps (default: 300 into the finest grid) with a :class:`~nerfgym.field.profile.StepProfile`, which prints the
 milliseconds per step of each part (ray sampling, the fused kernel, the sparse optimiser, the EMA, the grid's
 upkeep, the pose step, the rest of the field's step) per grid stage, each part's share of the step, and the
-milliseconds of one held-out evaluation.
+milliseconds of one held-out evaluation. ``--lever NAME=VALUE[,NAME=VALUE]`` (repeatable) profiles the same fit
+again with those FieldConfig fields changed, one lever at a time, and prints each one's training time and
+held-out PSNR at the end against the default's, measured in the same run.
 
 Run: python benchmarks/bench_field.py [--hashgrid-minutes 5] [--dataset runs/town1/aerial]
-     python benchmarks/bench_field.py --profile [--steps 1200] [--dataset runs/town1/aerial]
+     python benchmarks/bench_field.py --profile [--steps 1200] [--dataset runs/town1/aerial] [--lever tv_colour=0]
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 from nerfgym.field.config import FieldConfig
@@ -41,13 +43,26 @@ def time_to(trainer: Trainer, target: float | None, minutes: float) -> tuple[flo
 PARTS = ("sampling", "kernel", "optimiser", "EMA", "upkeep", "poses", "other")
 
 
-def profile(dataset: str, out: Path, steps: int | None) -> None:
-    """Print the default fit's time per part of a step, per grid stage (the module's docstring)."""
+def lever(text: str) -> dict:
+    """"name=value,name=value" -> FieldConfig overrides, each value parsed as its field's type."""
+    types = {f.name: type(f.default) for f in fields(FieldConfig)}
+    out = {}
+    for part in text.split(","):
+        name, _, value = part.partition("=")
+        if name not in types or not value:
+            raise argparse.ArgumentTypeError(f"--lever: expected NAME=VALUE, NAME a FieldConfig field; got {part!r}")
+        out[name] = types[name](value) if types[name] is not bool else value.lower() in ("1", "true", "yes")
+    return out
+
+
+def profile(dataset: str, out: Path, steps: int, overrides: dict) -> tuple[float, float]:
+    """Print the fit's time per part of a step, per grid stage (the module's docstring), with ``overrides`` of
+    ``nerfgym fit``'s defaults; returns (training seconds, held-out PSNR at the end)."""
     from nerfgym.field.profile import StepProfile
 
-    config = FieldConfig()
-    steps = steps or config.upsample_steps[-1] + 300
-    trainer = Trainer(dataset, out, replace(config, max_steps=steps, max_minutes=1e9, checkpoint_minutes=1e9))
+    config = replace(FieldConfig(), max_steps=steps, max_minutes=1e9, checkpoint_minutes=1e9, eval_every=10**9,
+                     **overrides)
+    trainer = Trainer(dataset, out, config)
     trainer.profile = prof = StepProfile()
     trainer.run(progress=False, save=False)
     print("| grid | steps | " + " | ".join(f"{p} [ms]" for p in PARTS) + " | step [ms] | kernel share | "
@@ -62,7 +77,8 @@ def profile(dataset: str, out: Path, steps: int | None) -> None:
         one_eval = f"{1e3 * prof.seconds[stage]['evaluation'] / evals:.0f}" if evals else "-"
         print(f"| {stage} | {steps_in} | " + " | ".join(f"{ms[p]:.1f}" for p in PARTS)
               + f" | {total:.1f} | {ms['kernel'] / total:.0%} | {ms['optimiser'] / total:.0%} | {one_eval} |")
-    print(f"reproduce: {COMMAND} --profile --steps {steps}")
+    seconds = trainer.elapsed - trainer.eval_seconds
+    return seconds, trainer.history[-1]["holdout_psnr"]
 
 
 def main() -> None:
@@ -71,6 +87,8 @@ def main() -> None:
     parser.add_argument("--hashgrid-minutes", type=float, default=5.0)
     parser.add_argument("--profile", action="store_true", help="time each part of the default fit's step instead")
     parser.add_argument("--steps", type=int, help="--profile's steps (default: 300 into the finest grid)")
+    parser.add_argument("--lever", type=lever, action="append", default=[],
+                        help="--profile again with these FieldConfig fields changed (NAME=VALUE[,NAME=VALUE])")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         dataset = args.dataset
@@ -81,7 +99,18 @@ def main() -> None:
             capture_town(tmp, TownConfig(), CaptureConfig(), progress=False)
             dataset = str(Path(tmp) / "aerial")
         if args.profile:
-            profile(dataset, Path(tmp) / "profile", args.steps)
+            steps = args.steps or FieldConfig().upsample_steps[-1] + 300
+            runs = {}
+            for overrides in [{}, *args.lever]:
+                name = ",".join(f"{k}={v}" for k, v in overrides.items()) or "default"
+                print(f"\n{name}:")
+                runs[name] = profile(dataset, Path(tmp) / f"profile{len(runs)}", steps, overrides)
+            print(f"\n| fit ({steps} steps) | training [s] | against the default | held-out PSNR [dB] |")
+            print("|---|---|---|---|")
+            for name, (seconds, value) in runs.items():
+                print(f"| {name} | {seconds:.0f} | {seconds / runs['default'][0]:.2f}x | {value:.2f} |")
+            print(f"reproduce: {COMMAND} --profile --steps {steps}" + "".join(
+                f" --lever {','.join(f'{k}={v}' for k, v in o.items())}" for o in args.lever))
             return
         # 4 held-out views: the hash grid renders them slowly, and evaluations are left out of the times
         budget = dict(max_minutes=60.0, max_steps=100000, checkpoint_minutes=1e9, holdout_every=25)

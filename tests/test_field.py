@@ -333,3 +333,14 @@ def test_the_road_prior_waits_for_its_warmup(tiny_aerial, tmp_path):
     assert len(tr.batch()[1]) == TINY_FIT.batch_rays + int(TINY_FIT.batch_rays * TINY_FIT.road_prior_fraction)
     with pytest.raises(ConfigError, match="road_prior_warmup must be >= 0"):
         replace(TINY_FIT, road_prior_warmup=-1)
+
+
+def test_the_budget_is_steps_and_the_clock_only_a_safety_limit_that_says_when_it_fires(tiny_aerial, tmp_path):
+    assert FieldConfig().max_minutes >= 2 * 10  # far past the default fit's steps on 2 cores (about 9 min)
+    done = Trainer(tiny_aerial / "aerial", tmp_path / "steps", replace(TINY_FIT, max_steps=20))
+    done.run(progress=False, save=False)
+    assert done.step == 20 and not done.stopped_by_clock
+    clocked = Trainer(tiny_aerial / "aerial", tmp_path / "clock", replace(TINY_FIT, max_steps=10**6, max_minutes=1e-3))
+    with pytest.warns(UserWarning, match="stopped by FieldConfig.max_minutes .* at step"):
+        clocked.run(progress=False, save=False)
+    assert 0 < clocked.step < 10**6 and clocked.stopped_by_clock

@@ -19,8 +19,9 @@ def _rays(rng, n):
     return origins, dirs
 
 
-def _torch_render(grid, o, d, jitter, sparsity=0.0):
-    """The kernel's forward pass written with torch ops, one ray at a time."""
+def _torch_render(grid, o, d, jitter, sparsity=0.0, free=0.0, margin=0.0, target_depth=None, w_depth=None):
+    """The kernel's forward pass written with torch ops, one ray at a time (its line-of-sight prior ``free`` on
+    the rays with a ``w_depth``)."""
     res = torch.tensor(grid.shape[:3])
     scale = (res - 1) / torch.tensor(HI - LO)
     out_rgb, out_depth, priors = [], [], []
@@ -46,6 +47,8 @@ def _torch_render(grid, o, d, jitter, sparsity=0.0):
             sigma = torch.nn.functional.softplus(raw[0] + DENSITY_SHIFT) * DENSITY_SCALE
             alpha = 1 - torch.exp(-sigma * STEP)
             prior = prior + sparsity * torch.log1p(2 * sigma**2)
+            if free and w_depth[r] > 0 and t < target_depth[r] - margin:
+                prior = prior + free * w_depth[r] * sigma * STEP
             C = C + T * alpha * torch.sigmoid(raw[1:])
             D = D + T * alpha * t
             T = T * (1 - alpha)
@@ -69,14 +72,16 @@ def test_numba_gradients_match_torch_autograd():
     grads = np.zeros((2, *grid.shape), dtype=np.float32)
     mark = np.zeros(grid.shape[:3], dtype=np.uint8)
     out = [np.zeros((12, 3)), np.zeros(12), np.zeros(12), np.zeros((12, 3)), np.zeros((12, 3))]
-    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, 0.01, grid, occ, 1, LO, HI, STEP,
+    priors = np.array([0.01, 0.5, 0.05])  # sparsity, line of sight, its margin [m]
+    vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, priors, grid, occ, 1, LO, HI, STEP,
                   *SKY, grads, mark, True, *out, np.zeros((2, 0, 0, 0), np.uint16))
     rgb, depth, loss, g_o, g_d = out
 
     tg = torch.tensor(grid, dtype=torch.float64, requires_grad=True)
     to = torch.tensor(origins, requires_grad=True)
     td = torch.tensor(dirs, requires_grad=True)
-    t_rgb, t_depth, t_prior = _torch_render(tg, to, td, jitter, sparsity=0.01)
+    t_rgb, t_depth, t_prior = _torch_render(tg, to, td, jitter, sparsity=0.01, free=0.5, margin=0.05,
+                                            target_depth=target_depth, w_depth=w_depth)
     t_loss = (torch.tensor(w_rgb) * ((t_rgb - torch.tensor(target)) ** 2).mean(1)
               + torch.tensor(w_depth) * (t_depth - torch.tensor(target_depth)) ** 2 + t_prior)
     t_loss.sum().backward()
@@ -181,8 +186,8 @@ def test_free_space_counts_the_air_rays_cross_and_not_the_surface_they_end_on():
     free = np.zeros((2, *n), np.uint16)
     out = [np.zeros((200, 3)), np.zeros(200), np.zeros(200), np.zeros((0, 3)), np.zeros((0, 3))]
     vk.train_rays(origins, dirs, rng.uniform(0, 1, 200), np.full((200, 3), 0.5), np.zeros(200), np.ones(200),
-                  np.zeros(200), 0.0, grid, occ, 1, LO, HI, STEP, *SKY, grads, np.zeros(n, np.uint8), False, *out,
-                  free)
+                  np.zeros(200), np.zeros(3), grid, occ, 1, LO, HI, STEP, *SKY, grads, np.zeros(n, np.uint8), False,
+                  *out, free)
     counts = free.sum(0)
     assert counts[:, :, 4:].sum() > 1000  # the haze the rays crossed on their way down
     assert counts[:, :, :2].sum() == 0  # not the floor they ended on

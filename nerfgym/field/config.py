@@ -8,7 +8,8 @@ from nerfgym.errors import ConfigError
 
 BACKENDS = ("auto", "voxel", "hashgrid")
 VOXEL_ONLY = ("coarse_stages", "upsample_steps", "initial_density", "tv_density", "tv_colour", "haze_threshold",
-              "solid_interiors", "roof_min_area", "free_space", "threads")
+              "solid_interiors", "roof_min_area", "free_space", "threads", "samples_per_voxel", "ema_every",
+              "road_prior_free")
 """Options of the voxel grid alone: the hash grid refuses any value but their default."""
 
 
@@ -24,9 +25,10 @@ class FieldConfig:
     """"voxel" (fused numba kernels, the CPU default), "hashgrid" (torch, the paper's model and the
     GPU path) or "auto" (hashgrid on CUDA when a GPU is present, voxel otherwise)."""
     max_steps: int = 4000
-    """Training steps."""
-    max_minutes: float = 10.0
-    """Wall-time budget [min]; the fit stops at whichever of the two limits comes first."""
+    """Training steps: the fit's budget, so that two machines fit the same field."""
+    max_minutes: float = 30.0
+    """A safety limit on wall time [min]. A fit it stops short of max_steps says so (``Trainer.stopped_by_clock``,
+    a warning, metrics.json's ``stopped_by_clock``): its field then depends on the machine."""
     batch_rays: int = 4096
     """Image rays per step (road-prior rays come on top)."""
     resolution: int = 512
@@ -46,6 +48,13 @@ class FieldConfig:
     """Adam betas."""
     ema_decay: float = 0.99
     """Per-step decay of the weights' exponential moving average used to evaluate and bake."""
+    ema_every: int = 16
+    """Steps between updates of that average, each with weight 1 - ema_decay**ema_every: a dense pass over the grid
+    costs like a sparse optimiser step, so it is not done every step. 16 against 8: 0.92x the training time at the
+    same held-out PSNR (benchmarks/RESULTS.md, "the fit's levers"; voxel only)."""
+    samples_per_voxel: float = 2.0
+    """Samples a ray takes per voxel it crosses (the step along a ray is the voxel size over this), in training,
+    evaluation and the bake alike (voxel only)."""
     tv_density: float = 1e-5
     """Total-variation weight on the raw density grid (against floaters; voxel only)."""
     tv_colour: float = 1e-6
@@ -71,9 +80,17 @@ class FieldConfig:
     """Weight of the road-prior rays' colour loss."""
     road_prior_depth_weight: float = 1.0
     """Weight of the road-prior rays' depth loss [1/m^2]."""
-    road_prior_street: float = 0.0
+    road_prior_free: float = 0.0
+    """Weight of the prior rays' line of sight: the optical depth sigma * step of every sample more than two voxels in
+    front of the road point is penalised, since the road is the first thing on such a ray. The expected-depth term
+    alone pulls density in anywhere along a ray that is still clear, which the street sees as haze. 0: off (voxel
+    only)."""
+    road_prior_street: float = 1.0
     """Share of the road-prior rays that graze the road from a car camera's height (road_prior_street_height)
-    instead of coming straight down (:func:`~nerfgym.field.rays.street_prior_rays`); 0: none."""
+    instead of coming straight down (:func:`~nerfgym.field.rays.street_prior_rays`); 0: all vertical. A vertical
+    ray's depth term hazes the air over the roads while the ray is still clear; a grazing one crosses only the air
+    the street camera looks through. At 900 steps: street PSNR 19.6 dB all grazing, 15.5 all vertical, 17.2 with no
+    prior (benchmarks/RESULTS.md, "why the road prior hurt at short budgets")."""
     road_prior_street_height: float = 0.2
     """Height [m] the grazing prior rays start from (the car camera's)."""
     road_prior_warmup: int = 0
@@ -137,10 +154,11 @@ class FieldConfig:
         if not 0 <= self.road_prior_street <= 1 or self.road_prior_street_height <= 0:
             raise ConfigError(f"FieldConfig: road_prior_street in [0, 1] and road_prior_street_height > 0 expected, "
                               f"got {self.road_prior_street} and {self.road_prior_street_height}")
-        for name in ("free_space", "road_prior_warmup"):
+        for name in ("free_space", "road_prior_warmup", "road_prior_free"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"FieldConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("max_steps", "batch_rays", "eval_every", "occupancy_every", "holdout_every", "threads"):
+        for name in ("max_steps", "batch_rays", "eval_every", "occupancy_every", "holdout_every", "threads",
+                     "ema_every"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"FieldConfig.{name} must be >= 1, got {getattr(self, name)}")
         if not 0 <= self.ground_band < 0.5:
@@ -148,6 +166,8 @@ class FieldConfig:
         if self.solid_interiors < 0 or self.haze_threshold < 0:
             raise ConfigError(f"FieldConfig: solid_interiors and haze_threshold must be >= 0, got "
                               f"{self.solid_interiors} and {self.haze_threshold}")
+        if self.samples_per_voxel < 1:
+            raise ConfigError(f"FieldConfig.samples_per_voxel must be >= 1, got {self.samples_per_voxel}")
         if self.lr < 0:
             raise ConfigError(f"FieldConfig.lr must be > 0, or 0 for the backend's own, got {self.lr}")
 

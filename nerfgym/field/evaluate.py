@@ -74,7 +74,7 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
     write_png(run / "aerial_side_by_side.png", _side_by_side(rows))
     metrics: dict = {"aerial_holdout": {"views": len(aerial), "psnr": float(np.mean([a[0] for a in aerial])),
                                         "ssim": float(np.mean([a[1] for a in aerial]))},
-                     "steps": tr.step, "seconds": tr.elapsed}
+                     "steps": tr.step, "seconds": tr.elapsed, "stopped_by_clock": tr.stopped_by_clock}
     if other_aerial is not None:
         other, scores = load_transforms(other_aerial), []
         for i in split(len(other), tr.config.holdout_every)[1]:

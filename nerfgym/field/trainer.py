@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -287,6 +288,14 @@ class Trainer:
                 self.save()
                 last_ckpt = time.perf_counter()
         bar.close()
+        if self.stopped_by_clock:
+            warnings.warn(f"fit {self.out}: stopped by FieldConfig.max_minutes ({cfg.max_minutes:g} min) at step "
+                          f"{self.step} of {cfg.max_steps}; another machine would fit another field", stacklevel=2)
         if save:
             self.save()
         return self.history
+
+    @property
+    def stopped_by_clock(self) -> bool:
+        """The safety clock (``max_minutes``) ended the fit before its step budget."""
+        return self.step < self.config.max_steps and self.elapsed >= self.config.max_minutes * 60

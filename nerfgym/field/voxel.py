@@ -11,7 +11,6 @@ from nerfgym.grid import SOLID, grid_shape, raw_density
 
 LR = 0.1  # Adam's learning rate at step 0 unless FieldConfig.lr says otherwise
 OCC_DIV = 4  # voxels per occupancy cell along each axis
-EMA_EVERY = 8  # steps between updates of the weights' moving average
 CLEAR_EVERY = 64  # steps between clearings of the air, in the finest stage
 
 
@@ -58,8 +57,8 @@ class VoxelField:
 
     @property
     def step_size(self) -> float:
-        """Distance between samples along a ray [m]: half a voxel."""
-        return 0.5 * self.voxel_size
+        """Distance between samples along a ray [m]: the voxel over ``samples_per_voxel``."""
+        return self.voxel_size / self.config.samples_per_voxel
 
     def upsample(self) -> None:
         """Double the resolution: trilinear resampling of the grid (and its EMA); Adam restarts."""
@@ -145,8 +144,10 @@ class VoxelField:
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
         counting = cfg.free_space > 0 and self.stage == cfg.coarse_stages
         free = self.free if counting else self._no_free
+        # the loss's priors (voxel_kernels._march): sparsity, and the prior rays' line of sight with its margin
+        priors = np.array([cfg.sparsity, cfg.road_prior_free, 2 * self.voxel_size])
         with timed(self.profile, "kernel"):
-            vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, cfg.sparsity, self.grid,
+            vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, priors, self.grid,
                           self.occ, OCC_DIV,
                           self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark,
                           ray_grads, rgb, depth, loss, g_o, g_d, free)
@@ -156,9 +157,9 @@ class VoxelField:
             tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
             vk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
                          self.step, tv)
-        if self.step % EMA_EVERY == 0:  # the EMA, updated every few steps: a dense pass costs like a sparse one
+        if self.step % cfg.ema_every == 0:
             with timed(self.profile, "EMA"):
-                vk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**EMA_EVERY)
+                vk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**cfg.ema_every)
         with timed(self.profile, "upkeep"):
             self._upkeep(counting)
         return rgb, loss, g_o, g_d
@@ -183,8 +184,8 @@ class VoxelField:
         n = len(origins)
         rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
-        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 0.0, self.ema, self.occ, OCC_DIV,
-                      self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, True,
+        vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, np.zeros(3), self.ema, self.occ,
+                      OCC_DIV, self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, True,
                       rgb, depth, loss, g_o, g_d, self._no_free)
         touched = vk.take_marked(self.mark)
         self.grads.reshape(self.grads.shape[0], -1, 4)[:, touched] = 0.0

@@ -45,17 +45,23 @@ def _cell(p, lo, scale, res, a):
 
 @njit(cache=True)
 def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, horizon, ground, rgb,
-           train, target_rgb, target_depth, w_rgb, w_depth, sparsity, g_grid, mark, g_o, g_d, free):
+           train, target_rgb, target_depth, w_rgb, w_depth, priors, g_grid, mark, g_o, g_d, free):
     """One ray: forward, and with ``train`` the loss and a second pass that accumulates gradients.
 
-    The loss adds ``sparsity * log(1 + 2 sigma^2)`` per visited sample (Plenoxels' Cauchy prior),
-    which empties faint fog that aerial views hardly notice but long street-level rays do.
+    ``priors`` = (sparsity, free, margin). The loss adds ``sparsity * log(1 + 2 sigma^2)`` per visited sample
+    (Plenoxels' Cauchy prior), which empties faint fog that aerial views hardly notice but long street-level rays
+    do; and, on a ray with a depth target (``w_depth`` > 0), ``free * w_depth * sigma * step`` per sample more than
+    ``margin`` [m] in front of the target (a line-of-sight prior: the ray's road point is the first thing on it, so
+    what lies in front is air; the expected-depth term alone pulls density in anywhere while the ray is clear).
     ``rgb`` (3,) receives the colour. Returns (depth [m along the ray], opacity, loss).
 
     With a ``free`` count grid (nx, ny, nz) (else empty), a ray that ends opaque (> 0.5) counts, at the vertex
     nearest each sample it crosses while still unblocked (transmittance after it above FREE_T), one crossing
     of free space: the evidence that :meth:`VoxelField.carve_free_space` empties.
     """
+    sparsity = priors[0]
+    free_w = priors[1] * w_depth if w_depth > 0 else 0.0
+    free_until = target_depth - priors[2]
     t0, t1 = box_interval(o[0], o[1], o[2], d[0], d[1], d[2], lo, hi)
     n_steps = int((t1 - t0) / step) + 1 if t1 > t0 else 0
     bg = np.empty(3)
@@ -90,6 +96,8 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
         acc_d += weight * t
         if train:
             loss += sparsity * math.log1p(2.0 * sigma * sigma)
+            if t < free_until:
+                loss += free_w * sigma * step
             row = kept[n_kept]
             row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7] = i, j, m, fx, fy, fz, t, raw[0]
             for ch in range(3):
@@ -134,6 +142,8 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
         # dC/dsigma_i = step (T_{i+1} c_i - (C - C_<=i)), and likewise for the depth with t_i
         g_sigma = d_depth * step * (T_next * t - (total_d - acc_d))
         g_sigma += sparsity * 4.0 * sigma / (1.0 + 2.0 * sigma * sigma)
+        if t < free_until:
+            g_sigma += free_w * step
         for ch in range(3):
             col = row[8 + ch]
             g_sigma += d_rgb[ch] * step * (T_next * col - (rgb[ch] - acc_c[ch]))
@@ -170,12 +180,12 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
     scale = (res - 1) / (hi - lo)
     dummy_g = np.zeros((1, 1, 1, 4), dtype=np.float32)
     dummy_m = np.zeros((1, 1, 1), dtype=np.uint8)
-    none, no_target = np.zeros(0), np.zeros(3)
+    none, no_target, no_priors = np.zeros(0), np.zeros(3), np.zeros(3)
     no_free = np.zeros((0, 0, 0), np.uint16)
     for r in prange(origins.shape[0]):
         rgb = np.empty(3)
         dep, acc, _ = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
-                             zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, 0.0, dummy_g,
+                             zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, no_priors, dummy_g,
                              dummy_m, none, none, no_free)
         out_rgb[r] = rgb
         out_depth[r] = dep
@@ -183,13 +193,13 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
 
 
 @njit(parallel=True, cache=True)
-def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, sparsity, grid, occ, occ_div, lo,
+def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, priors, grid, occ, occ_div, lo,
                hi, step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss, out_go, out_gd,
                free):
     """Forward, loss and backward for a batch of rays.
 
-    Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2 + the sparsity prior, D the expected
-    ray distance [m].
+    Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2 + the priors (``priors`` = (sparsity, free,
+    margin), see :func:`_march`), D the expected ray distance [m].
     Gradients go to ``grads[chunk]`` (the rays split evenly into ``grads.shape[0]`` chunks, each
     run by one thread) and ``mark`` flags the touched vertices. With ``ray_grads``, dL/d(origin)
     and dL/d(direction) land in out_go, out_gd (R, 3). With ``free`` (chunks, nx, ny, nz) uint16 (else
@@ -206,7 +216,7 @@ def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 
             gd = np.zeros(3 if ray_grads else 0)
             dep, _, loss = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
                                   zenith, horizon, ground, rgb, True, target_rgb[r], target_depth[r], w_rgb[r],
-                                  w_depth[r], sparsity, grads[c], mark, go, gd, free[c])
+                                  w_depth[r], priors, grads[c], mark, go, gd, free[c])
             out_rgb[r] = rgb
             out_depth[r] = dep
             out_loss[r] = loss
