@@ -151,11 +151,12 @@ class Protocol:
     """Table I's scenarios (house arrangements on the same roads); Table II drives the first."""
     capture: CaptureConfig = CaptureConfig()
     """The aerial and ground captures of every town."""
-    fit: FieldConfig = FieldConfig(backend="voxel", max_steps=3600, max_minutes=30.0)
+    fit: FieldConfig = FieldConfig(backend="voxel", max_steps=3600, max_minutes=30.0, road_prior_street=1.0)
     """Every fit (aerial, no-prior and ground-view fields alike), seeded from ``world_seed``. Fits run on the voxel
     backend (a GPU's hash grid would fit other fields) and stop at a step count, not at a time budget, so a
     seed gives the same fields on any machine (max_minutes is only a safety cap): 3600 steps take about
-    9 minutes on 2 cores."""
+    9 minutes on 2 cores. The road prior's rays all graze the road (``road_prior_street`` 1.0): at the quick
+    budget the vertical prior hazes the air the street looks through (benchmarks/RESULTS.md)."""
     driving: DrivingProtocol = DrivingProtocol()
     localization: LocalizationProtocol = LocalizationProtocol()
 
@@ -177,7 +178,7 @@ class Protocol:
         # localizer needs the views (on 60 it does not converge, benchmarks/RESULTS.md)
         return cls(seeds=2, capture=CaptureConfig(ground_images=100),
                    fit=FieldConfig(backend="voxel", max_steps=900, max_minutes=10.0, resolution=256, coarse_stages=1,
-                                   upsample_steps=(150,)),
+                                   upsample_steps=(150,), road_prior_street=1.0),
                    driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15),
                    localization=LocalizationProtocol(views=2000, epochs=15))
 

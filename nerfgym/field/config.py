@@ -85,12 +85,14 @@ class FieldConfig:
     front of the road point is penalised, since the road is the first thing on such a ray. The expected-depth term
     alone pulls density in anywhere along a ray that is still clear, which the street sees as haze. 0: off (voxel
     only)."""
-    road_prior_street: float = 1.0
+    road_prior_street: float = 0.0
     """Share of the road-prior rays that graze the road from a car camera's height (road_prior_street_height)
     instead of coming straight down (:func:`~nerfgym.field.rays.street_prior_rays`); 0: all vertical. A vertical
     ray's depth term hazes the air over the roads while the ray is still clear; a grazing one crosses only the air
     the street camera looks through. At 900 steps: street PSNR 19.6 dB all grazing, 15.5 all vertical, 17.2 with no
-    prior (benchmarks/RESULTS.md, "why the road prior hurt at short budgets")."""
+    prior; at 4000 steps the surface bake is the same and the aerial PSNR 0.34 dB lower (benchmarks/RESULTS.md,
+    "why the road prior hurt at short budgets"). The protocols' fits use 1.0; this default stays 0 until the
+    tiny fits of the tests, whose surface bake loses 0.7 dB with it, are measured again."""
     road_prior_street_height: float = 0.2
     """Height [m] the grazing prior rays start from (the car camera's)."""
     road_prior_warmup: int = 0
