@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-from dataclasses import fields, replace
+from dataclasses import replace
 from pathlib import Path
 
 from nerfgym.field.config import FieldConfig
@@ -44,15 +44,24 @@ PARTS = ("sampling", "kernel", "optimiser", "EMA", "upkeep", "poses", "other")
 
 
 def lever(text: str) -> dict:
-    """"name=value,name=value" -> FieldConfig overrides, each value parsed as its field's type."""
-    types = {f.name: type(f.default) for f in fields(FieldConfig)}
-    out = {}
+    """"name=value,name=value" -> FieldConfig overrides, each value parsed as ``nerfgym fit``'s flag for that field
+    parses it (a tuple's values separated by spaces, a bool's true or false)."""
+    from nerfgym.cli.args import add_config_args, flag
+
+    fit = argparse.ArgumentParser(prog="--lever", add_help=False)
+    add_config_args(fit, FieldConfig)
+    names, tokens = [], []
     for part in text.split(","):
         name, _, value = part.partition("=")
-        if name not in types or not value:
-            raise argparse.ArgumentTypeError(f"--lever: expected NAME=VALUE, NAME a FieldConfig field; got {part!r}")
-        out[name] = types[name](value) if types[name] is not bool else value.lower() in ("1", "true", "yes")
-    return out
+        if not value:
+            fit.error(f"expected NAME=VALUE, NAME a FieldConfig field; got {part!r}")
+        names.append(name)
+        if value.lower() in ("true", "false"):
+            tokens.append(flag(name if value.lower() == "true" else f"no_{name}"))
+        else:
+            tokens += [flag(name), *value.split()]
+    values = vars(fit.parse_args(tokens))
+    return {name: tuple(values[name]) if isinstance(values[name], list) else values[name] for name in names}
 
 
 def profile(dataset: str, out: Path, steps: int, overrides: dict) -> tuple[float, float]:
@@ -87,9 +96,10 @@ def main() -> None:
     parser.add_argument("--hashgrid-minutes", type=float, default=5.0)
     parser.add_argument("--profile", action="store_true", help="time each part of the default fit's step instead")
     parser.add_argument("--steps", type=int, help="--profile's steps (default: 300 into the finest grid)")
-    parser.add_argument("--lever", type=lever, action="append", default=[],
+    parser.add_argument("--lever", action="append", default=[],
                         help="--profile again with these FieldConfig fields changed (NAME=VALUE[,NAME=VALUE])")
     args = parser.parse_args()
+    levers = [lever(text) for text in args.lever]
     with tempfile.TemporaryDirectory() as tmp:
         dataset = args.dataset
         if dataset is None:
@@ -101,7 +111,7 @@ def main() -> None:
         if args.profile:
             steps = args.steps or FieldConfig().upsample_steps[-1] + 300
             runs = {}
-            for overrides in [{}, *args.lever]:
+            for overrides in [{}, *levers]:
                 name = ",".join(f"{k}={v}" for k, v in overrides.items()) or "default"
                 print(f"\n{name}:")
                 runs[name] = profile(dataset, Path(tmp) / f"profile{len(runs)}", steps, overrides)
@@ -110,7 +120,7 @@ def main() -> None:
             for name, (seconds, value) in runs.items():
                 print(f"| {name} | {seconds:.0f} | {seconds / runs['default'][0]:.2f}x | {value:.2f} |")
             print(f"reproduce: {COMMAND} --profile --steps {steps}" + "".join(
-                f" --lever {','.join(f'{k}={v}' for k, v in o.items())}" for o in args.lever))
+                f" --lever '{text}'" for text in args.lever))
             return
         # 4 held-out views: the hash grid renders them slowly, and evaluations are left out of the times
         budget = dict(max_minutes=60.0, max_steps=100000, checkpoint_minutes=1e9, holdout_every=25)

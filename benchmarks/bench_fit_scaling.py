@@ -72,8 +72,8 @@ def one_grid(grid: int, out: Path, steps: int) -> dict:
         b = build_town(TownConfig(grid=g)).bounds
         return float((b[2] - b[0]) * (b[3] - b[1]))
 
-    base, cap, fit = area(3), CaptureConfig(), FieldConfig()
-    side = np.sqrt(area(grid) / base)
+    cap, fit, box_area = CaptureConfig(), FieldConfig(), area(grid)
+    side = np.sqrt(box_area / area(3))
     lawnmower, orbit = round(cap.lawnmower * side), round(cap.orbit * side**2)
     images = lawnmower**2 + orbit
     scale = images / (cap.lawnmower**2 + cap.orbit)  # rays per training pixel held: steps grow with the images
@@ -81,7 +81,7 @@ def one_grid(grid: int, out: Path, steps: int) -> dict:
     upsample = [str(round(s * fit_steps / fit.max_steps)) for s in fit.upsample_steps]
     folder = out / f"grid{grid}"
     folder.mkdir(parents=True, exist_ok=True)
-    row: dict = {"grid": grid, "area_m2": area(grid), "images": images, "steps": fit_steps,
+    row: dict = {"grid": grid, "area_m2": box_area, "images": images, "steps": fit_steps,
                  "resolution": round(fit.resolution * side)}
     row["town_s"], row["town_gb"] = run_stage(
         ["town", "--grid", str(grid), "--scenario", "1", "--lawnmower", str(lawnmower), "--orbit", str(orbit),

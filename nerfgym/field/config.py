@@ -51,7 +51,8 @@ class FieldConfig:
     ema_every: int = 16
     """Steps between updates of that average, each with weight 1 - ema_decay**ema_every: a dense pass over the grid
     costs like a sparse optimiser step, so it is not done every step. 16 against 8: 0.92x the training time at the
-    same held-out PSNR (benchmarks/RESULTS.md, "the fit's levers"; voxel only)."""
+    same held-out PSNR (benchmarks/RESULTS.md, "where a fit's time goes, and the levers one at a time"; voxel
+    only)."""
     samples_per_voxel: float = 2.0
     """Samples a ray takes per voxel it crosses (the step along a ray is the voxel size over this), in training,
     evaluation and the bake alike (voxel only)."""
