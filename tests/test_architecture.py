@@ -118,9 +118,11 @@ def test_no_import_of_another_modules_underscore_names():
 
 
 # the data's path, aerial images -> field -> bake -> scene -> env -> policy -> report: a room per stage
-STAGES = ("town", "capture", "data", "field", "bake", "render", "envs", "agents", "experiments", "cli")
+STAGES = ("town", "capture", "data", "ingest", "field", "bake", "render", "envs", "agents", "experiments", "cli")
 # what a stage may not import: those after it on the path (the renderers and the env only load what the bake wrote)
 UPHILL = {
+    "nerfgym.ingest": {"nerfgym.field", "nerfgym.bake", "nerfgym.render", "nerfgym.envs", "nerfgym.agents",
+                       "nerfgym.experiments", "nerfgym.cli"},
     "nerfgym.field": {"nerfgym.bake", "nerfgym.render", "nerfgym.envs", "nerfgym.agents", "nerfgym.experiments"},
     "nerfgym.bake": {"nerfgym.envs", "nerfgym.agents", "nerfgym.experiments", "nerfgym.cli"},
     "nerfgym.render": {"nerfgym.field", "nerfgym.bake", "nerfgym.envs", "nerfgym.agents", "nerfgym.experiments"},

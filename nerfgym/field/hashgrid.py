@@ -220,7 +220,7 @@ class HashGridField:
         for a in range(0, len(u), 65536):
             x = u[a:a + 65536]
             out[a:a + 65536, 0] = self.ema(x, views[0].expand_as(x))[0]
-            rgb = sum(self.ema(x, v.expand_as(x))[1] for v in views) / len(views)
+            rgb = torch.stack([self.ema(x, v.expand_as(x))[1] for v in views]).mean(0)
             out[a:a + 65536, 1:] = torch.logit(torch.clamp(rgb, 1e-3, 1 - 1e-3))
         grid = out.reshape(*shape, 4).cpu().numpy()
         # a density that float32 rounds to 0 would have raw density -inf: 2.5e-7 /m is as empty as it gets

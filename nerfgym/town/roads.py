@@ -20,6 +20,7 @@ from itertools import product
 import numpy as np
 from highway_env.road.lane import AbstractLane, CircularLane, LineType, StraightLane
 from highway_env.road.road import RoadNetwork
+from highway_env.utils import get_class_path
 
 from nerfgym.errors import ArtifactError
 from nerfgym.io import read_artifact, write_artifact
@@ -29,6 +30,57 @@ ROAD_FORMAT = "nerfgym.road_network"
 ROAD_FORMAT_VERSION = 1
 
 LaneIndex = tuple[str, str, int]
+
+
+class PolylineLane(AbstractLane):
+    """A lane whose centre line is a polyline (M, 2) [m]: a road from a map, or a curved connector.
+
+    highway-env's own ``PolyLane`` resamples its points every metre (a 1/10-scale town's turns vanish) and does
+    not survive ``to_config``/``from_config``; this one keeps its points as given. Lateral is positive to the
+    left of the direction of travel, as in ``StraightLane``.
+    """
+
+    def __init__(self, points, width: float, line_types=None, forbidden: bool = False, speed_limit: float = 20,
+                 priority: int = 0) -> None:
+        self.points = np.asarray(points, dtype=np.float64)
+        if self.points.ndim != 2 or self.points.shape[1] != 2 or len(self.points) < 2:
+            raise ValueError(f"PolylineLane: points must be (M >= 2, 2), got shape {self.points.shape}")
+        seg = np.diff(self.points, axis=0)
+        self.seg_length = np.linalg.norm(seg, axis=1)
+        if not (self.seg_length > 0).all():
+            raise ValueError("PolylineLane: consecutive points must differ")
+        self.seg_dir = seg / self.seg_length[:, None]
+        self.seg_start = np.concatenate([[0.0], np.cumsum(self.seg_length)[:-1]])
+        self.length = float(self.seg_length.sum())
+        self.width = width
+        self.line_types = line_types or [LineType.NONE, LineType.NONE]
+        self.forbidden, self.speed_limit, self.priority = forbidden, speed_limit, priority
+
+    def _segment(self, longitudinal: float) -> int:
+        k = np.searchsorted(self.seg_start, longitudinal, side="right") - 1
+        return int(np.clip(k, 0, len(self.seg_length) - 1))
+
+    def position(self, longitudinal: float, lateral: float) -> np.ndarray:
+        k = self._segment(longitudinal)
+        d = self.seg_dir[k]
+        return self.points[k] + d * (longitudinal - self.seg_start[k]) + np.array([-d[1], d[0]]) * lateral
+
+    def heading_at(self, longitudinal: float) -> float:
+        d = self.seg_dir[self._segment(longitudinal)]
+        return float(np.arctan2(d[1], d[0]))
+
+    def width_at(self, longitudinal: float) -> float:
+        return self.width
+
+    def local_coordinates(self, position: np.ndarray) -> tuple[float, float]:
+        s, lat = local_coordinates(self, np.asarray(position, dtype=np.float64)[None])
+        return float(s[0]), float(lat[0])
+
+    def to_config(self) -> dict:
+        return {"class_path": get_class_path(self.__class__),
+                "config": {"points": self.points.tolist(), "width": self.width, "line_types": self.line_types,
+                           "forbidden": self.forbidden, "speed_limit": self.speed_limit,
+                           "priority": self.priority}}
 
 
 def intersection_name(i: int, j: int) -> str:
@@ -136,6 +188,16 @@ def local_coordinates(lane: AbstractLane, xy: np.ndarray) -> tuple[np.ndarray, n
         phi = lane.start_phase + (phi - lane.start_phase + np.pi) % (2 * np.pi) - np.pi
         r = np.linalg.norm(delta, axis=1)
         return lane.direction * (phi - lane.start_phase) * lane.radius, lane.direction * (lane.radius - r)
+    if isinstance(lane, PolylineLane):  # the nearest point over all segments, clamped to each
+        delta = xy[:, None, :] - lane.points[None, :-1]
+        t = np.clip(np.einsum("msk,sk->ms", delta, lane.seg_dir), 0.0, lane.seg_length)
+        foot = lane.points[None, :-1] + t[..., None] * lane.seg_dir
+        k = ((xy[:, None, :] - foot) ** 2).sum(-1).argmin(1)
+        m = np.arange(len(xy))
+        d, rel = lane.seg_dir[k], delta[m, k]
+        along = np.einsum("mk,mk->m", rel, d)
+        s = lane.seg_start[k] + np.where((k == 0) | (k == len(lane.seg_length) - 1), along, t[m, k])
+        return s, d[:, 0] * rel[:, 1] - d[:, 1] * rel[:, 0]
     raise TypeError(f"local_coordinates: unsupported lane type {type(lane).__name__}")
 
 
@@ -163,6 +225,8 @@ def drivable_raster(net: RoadNetwork, bounds: tuple[float, float, float, float],
     for idx in lane_indices(net):
         lane = net.get_lane(idx)
         s = np.linspace(0, lane.length, 16)
+        if isinstance(lane, PolylineLane):
+            s = np.union1d(s, lane.seg_start)  # its corners too, which 16 samples may miss
         pts = np.array([lane.position(v, lat) for v in s for lat in (-lane.width / 2, lane.width / 2)])
         c0, r0 = np.floor((pts.min(0) - (xmin, ymin)) / resolution).astype(int) - 1
         c1, r1 = np.ceil((pts.max(0) - (xmin, ymin)) / resolution).astype(int) + 1

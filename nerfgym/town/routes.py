@@ -28,20 +28,46 @@ NAMED_ROUTES: dict[str, list[str]] = {
 
 
 def lanes_through(net: RoadNetwork, nodes: list[str]) -> list[LaneIndex]:
-    """The lanes that drive through intersections ``nodes`` in order."""
+    """The lanes that drive through intersections ``nodes`` in order. Between two that no road joins, the
+    shortest way by length (a map's routes need name only where they start, turn off and end)."""
     if len(nodes) < 2:
         raise ConfigError(f"route: needs at least two intersections, got {nodes}")
     lanes: list[LaneIndex] = []
     for k, (a, b) in enumerate(zip(nodes[:-1], nodes[1:], strict=True)):
         road = (f"{a}>{b}:o", f"{a}>{b}:i", 0)
         if road[1] not in net.graph.get(road[0], {}):
-            raise ConfigError(f"route: no road from intersection {a!r} to {b!r} in this road network")
+            lanes += _shortest(net, lanes[-1][1] if lanes else None, a, b)
+            continue
         if lanes:
-            lanes.append((f"{nodes[k - 1]}>{a}:i", f"{a}>{b}:o", 0))
-            if lanes[-1][1] not in net.graph.get(lanes[-1][0], {}):
+            lanes.append((lanes[-1][1], road[0], 0))
+            if road[0] not in net.graph.get(lanes[-1][0], {}):
                 raise ConfigError(f"route: cannot turn from {nodes[k - 1]!r} through {a!r} to {b!r} (no U-turns)")
         lanes.append(road)
     return lanes
+
+
+def _shortest(net: RoadNetwork, arrived: str | None, a: str, b: str) -> list[LaneIndex]:
+    """The shortest lanes from intersection a (arrived by lane node ``arrived``, or leaving it any way) to b."""
+    import networkx as nx
+
+    graph = nx.DiGraph()
+    for u, out in net.graph.items():
+        for v, lanes in out.items():
+            graph.add_edge(u, v, length=lanes[0].length)
+    start, goal = ("start",), ("goal",)  # tuples: no lane node is named so
+    sources = [arrived] if arrived else [u for u in net.graph if u.startswith(f"{a}>") and u.endswith(":o")]
+    targets = [u for u in graph.nodes if isinstance(u, str) and u.endswith(f">{b}:i")]
+    for name, found in ((a, sources), (b, targets)):
+        if not found:
+            raise ConfigError(f"route: no road {'leaves' if name == a else 'reaches'} intersection {name!r} in "
+                              "this road network")
+    graph.add_edges_from([(start, u, {"length": 0.0}) for u in sources])
+    graph.add_edges_from([(u, goal, {"length": 0.0}) for u in targets])
+    try:
+        path = nx.shortest_path(graph, start, goal, weight="length")[1:-1]
+    except nx.NetworkXNoPath:
+        raise ConfigError(f"route: no way from intersection {a!r} to {b!r} in this road network") from None
+    return [(u, v, 0) for u, v in zip(path[:-1], path[1:], strict=True)]
 
 
 @dataclass

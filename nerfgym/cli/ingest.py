@@ -1,0 +1,81 @@
+"""``nerfgym roads`` and ``nerfgym poses``: a user's own map and drone images into nerfgym's formats.
+
+``roads`` reads an OpenStreetMap export and writes a ``road_network.json`` and a PNG of its lanes beside it
+(:mod:`nerfgym.ingest.osm`); ``poses`` reads a folder of images (and GPS positions) and writes a
+``transforms.json`` in nerfgym's world frame (:mod:`nerfgym.ingest.sfm`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from nerfgym.cli.args import nonnegative_float
+
+
+def add_roads(sub: argparse._SubParsersAction) -> None:
+    """The ``roads`` subcommand's parser."""
+    parser = sub.add_parser("roads", help="build a road network from an OpenStreetMap export",
+                            description="Read the drivable ways of an OpenStreetMap file (.osm XML or .osm.pbf) and "
+                                        "write highway-env's road network as OUT (road_network.json), with a PNG "
+                                        "of its lanes beside it. Intersections are named by their OSM node ids.")
+    parser.add_argument("--osm", required=True, help="the OpenStreetMap export")
+    parser.add_argument("--out", required=True, help="the road network JSON to write (e.g. mycity/road_network.json)")
+    parser.add_argument("--origin", default=None,
+                        help="LAT,LON[,ALT] of the world frame's origin (default: the centre of the roads); give "
+                             "nerfgym poses the same, so that the cameras and the roads share the frame")
+    parser.add_argument("--corner-radius", type=nonnegative_float, default=None, dest="corner_radius",
+                        help="kerb radius at intersections [m] (default: 2/3 of the lane width)")
+    parser.add_argument("--lane-width", type=nonnegative_float, default=None, dest="lane_width",
+                        help="lane width [m] where a way has no width tag (default: per road class)")
+    parser.add_argument("--route", action="append", default=None,
+                        help="check a route: OSM node ids separated by spaces, the shortest way between each two "
+                             "(repeat for more)")
+    parser.set_defaults(func=run_roads)
+
+
+def run_roads(args: argparse.Namespace) -> None:
+    from nerfgym.ingest.geo import LocalFrame
+    from nerfgym.ingest.osm import osm_road_network, read_osm
+    from nerfgym.town.roads import lane_indices, save_road_network
+    from nerfgym.town.routes import Route
+
+    origin = LocalFrame.parse(args.origin) if args.origin else None
+    roads = read_osm(args.osm, origin)
+    net = osm_road_network(roads, corner_radius=args.corner_radius, lane_width=args.lane_width)
+    routes = [Route.build(net, r.split()) for r in args.route or []]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    config = {"source": str(args.osm), "origin": roads.frame.to_dict(), "corner_radius": args.corner_radius,
+              "lane_width": args.lane_width}
+    save_road_network(out, net, config)
+    plot_lanes(net, out.with_suffix(".png"), routes)
+    f = roads.frame
+    skipped = ", ".join(f"{k} x{v}" for k, v in sorted(roads.skipped.items()))
+    print(f"wrote {out}: {len(roads.ways)} drivable ways, {len(lane_indices(net))} lanes, origin {f.lat:.7f},"
+          f"{f.lon:.7f}" + (f"; left out {skipped}" if skipped else "") + f"; its lanes in {out.with_suffix('.png')}")
+    for r in routes:
+        print(f"route {r.name}: {r.length:.1f} m through {len(r.lanes)} lanes")
+
+
+def plot_lanes(net, path: Path, routes=()) -> None:
+    """Every lane's centre line (roads dark, connectors light) and the routes over them, in world metres."""
+    import numpy as np
+
+    from nerfgym.plots import pyplot, save_figure
+    from nerfgym.town.roads import is_road_segment, lane_indices
+
+    fig, ax = pyplot().subplots(figsize=(7, 7), dpi=110)
+    for idx in lane_indices(net):
+        lane = net.get_lane(idx)
+        xy = np.array([lane.position(s, 0.0) for s in np.linspace(0, lane.length, max(2, int(lane.length * 4) + 2,
+                                                                                        12))])
+        ax.plot(xy[:, 0], xy[:, 1], color="0.25" if is_road_segment(idx) else "0.7", lw=0.8)
+    for r in routes:
+        ax.plot(r.xy[:, 0], r.xy[:, 1], lw=2.5, alpha=0.7, label=r.name[:40])
+    if routes:
+        ax.legend(fontsize=7)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    save_figure(fig, path)

@@ -1,0 +1,148 @@
+"""A user's own data: roads from OpenStreetMap, the world frame on the Earth (and, slow, poses from images)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nerfgym.errors import ArtifactError, ConfigError
+from nerfgym.ingest.geo import LocalFrame
+from nerfgym.ingest.osm import osm_road_network, read_osm, town_osm, way_lanes, write_osm
+from nerfgym.town import TownConfig
+from nerfgym.town.roads import PolylineLane, build_road_network, lane_indices, load_road_network, on_road
+from nerfgym.town.routes import NAMED_ROUTES, Route
+
+FRAME = LocalFrame(42.3601, -71.0942)  # a chosen latitude and longitude
+
+
+def test_the_local_frame_is_metres_east_and_north_and_inverts():
+    xy = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 100.0], [-350.0, 220.0]])
+    lat, lon = FRAME.to_geodetic(xy)
+    assert lat[0] == pytest.approx(FRAME.lat) and lon[0] == pytest.approx(FRAME.lon)
+    assert lat[1] == pytest.approx(FRAME.lat, abs=1e-6) and lon[1] > FRAME.lon  # east
+    assert lat[2] > FRAME.lat and lon[2] == pytest.approx(FRAME.lon, abs=1e-9)  # north
+    assert np.abs(FRAME.to_local(lat, lon) - xy).max() < 1e-6
+    # 100 m north is 100 m on the ellipsoid: 0.000899 deg of latitude here
+    assert (lat[2] - FRAME.lat) * 111_085 == pytest.approx(100, rel=2e-3)
+    with pytest.raises(ConfigError, match="--origin"):
+        LocalFrame.parse("42.3")
+
+
+@pytest.fixture(scope="module")
+def town_roads(tmp_path_factory):
+    """The reference town's roads written as OSM around FRAME, read back, and the names' map."""
+    path = tmp_path_factory.mktemp("osm") / "town.osm"
+    config = TownConfig()
+    ids = town_osm(path, config, FRAME)
+    roads = read_osm(path, FRAME)
+    return build_road_network(config), osm_road_network(roads), {k: str(v) for k, v in ids.items()}, roads
+
+
+def _renamed(node: str, names: dict[str, str]) -> str:
+    ab, end = node.split(":")
+    a, b = ab.split(">")
+    return f"{names[a]}>{names[b]}:{end}"
+
+
+def test_the_reference_towns_roads_come_back_from_osm_within_5_cm(town_roads):
+    ref, net, names, roads = town_roads
+    assert roads.skipped == {"footway": 1}  # the footway is no road
+    assert len(lane_indices(net)) == len(lane_indices(ref))
+    worst = 0.0
+    for u, v, k in lane_indices(ref):
+        mine, theirs = ref.get_lane((u, v, k)), net.get_lane((_renamed(u, names), _renamed(v, names), k))
+        pts = np.array([mine.position(s, 0.0) for s in np.linspace(0, mine.length, 40)])
+        dense = np.array([theirs.position(s, 0.0) for s in np.linspace(0, theirs.length, 1500)])
+        worst = max(worst, np.sqrt(((pts[:, None] - dense[None]) ** 2).sum(-1)).min(1).max(),
+                    abs(mine.length - theirs.length))
+    assert worst < 0.05
+
+
+@pytest.mark.parametrize("name", sorted(NAMED_ROUTES))
+def test_the_same_routes_drive_through_the_osm_node_ids(town_roads, name):
+    ref, net, names, _ = town_roads
+    a = Route.build(ref, name)
+    b = Route.build(net, [names[n] for n in NAMED_ROUTES[name]])
+    assert b.length == pytest.approx(a.length, abs=0.05)
+    s = np.linspace(0, a.length, 200)
+    assert np.abs(a.at(s)[0] - b.at(s)[0]).max() < 0.05
+
+
+def test_a_route_from_a_to_b_takes_the_shortest_way(town_roads):
+    ref, net, names, _ = town_roads
+    route = Route.build(net, [names["0,0"], names["2,2"]])
+    # two blocks east and two north, however it turns: 4 blocks less the corners the turns cut
+    assert route.length < 4 * TownConfig().block
+    assert route.lanes[0][0].startswith(f"{names['0,0']}>") and route.lanes[-1][1].endswith(f">{names['2,2']}:i")
+    with pytest.raises(ConfigError, match="no road reaches intersection '99'"):
+        Route.build(net, [names["0,0"], "99"])
+
+
+def test_a_map_way_with_a_bend_lanes_and_tags(tmp_path):
+    """A one-way, three-lane road with a bend, and a two-way road without tags meeting it."""
+    nodes = {1: np.array([0.0, 0.0]), 2: np.array([40.0, 0.0]), 3: np.array([80.0, 30.0]), 4: np.array([40.0, -50.0])}
+    ways = [(10, [1, 2, 3], {"highway": "primary", "oneway": "yes", "lanes": "3", "width": "10.5 m"}),
+            (11, [2, 4], {"highway": "residential"})]
+    path = tmp_path / "bend.osm"
+    write_osm(path, FRAME, nodes, ways)
+    net = osm_road_network(read_osm(path, FRAME))
+    assert len(net.graph["1>2:o"]["1>2:i"]) == 3 and "2>1:o" not in net.graph  # one way, three lanes
+    assert len(net.graph["2>3:o"]["2>3:i"]) == 3
+    for a, b in (("2", "4"), ("4", "2")):  # two way, one lane each, 3 m (a residential lane)
+        assert net.get_lane((f"{a}>{b}:o", f"{a}>{b}:i", 0)).width_at(0) == pytest.approx(3.0)
+    lanes = net.graph["1>2:o"]["1>2:i"]
+    offsets = sorted(float(lane.position(5.0, 0)[1]) for lane in lanes)  # centred on the way, 3.5 m apart
+    assert offsets == pytest.approx([-3.5, 0.0, 3.5], abs=0.02)
+    connector = net.graph["1>2:i"]["2>3:o"][0]  # the bend is a curved connector
+    assert isinstance(connector, PolylineLane)
+    assert on_road(net, np.array([[20.0, 0.2], [60.0, 15.0], [20.0, 30.0]])).tolist() == [True, True, False]
+    assert Route.build(net, ["1", "4"]).length > 40  # 1 -> 2 then right, south to 4
+
+
+def test_the_road_network_json_round_trips_polyline_lanes(tmp_path, town_roads):
+    from nerfgym.cli import main
+
+    _, net, _, roads = town_roads
+    out = tmp_path / "mycity" / "road_network.json"
+    assert main(["roads", "--osm", str(roads.path), "--out", str(out), "--origin", f"{FRAME.lat},{FRAME.lon}"]) == 0
+    again = load_road_network(out)
+    assert lane_indices(again) == lane_indices(net)
+    assert out.with_suffix(".png").is_file()
+    for idx in lane_indices(net)[:20]:
+        a, b = net.get_lane(idx), again.get_lane(idx)
+        assert type(a) is type(b) and np.allclose(a.position(a.length / 3, 0.1), b.position(a.length / 3, 0.1))
+
+
+def test_bad_osm_files_name_the_file_and_write_nothing(tmp_path, capsys):
+    from nerfgym.cli import main
+
+    out = tmp_path / "road_network.json"
+    empty = tmp_path / "no_roads.osm"
+    write_osm(empty, FRAME, {1: np.zeros(2), 2: np.ones(2)}, [(5, [1, 2], {"highway": "footway"})])
+    broken = tmp_path / "broken.osm"
+    broken.write_text("<osm version='0.6'><way id='1'><nd ref='7'/><nd ref='8'/><tag k='highway' "
+                      "v='residential'/></way></osm>")
+    garbage = tmp_path / "garbage.osm"
+    garbage.write_text("not xml <<")
+    cases = [(empty, "no drivable roads.*found footway x1"), (broken, "refers to a node the file does not hold"),
+             (garbage, "not readable as an OpenStreetMap file"), (tmp_path / "missing.osm", "file not found")]
+    for path, message in cases:
+        with pytest.raises(ArtifactError, match=message):
+            read_osm(path)
+        assert main(["roads", "--osm", str(path), "--out", str(out)]) == 2
+        assert str(path) in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.glob("*.tmp*"))
+
+
+def test_bad_options_are_refused(town_roads):
+    for option in ({"lane_width": -1.0}, {"lane_width": 0.0}, {"corner_radius": -0.1}):
+        with pytest.raises(ConfigError, match=next(iter(option))):
+            osm_road_network(town_roads[3], **option)
+
+
+def test_way_tags_fall_back_to_the_defaults():
+    assert way_lanes({"highway": "residential"}) == (1, 1, 3.0)
+    assert way_lanes({"highway": "motorway", "lanes": "3"}) == (3, 0, 3.6)  # a motorway is one way
+    assert way_lanes({"highway": "primary", "oneway": "-1", "lanes": "2"}) == (0, 2, 3.5)
+    assert way_lanes({"highway": "secondary", "lanes": "2;3", "width": "wide"}) == (1, 1, 3.25)
+    assert way_lanes({"highway": "tertiary", "lanes": "4", "lanes:forward": "3", "width": "14"}) == (3, 1, 3.5)
