@@ -5,7 +5,8 @@ Every other module imports these helpers instead of re-deriving a convention.
 * **World frame**: metres, x east, y north, z up; the ground is z = 0. Yaw is measured from +x,
   counter-clockwise, in radians (degrees appear only in reports).
 * **Camera frame**: OpenGL / NeRF convention, as instant-ngp and nerfstudio write
-  `transforms.json`: the camera looks down its -z axis, +y is up in the image, +x is right.
+  `transforms.json`: the camera looks down its -z axis, +y is up in the image, +x is right
+  (COLMAP's cameras convert with :data:`OPENGL_FROM_OPENCV`).
 * **Poses**: ``c2w`` is a 4x4 camera-to-world matrix (``T_world_cam``) in that convention.
 * **Intrinsics**: a pinhole :class:`Camera` (fx, fy, cx, cy in pixels; width, height). Pixel
   (u, v) has its centre at (u + 0.5, v + 0.5); v grows downwards in the image.
@@ -22,6 +23,8 @@ import numpy as np
 from nerfgym.errors import ConfigError
 
 UP = np.array([0.0, 0.0, 1.0])  # world up (+z)
+OPENGL_FROM_OPENCV = np.diag([1.0, -1.0, -1.0])
+"""Camera axes: OpenCV's and COLMAP's (x right, y down, looking along +z) to ours; ``R_ours = R_opencv @ this``."""
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nerfgym.errors import ArtifactError, ConfigError
+from nerfgym.errors import ArtifactError, ConfigError, DatasetError
 from nerfgym.ingest.geo import LocalFrame
 from nerfgym.ingest.osm import osm_road_network, read_osm, town_osm, way_lanes, write_osm
 from nerfgym.town import TownConfig
@@ -146,3 +146,91 @@ def test_way_tags_fall_back_to_the_defaults():
     assert way_lanes({"highway": "primary", "oneway": "-1", "lanes": "2"}) == (0, 2, 3.5)
     assert way_lanes({"highway": "secondary", "lanes": "2;3", "width": "wide"}) == (1, 1, 3.25)
     assert way_lanes({"highway": "tertiary", "lanes": "4", "lanes:forward": "3", "width": "14"}) == (3, 1, 3.5)
+
+
+# -- poses from images -------------------------------------------------------------------------------------------
+
+def _similarity(rng):
+    from nerfgym.cameras import rotation_from_axis_angle
+
+    return float(rng.uniform(0.2, 5.0)), rotation_from_axis_angle(rng.normal(size=3)), rng.normal(0, 10, 3)
+
+
+def test_umeyama_recovers_a_similarity():
+    from nerfgym.ingest.sfm import umeyama
+
+    rng = np.random.default_rng(0)
+    src = rng.normal(size=(30, 3))
+    s, r, t = _similarity(rng)
+    got = umeyama(src, s * src @ r.T + t)
+    assert got[0] == pytest.approx(s, rel=1e-9)
+    assert np.allclose(got[1], r, atol=1e-9) and np.allclose(got[2], t, atol=1e-9)
+
+
+def test_gps_that_disagrees_with_the_reconstruction_is_refused():
+    from nerfgym.ingest.sfm import gps_similarity
+
+    rng = np.random.default_rng(1)
+    centres = rng.uniform(-1, 1, (40, 3))
+    names = [f"frame_{k:05d}.png" for k in range(40)]
+    s, r, t = _similarity(rng)
+    truth = s * centres @ r.T + t
+    noisy = {n: p + rng.normal(0, 0.02 * s, 3) for n, p in zip(names, truth, strict=True)}
+    got = gps_similarity(names, centres, noisy, 0.25)
+    assert got[0] == pytest.approx(s, rel=0.02) and got[3] < 0.1 * s
+    shuffled = dict(zip(names, rng.permutation(list(noisy.values())), strict=True))  # matched to the wrong images
+    with pytest.raises(DatasetError, match="disagree with the reconstruction"):
+        gps_similarity(names, centres, shuffled, 0.25, "gps.csv")
+    with pytest.raises(DatasetError, match="positions for 2 of the 40"):
+        gps_similarity(names, centres, {n: noisy[n] for n in names[:2]}, 0.25)
+
+
+def test_the_ground_plane_is_found_under_roofs_and_trees():
+    from nerfgym.ingest.sfm import ground_plane
+
+    rng = np.random.default_rng(2)
+    ground = np.column_stack([rng.uniform(-5, 5, (600, 2)), rng.normal(0, 0.002, 600)])
+    roofs = np.column_stack([rng.uniform(-1, 1, (300, 2)), np.full(300, 0.6)])  # one big flat roof
+    trees = rng.normal([2, 2, 0.4], 0.2, (200, 3))
+    tilt = np.array([[1, 0, 0], [0, np.cos(0.1), -np.sin(0.1)], [0, np.sin(0.1), np.cos(0.1)]])
+    n, d, share = ground_plane(np.vstack([ground, roofs, trees]) @ tilt.T + [0, 0, 3.0], np.array([0, 0, 1.0]),
+                               0.01, rng)
+    assert np.degrees(np.arccos(n @ tilt[:, 2])) < 0.1 and d == pytest.approx(3.0 * n[2], abs=0.002)
+    assert share == pytest.approx(600 / 1100, abs=0.02)
+
+
+def test_bad_image_folders_and_gps_files_name_what_is_wrong(tmp_path):
+    from nerfgym.ingest.sfm import list_images, read_gps
+    from nerfgym.io import write_png
+
+    folder = tmp_path / "images"
+    for k, (w, h) in enumerate([(64, 48), (64, 48), (80, 60)]):
+        write_png(folder / f"img{k}.png", np.zeros((h, w, 3), np.uint8))
+    with pytest.raises(DatasetError, match="mixed sizes: img2.png is 80 x 60, img0.png is 64 x 48"):
+        list_images(folder)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DatasetError, match="found 0 images"):
+        list_images(tmp_path / "empty")
+    gps = tmp_path / "gps.csv"
+    for text, message in (("a,b,c\n1,2,3\n", "expected a CSV header"), ("name,x,y,z\nimg0.png,1,oops,3\n",
+                                                                         "row 2: expected numbers"),
+                          ("name,lat,lon,alt\nimg0.png,42.3,-71.1,10\n", "need the world frame's origin")):
+        gps.write_text(text)
+        with pytest.raises((DatasetError, ConfigError), match=message):
+            read_gps(gps)
+    gps.write_text("name,lat,lon,alt\nimg0.png,42.3601,-71.0942,12.5\n")
+    assert np.allclose(read_gps(gps, LocalFrame(42.3601, -71.0942, 10.0))["img0.png"], [0, 0, 2.5], atol=1e-6)
+
+
+def test_a_capture_that_structure_from_motion_cannot_register_is_refused(tmp_path):
+    """Images of noise share no structure: nothing registers, the error says how many did, nothing is written."""
+    from nerfgym.cli import main
+    from nerfgym.io import write_png
+
+    rng = np.random.default_rng(3)
+    for k in range(4):
+        write_png(tmp_path / "images" / f"noise{k}.png", rng.integers(0, 255, (96, 128, 3), dtype=np.uint8))
+    gps = tmp_path / "gps.csv"
+    gps.write_text("name,x,y,z\n" + "".join(f"noise{k}.png,{k},0,3\n" for k in range(4)))
+    assert main(["poses", str(tmp_path / "images"), "--out", str(tmp_path / "ds"), "--gps", str(gps)]) == 2
+    assert sorted(p.name for p in (tmp_path / "ds").iterdir()) == []

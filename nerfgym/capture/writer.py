@@ -5,7 +5,8 @@ Layout: ``road_network.json`` and ``scene.json`` (copies of the town's), ``image
 PNG of :class:`~nerfgym.town.config.Label`) and ``transforms.json``. The JSON is written last, so
 a folder with one is complete. nerfgym's own metadata (format version, the producing config, the
 scene box) sits under the ``"nerfgym"`` key, which other tools ignore. With pose noise,
-``transform_matrix`` holds the noisy pose and ``true_transform_matrix`` the true one.
+``transform_matrix`` holds the noisy pose, ``true_transform_matrix`` the true one, and ``"pose_noise"`` is true
+(the fit then refines the poses by default).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def write_capture(out_dir: str | os.PathLike, renderer: LabelRenderer, c2w: np.n
         "nerfgym": {
             "format": CAPTURE_FORMAT, "format_version": CAPTURE_FORMAT_VERSION, "kind": kind,
             "config": config, "scene_box": np.asarray(scene_box).tolist(), "depth_unit": "mm",
-            "road_network": ROADS_FILE, "scene": SCENE_FILE,
+            "road_network": ROADS_FILE, "scene": SCENE_FILE, "pose_noise": true_c2w is not None,
         },
     }
     path = out_dir / "transforms.json"

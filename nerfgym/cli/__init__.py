@@ -10,7 +10,7 @@ from nerfgym.cli.bake import add_bake
 from nerfgym.cli.collect import add_collect
 from nerfgym.cli.experiments import add_compare, add_reproduce, add_table
 from nerfgym.cli.field import add_eval, add_fit, add_render
-from nerfgym.cli.ingest import add_roads
+from nerfgym.cli.ingest import add_poses, add_roads
 from nerfgym.cli.town import add_town
 from nerfgym.errors import NerfgymError
 
@@ -24,8 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``nerfgym`` parser, one subparser per subcommand."""
     parser = argparse.ArgumentParser(prog="nerfgym", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=CommandParser)
-    for add in (add_town, add_roads, add_fit, add_eval, add_render, add_bake, add_collect, add_reproduce, add_compare,
-                add_table):
+    for add in (add_town, add_roads, add_poses, add_fit, add_eval, add_render, add_bake, add_collect, add_reproduce,
+                add_compare, add_table):
         add(sub)
     return parser
 

@@ -100,7 +100,7 @@ def add_config_args(parser: argparse.ArgumentParser, cls: type, skip: tuple[str,
         doc = f"{docs.get(f.name, '')} (default: {f.default})"
         kind = str(f.type)
         number: Callable[[str], Any] = finite_float if "float" in kind else natural if f.name == "seed" else integer
-        if kind == "bool":
+        if kind in ("bool", "bool | None"):  # None: the flag not given
             parser.add_argument(flag(f.name), action=argparse.BooleanOptionalAction, default=f.default, dest=f.name,
                                 help=doc)
         elif kind.startswith("tuple["):

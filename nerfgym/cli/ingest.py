@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from nerfgym.cli.args import nonnegative_float
+from nerfgym.cli.args import CommandParser, add_config_args, config_from_args, nonnegative_float
 
 
 def add_roads(sub: argparse._SubParsersAction) -> None:
@@ -79,3 +79,61 @@ def plot_lanes(net, path: Path, routes=()) -> None:
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
     save_figure(fig, path)
+
+
+def add_poses(sub: argparse._SubParsersAction) -> None:
+    """The ``poses`` subcommand's parser."""
+    from nerfgym.ingest.sfm import PosesConfig
+
+    parser = sub.add_parser("poses", help="camera poses from aerial images (structure from motion, pycolmap)",
+                            description="Reconstruct the cameras of a folder of aerial images with pycolmap (SIFT, "
+                                        "exhaustive matching, incremental mapping, on the CPU) and write OUT/"
+                                        "transforms.json in nerfgym's world frame: metres, z up, the ground at z = 0, "
+                                        "x east. Scale and heading come from --gps, or from --known-distance.",
+                            configure=configure_poses)
+    parser.add_argument("images", help="folder of the aerial images (one camera, one size, no lens distortion)")
+    parser.add_argument("--out", required=True, help="dataset folder to write (transforms.json, images/, colmap/)")
+    parser.add_argument("--gps", default=None,
+                        help="CSV of camera positions: header name,x,y,z (world metres) or name,lat,lon,alt")
+    parser.add_argument("--origin", default=None,
+                        help="LAT,LON[,ALT] of the world frame's origin, for a lat/lon GPS file (use nerfgym roads' "
+                             "origin, so that the cameras and the roads share the frame)")
+    parser.add_argument("--known-distance", nargs=3, default=None, dest="known_distance",
+                        metavar=("IMAGE_A", "IMAGE_B", "METRES"),
+                        help="without GPS: two images whose camera centres are METRES apart set the scale")
+    parser.add_argument("--roads", default=None, help="a road network JSON to copy beside the dataset (the fit's road "
+                                                      "prior reads it there)")
+    add_config_args(parser, PosesConfig)
+    parser.set_defaults(func=run_poses)
+
+
+def configure_poses(parser: CommandParser, args: argparse.Namespace) -> None:
+    """``args.poses_config`` and the known distance's number from the flags."""
+    from nerfgym.ingest.sfm import PosesConfig
+
+    args.poses_config = config_from_args(parser, PosesConfig, args)
+    if args.known_distance is not None:
+        a, b, metres = args.known_distance
+        try:
+            args.known_distance = (a, b, float(metres))
+        except ValueError:
+            parser.error(f"argument --known-distance: expected IMAGE_A IMAGE_B METRES, got {metres!r} for METRES")
+
+
+def run_poses(args: argparse.Namespace) -> None:
+    import shutil
+
+    from nerfgym.ingest.geo import LocalFrame
+    from nerfgym.ingest.sfm import estimate_poses
+    from nerfgym.scene_folder import ROADS_FILE
+    from nerfgym.town.roads import load_road_network
+
+    if args.roads:
+        load_road_network(args.roads)  # refused before the reconstruction, not after
+    origin = LocalFrame.parse(args.origin) if args.origin else None
+    report = estimate_poses(args.images, args.out, gps=args.gps, origin=origin, known_distance=args.known_distance,
+                            config=args.poses_config)
+    if args.roads:
+        shutil.copyfile(args.roads, Path(args.out) / ROADS_FILE)
+    took = ", ".join(f"{k} {v:.0f} s" for k, v in report.seconds.items())
+    print(f"wrote {Path(args.out) / 'transforms.json'}: {report.summary()} ({took})")

@@ -12,7 +12,10 @@ Both forms store camera-to-world poses in the OpenGL convention that nerfgym use
   ``integer_depth_scale``); 0 means unknown and loads as NaN;
 * ``applied_transform`` (nerfstudio) is kept for the caller; poses are not changed by it;
 * ``true_transform_matrix`` (nerfgym, with pose noise) loads as :attr:`Dataset.true_c2w`, and
-  ``semantics_file_path`` (nerfgym) as :attr:`Dataset.semantics`.
+  ``semantics_file_path`` (nerfgym) as :attr:`Dataset.semantics`;
+* under the top-level ``nerfgym`` key (:attr:`Dataset.metadata`): ``scene_box`` [[xmin, ymin, zmin], [xmax, ymax,
+  zmax]] in metres, the box the field is fitted in (required by the fit), and ``pose_noise`` (true: the poses are
+  GPS-grade, and the fit refines them by default).
 
 Every problem raises :class:`~nerfgym.errors.DatasetError` naming the file, the frame and the field.
 """

@@ -121,8 +121,9 @@ class FieldConfig:
     """Distance above the road from which the prior rays start [m] (the drone's height)."""
     holdout_every: int = 10
     """Every n-th aerial image is held out for evaluation."""
-    pose_refine: bool = False
-    """Optimise a per-image SE(3) correction of the camera poses."""
+    pose_refine: bool | None = None
+    """Optimise a per-image SE(3) correction of the camera poses. None: when the dataset says its poses are noisy
+    (``"pose_noise": true`` in its transforms.json's ``nerfgym`` block, as ``nerfgym town --pose-noise-m`` writes)."""
     pose_lr: float = 1e-3
     """Adam learning rate of the pose rotation corrections [rad]."""
     pose_lr_translation: float = 2e-4

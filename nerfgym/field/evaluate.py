@@ -62,7 +62,7 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
     """
     run = Path(run)
     tr = trainer or Trainer.from_run(run)
-    if tr.config.pose_refine:
+    if tr.pose_refine:
         tr.align_holdout()
     poses = tr.current_poses()
     aerial, rows = [], []

@@ -47,8 +47,8 @@ def scene_box(ds: Dataset) -> np.ndarray:
     """(2, 3) box [m] the field lives in: the dataset's ``scene_box`` padded a little below the ground."""
     box = ds.metadata.get("scene_box")
     if box is None:
-        raise DatasetError(f"{ds.path}: no 'nerfgym.scene_box'; give the scene box of your capture "
-                           "(--scene-box xmin ymin zmin xmax ymax zmax)")
+        raise DatasetError(f"{ds.path}: no 'nerfgym.scene_box'; add the box the field lives in, in metres: "
+                           '"nerfgym": {"scene_box": [[xmin, ymin, 0], [xmax, ymax, zmax]]} (nerfgym poses writes it)')
     box = np.array(box, dtype=np.float64)
     box[0, 2] -= 0.05
     box[1, 2] += 0.1
@@ -94,6 +94,8 @@ class Trainer:
         self.dataset_path = Path(dataset).resolve()
         self.ds = load_transforms(self.dataset_path)
         self.camera = self.ds.camera(0)
+        self.pose_refine = (bool(self.ds.metadata.get("pose_noise")) if config.pose_refine is None
+                            else config.pose_refine)
         self.box = scene_box(self.ds)
         self.train_idx, self.held_idx = split(len(self.ds), config.holdout_every)
         self.rng = np.random.default_rng(seed)
@@ -262,7 +264,7 @@ class Trainer:
             prof = self._profile_step()
             with timed(prof, "sampling"):
                 img, o, d, jitter, rgb, depth, w_rgb, w_depth = self.batch()
-            refine = cfg.pose_refine and self.step >= cfg.pose_warmup
+            refine = self.pose_refine and self.step >= cfg.pose_warmup
             with timed(prof, "step"):
                 pred, loss, g_o, g_d = self.field.train_step(o, d, jitter, rgb, depth, w_rgb, w_depth, lr_scale,
                                                              refine)
