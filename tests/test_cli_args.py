@@ -24,15 +24,17 @@ from nerfgym.capture import CaptureConfig
 from nerfgym.cli import build_parser
 from nerfgym.errors import ConfigError
 from nerfgym.field.config import FieldConfig
+from nerfgym.ingest.sfm import PosesConfig
 from nerfgym.town import TownConfig
 
 REQUIRED = {"town": ["--out", "o"], "fit": ["data", "--out", "o"], "eval": ["run"],
             "render": ["run", "--poses", "p", "--out", "o"], "bake": ["run", "--out", "o"],
-            "collect": ["--out", "o.npz"], "reproduce": ["--out", "o"], "compare": ["a", "b"], "table": ["run"]}
+            "collect": ["--out", "o.npz"], "reproduce": ["--out", "o"], "compare": ["a", "b"], "table": ["run"],
+            "roads": ["--osm", "m.osm", "--out", "o.json"], "poses": ["images", "--out", "o"]}
 """The least each subcommand parses with."""
 
 CONFIGS = {"town": (TownConfig, CaptureConfig), "fit": (FieldConfig,), "bake": (SurfaceBakeConfig,),
-           "collect": (AugmentConfig,)}
+           "collect": (AugmentConfig,), "poses": (PosesConfig,)}
 """The configs whose fields a subcommand's flags are."""
 
 BUILDS = {"collect": ["--perturbations", "5"]}
@@ -42,7 +44,8 @@ OWN = {("fit", "--seed"): (int, 0), ("eval", "--views"): (int, 1), ("collect", "
        ("collect", "--noise"): (float, 0.0), ("collect", "--wander"): (float, 0.0),
        ("collect", "--perturbations"): (int, 0), ("collect", "--seed"): (int, 0),
        ("reproduce", "--seed"): (int, 0), ("reproduce", "--seeds"): (int, 1), ("reproduce", "--workers"): (int, 1),
-       ("reproduce", "--world-seed"): (int, 0)}
+       ("reproduce", "--world-seed"): (int, 0), ("roads", "--corner-radius"): (float, 0.0),
+       ("roads", "--lane-width"): (float, 0.0)}
 """The command line's own numeric flags: (kind, the least value allowed); none has an upper bound."""
 
 SETTINGS = settings(max_examples=15, deadline=None)
