@@ -234,3 +234,15 @@ def test_a_capture_that_structure_from_motion_cannot_register_is_refused(tmp_pat
     gps.write_text("name,x,y,z\n" + "".join(f"noise{k}.png,{k},0,3\n" for k in range(4)))
     assert main(["poses", str(tmp_path / "images"), "--out", str(tmp_path / "ds"), "--gps", str(gps)]) == 2
     assert sorted(p.name for p in (tmp_path / "ds").iterdir()) == []
+
+
+def test_gps_pairs_match_each_image_with_its_nearest():
+    from nerfgym.ingest.sfm import gps_pairs
+
+    names = [f"img{k}.png" for k in range(10)]
+    positions = {n: np.array([float(k), 0.0, 3.0]) for k, n in enumerate(names[:9])}  # a line; img9 has no GPS
+    pairs = gps_pairs(positions, names, 2)
+    assert ("img0.png", "img1.png") in pairs and ("img0.png", "img2.png") in pairs
+    assert ("img0.png", "img3.png") not in pairs  # three along: not among img0's two nearest, nor img3's
+    assert sum("img9.png" in p for p in pairs) == 9  # without a position: matched with every image
+    assert len(set(pairs)) == len(pairs) and all(a < b for a, b in pairs)

@@ -49,6 +49,12 @@ def run_fit(args: argparse.Namespace) -> None:
     metrics = evaluate(args.out, trainer=trainer)
     print(f"fit {args.out}: {trainer.step} steps in {trainer.elapsed:.0f} s, held-out aerial PSNR "
           f"{metrics['aerial_holdout']['psnr']:.2f} dB (metrics.json)")
+    if trainer.pose_refine:
+        poses = metrics.get("poses")
+        print("refined the poses" + (
+            f": error {100 * poses['before']['position_m']:.1f} cm, {poses['before']['rotation_deg']:.2f} deg before; "
+            f"{100 * poses['after']['position_m']:.1f} cm, {poses['after']['rotation_deg']:.2f} deg after"
+            if poses else " (no true poses to measure them against)"))
 
 
 def add_eval(sub: argparse._SubParsersAction) -> None:

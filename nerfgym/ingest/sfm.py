@@ -51,13 +51,18 @@ class PosesConfig:
     spread (their RMS distance to their centroid): past it the GPS and the reconstruction disagree."""
     max_features: int = 8192
     """SIFT features per image."""
+    neighbours: int = 20
+    """With GPS, each image is matched with the images of its this many nearest GPS positions (0: with every
+    image, exhaustive matching, as without GPS). On 2 cores, matching is most of the time: 100 images at
+    1024 x 768 take about 10 minutes exhaustively."""
     seed: int = 0
     """Seed of COLMAP's RANSAC and of the ground plane's."""
 
     def __post_init__(self) -> None:
-        if self.downscale < 1 or not 0 < self.min_registered <= 1 or self.gps_tolerance <= 0 or self.max_features < 64:
-            raise ConfigError(f"PosesConfig: downscale >= 1, min_registered in (0, 1], gps_tolerance > 0 and "
-                              f"max_features >= 64 expected, got {self}")
+        if (self.downscale < 1 or not 0 < self.min_registered <= 1 or self.gps_tolerance <= 0
+                or self.max_features < 64 or self.neighbours < 0):
+            raise ConfigError(f"PosesConfig: downscale >= 1, min_registered in (0, 1], gps_tolerance > 0, "
+                              f"max_features >= 64 and neighbours >= 0 expected, got {self}")
 
 
 @dataclass
@@ -205,9 +210,22 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + k + k @ k / (1 + c)
 
 
-def reconstruct(images: Path, work: Path, config: PosesConfig, progress: bool = True):
-    """pycolmap's reconstruction of ``images`` in ``work`` (database and sparse model): the largest model, and
-    the seconds each part took."""
+def gps_pairs(positions: dict[str, np.ndarray], names: list[str], k: int) -> list[tuple[str, str]]:
+    """Each image with the images of its k nearest GPS positions, each pair once (images without a position are
+    left out: ``reconstruct`` matches those with every image)."""
+    from scipy.spatial import cKDTree
+
+    have = [n for n in names if n in positions]
+    xyz = np.array([positions[n] for n in have])
+    _, nearest = cKDTree(xyz).query(xyz, min(k + 1, len(have)))
+    pairs = {tuple(sorted((have[i], have[j]))) for i, row in enumerate(nearest) for j in row if i != j}
+    pairs |= {tuple(sorted((a, b))) for a in names if a not in positions for b in names if b != a}
+    return sorted(pairs)  # type: ignore[arg-type]
+
+
+def reconstruct(images: Path, work: Path, config: PosesConfig, pairs: list[tuple[str, str]] | None = None):
+    """pycolmap's reconstruction of ``images`` in ``work`` (database and sparse model), matching ``pairs`` (None:
+    every pair): the largest model, and the seconds each part took."""
     import pycolmap
 
     pycolmap.set_random_seed(config.seed)
@@ -225,7 +243,13 @@ def reconstruct(images: Path, work: Path, config: PosesConfig, progress: bool = 
                               extraction_options=extraction, device=pycolmap.Device.cpu)
     times["features"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    pycolmap.match_exhaustive(db, device=pycolmap.Device.cpu)
+    if pairs is None:
+        pycolmap.match_exhaustive(db, device=pycolmap.Device.cpu)
+    else:
+        listed = work / "pairs.txt"
+        listed.write_text("".join(f"{a} {b}\n" for a, b in pairs))
+        pycolmap.match_image_pairs(db, pairing_options=pycolmap.ImportedPairingOptions(match_list_path=str(listed)),
+                                   device=pycolmap.Device.cpu)
     times["matching"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     options = pycolmap.IncrementalPipelineOptions()
@@ -239,8 +263,9 @@ def reconstruct(images: Path, work: Path, config: PosesConfig, progress: bool = 
 
 def estimate_poses(images: str | os.PathLike, out: str | os.PathLike, gps: str | os.PathLike | None = None,
                    origin: LocalFrame | None = None, known_distance: tuple[str, str, float] | None = None,
-                   config: PosesConfig = PosesConfig(), progress: bool = True) -> PosesReport:
-    """Reconstruct the cameras of ``images`` and write OUT/transforms.json in the world frame (module doc)."""
+                   config: PosesConfig = PosesConfig()) -> PosesReport:
+    """Reconstruct the cameras of ``images`` and write OUT/transforms.json in the world frame (module doc).
+    pycolmap logs its progress to stderr."""
     images, out = Path(images), Path(out)
     paths = list_images(images)
     if gps is None and known_distance is None:
@@ -249,7 +274,7 @@ def estimate_poses(images: str | os.PathLike, out: str | os.PathLike, gps: str |
     out.mkdir(parents=True, exist_ok=True)
     work = out / ".colmap.tmp"  # becomes OUT/colmap once the poses are written; removed if anything fails
     try:
-        report = _estimate(images, paths, out, work, positions, str(gps), known_distance, config, progress)
+        report = _estimate(images, paths, out, work, positions, str(gps), known_distance, config)
     finally:
         if work.exists():
             shutil.rmtree(work)
@@ -257,9 +282,10 @@ def estimate_poses(images: str | os.PathLike, out: str | os.PathLike, gps: str |
 
 
 def _estimate(images: Path, paths: list[Path], out: Path, work: Path, positions: dict[str, np.ndarray] | None,
-              gps: str, known_distance: tuple[str, str, float] | None, config: PosesConfig,
-              progress: bool) -> PosesReport:
-    model, times = reconstruct(images, work, config, progress)
+              gps: str, known_distance: tuple[str, str, float] | None, config: PosesConfig) -> PosesReport:
+    pairs = (gps_pairs(positions, [p.name for p in paths], config.neighbours)
+             if positions is not None and config.neighbours > 0 else None)
+    model, times = reconstruct(images, work, config, pairs)
     names = [p.name for p in paths]
     reg = sorted(model.images.values(), key=lambda im: im.name) if model is not None else []
     if len(reg) < config.min_registered * len(paths):
