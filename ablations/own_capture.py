@@ -27,7 +27,7 @@ import numpy as np
 
 from nerfgym.capture import CaptureConfig, capture_town
 from nerfgym.data import load_transforms
-from nerfgym.field import FieldConfig
+from nerfgym.field.config import FieldConfig
 from nerfgym.field.evaluate import evaluate, pose_errors
 from nerfgym.field.trainer import Trainer
 from nerfgym.ingest.sfm import PosesConfig, estimate_poses, user_capture

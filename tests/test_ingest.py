@@ -246,3 +246,20 @@ def test_gps_pairs_match_each_image_with_its_nearest():
     assert ("img0.png", "img3.png") not in pairs  # three along: not among img0's two nearest, nor img3's
     assert sum("img9.png" in p for p in pairs) == 9  # without a position: matched with every image
     assert len(set(pairs)) == len(pairs) and all(a < b for a, b in pairs)
+
+
+def test_poses_needs_a_scale_and_checks_its_flags(tmp_path, capsys):
+    from nerfgym.cli import main
+    from nerfgym.io import write_png
+
+    for k in range(3):
+        write_png(tmp_path / "images" / f"img{k}.png", np.zeros((48, 64, 3), np.uint8))
+    assert main(["poses", str(tmp_path / "images"), "--out", str(tmp_path / "ds")]) == 2
+    assert "--gps FILE, or --known-distance" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["poses", str(tmp_path / "images"), "--out", str(tmp_path / "ds"), "--known-distance", "img0.png",
+              "img1.png", "ten"])
+    assert "expected IMAGE_A IMAGE_B METRES" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["poses", str(tmp_path / "images"), "--out", str(tmp_path / "ds"), "--downscale", "0"])
+    assert not (tmp_path / "ds" / "transforms.json").exists()
