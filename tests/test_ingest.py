@@ -263,3 +263,48 @@ def test_poses_needs_a_scale_and_checks_its_flags(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["poses", str(tmp_path / "images"), "--out", str(tmp_path / "ds"), "--downscale", "0"])
     assert not (tmp_path / "ds" / "transforms.json").exists()
+
+
+def _scene(rng):
+    """Drone cameras over a town-sized patch of ground with a few roofs, in the world frame."""
+    from nerfgym.cameras import look_at
+
+    eyes = np.column_stack([rng.uniform(0, 6, (40, 2)), rng.uniform(2.3, 2.8, 40)])
+    c2w = np.stack([look_at(e, np.array([*(e[:2] + rng.normal(0, 1, 2)), 0.0])) for e in eyes])
+    ground = np.column_stack([rng.uniform(-1, 7, (800, 2)), np.zeros(800)])
+    roofs = np.column_stack([rng.uniform(2, 3, (200, 2)), np.full(200, 0.5)])
+    return c2w, np.vstack([ground, roofs])
+
+
+def _moved(c2w, points, s, r, t):
+    """The same scene in another frame, as structure from motion leaves it: x -> (R x + t) / s."""
+    moved = c2w.copy()
+    moved[:, :3, :3] = r @ c2w[:, :3, :3]
+    moved[:, :3, 3] = (c2w[:, :3, 3] @ r.T + t) / s
+    return moved, (points @ r.T + t) / s
+
+
+def test_align_puts_a_reconstruction_in_the_world_frame_by_gps_or_a_known_distance():
+    from nerfgym.field.evaluate import pose_errors
+    from nerfgym.ingest.sfm import PosesConfig, align
+
+    rng = np.random.default_rng(4)
+    c2w, points = _scene(rng)
+    names = [f"img{k}.png" for k in range(len(c2w))]
+    s, r, t = _similarity(rng)
+    rec_c2w, rec_points = _moved(c2w, points, s, r, t)
+    gps = {n: p + rng.normal(0, 0.01, 3) for n, p in zip(names, c2w[:, :3, 3], strict=True)}
+    poses, pts, scale, median, share = align(rec_c2w, rec_points, names, gps, None, PosesConfig())
+    errors = pose_errors(poses, c2w)
+    assert errors["position_m"] < 0.01 and errors["rotation_deg"] < 0.2
+    assert scale == pytest.approx(s, rel=0.01) and median < 0.03 and share == pytest.approx(0.8, abs=0.01)
+    assert np.abs(pts[:800, 2]).max() < 1e-6  # the ground is at z = 0
+
+    distance = float(np.linalg.norm(c2w[0, :3, 3] - c2w[7, :3, 3]))
+    poses, pts, scale, median, _ = align(rec_c2w, rec_points, names, None, ("img0.png", "img7.png", distance),
+                                         PosesConfig())
+    assert median is None and scale == pytest.approx(s, rel=1e-6)
+    assert np.allclose(poses[:, 2, 3], c2w[:, 2, 3], atol=1e-6)  # heights above the ground, and level
+    assert np.allclose(poses[:, 2, :3], c2w[:, 2, :3], atol=1e-6)
+    d = lambda x: np.linalg.norm(x[:, None, :3, 3] - x[None, :, :3, 3], axis=-1)  # noqa: E731
+    assert np.allclose(d(poses), d(c2w), atol=1e-6)

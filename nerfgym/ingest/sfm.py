@@ -223,6 +223,52 @@ def gps_pairs(positions: dict[str, np.ndarray], names: list[str], k: int) -> lis
     return sorted(pairs)  # type: ignore[arg-type]
 
 
+def align(c2w: np.ndarray, points: np.ndarray, names: list[str], positions: dict[str, np.ndarray] | None,
+          known_distance: tuple[str, str, float] | None, config: PosesConfig, gps: str = "GPS"):
+    """A reconstruction (cameras c2w (N, 4, 4) in OpenGL axes and points (M, 3), up to a similarity) in the world
+    frame: by the GPS positions, or the known distance, then the ground plane (module doc). Returns the poses
+    (N, 4, 4), the points (M, 3), the scale [m per unit], the median GPS residual [m] (or None) and the share of
+    the points on the ground plane."""
+    centres = c2w[:, :3, 3]
+    gps_median = None
+    if positions is not None:
+        scale, rot, t, gps_median = gps_similarity(names, centres, positions, config.gps_tolerance, gps)
+    else:
+        assert known_distance is not None
+        a, b, metres = known_distance
+        byname = {n: k for k, n in enumerate(names)}
+        for image in (a, b):
+            if image not in byname:
+                raise ConfigError(f"--known-distance: image {image!r} is not among the registered images")
+        unit = float(np.linalg.norm(centres[byname[a]] - centres[byname[b]]))
+        if not metres > 0 or unit < 1e-9:
+            raise ConfigError(f"--known-distance: expected two different images and a distance > 0, got "
+                              f"{known_distance}")
+        scale = metres / unit
+        # up: where the cameras are, seen from the points; x along the first camera's right
+        up = centres.mean(0) - np.median(points, axis=0)
+        z = up / np.linalg.norm(up)
+        x = c2w[0, :3, 0] - (c2w[0, :3, 0] @ z) * z
+        x /= np.linalg.norm(x)
+        rot = np.stack([x, np.cross(z, x), z])
+        t = -scale * rot @ centres.mean(0)
+    to_world = lambda p: scale * p @ rot.T + t  # noqa: E731
+    pts, cams = to_world(points), to_world(centres)
+    rng = np.random.default_rng(config.seed)
+    spread = float(np.sqrt(((cams - cams.mean(0)) ** 2).sum(1).mean()))
+    n, d, share = ground_plane(pts, np.array([0.0, 0.0, 1.0]), 0.005 * spread, rng)
+    level = _rotation_between(n, np.array([0.0, 0.0, 1.0]))
+    world = np.eye(4)
+    world[:3, :3] = level @ rot * scale  # applied to reconstruction points: x -> level (s R x + t) - d z
+    world[:3, 3] = level @ t - np.array([0.0, 0.0, d])
+    pts = pts @ level.T - np.array([0.0, 0.0, d])
+    poses = np.empty_like(c2w)
+    poses[:, :3, :3] = level @ rot @ c2w[:, :3, :3]
+    poses[:, :3, 3] = c2w[:, :3, 3] @ world[:3, :3].T + world[:3, 3]
+    poses[:, 3] = [0, 0, 0, 1]
+    return poses, pts, scale, gps_median, share
+
+
 def reconstruct(images: Path, work: Path, config: PosesConfig, pairs: list[tuple[str, str]] | None = None):
     """pycolmap's reconstruction of ``images`` in ``work`` (database and sparse model), matching ``pairs`` (None:
     every pair): the largest model, and the seconds each part took."""
@@ -297,44 +343,8 @@ def _estimate(images: Path, paths: list[Path], out: Path, work: Path, positions:
     c2w = np.stack([np.linalg.inv(np.vstack([im.cam_from_world().matrix(), [0, 0, 0, 1]])) for im in reg])
     c2w[:, :3, :3] = c2w[:, :3, :3] @ OPENGL_FROM_OPENCV
     points = np.array([p.xyz for p in model.points3D.values()])
-    centres = c2w[:, :3, 3]
-    gps_median = None
-    if positions is not None:
-        scale, rot, t, gps_median = gps_similarity([im.name for im in reg], centres, positions,
-                                                   config.gps_tolerance, str(gps))
-    else:
-        assert known_distance is not None
-        a, b, metres = known_distance
-        byname = {im.name: k for k, im in enumerate(reg)}
-        for image in (a, b):
-            if image not in byname:
-                raise ConfigError(f"--known-distance: image {image!r} is not among the registered images")
-        unit = float(np.linalg.norm(centres[byname[a]] - centres[byname[b]]))
-        if not metres > 0 or unit < 1e-9:
-            raise ConfigError(f"--known-distance: expected two different images and a distance > 0, got "
-                              f"{known_distance}")
-        scale = metres / unit
-        # up: where the cameras are, seen from the points; x along the first camera's right
-        up = centres.mean(0) - np.median(points, axis=0)
-        z = up / np.linalg.norm(up)
-        x = c2w[0, :3, 0] - (c2w[0, :3, 0] @ z) * z
-        x /= np.linalg.norm(x)
-        rot = np.stack([x, np.cross(z, x), z])
-        t = -scale * rot @ centres.mean(0)
-    to_world = lambda p: scale * p @ rot.T + t  # noqa: E731
-    pts, cams = to_world(points), to_world(centres)
-    rng = np.random.default_rng(config.seed)
-    spread = float(np.sqrt(((cams - cams.mean(0)) ** 2).sum(1).mean()))
-    n, d, share = ground_plane(pts, np.array([0.0, 0.0, 1.0]), 0.005 * spread, rng)
-    level = _rotation_between(n, np.array([0.0, 0.0, 1.0]))
-    world = np.eye(4)
-    world[:3, :3] = level @ rot * scale  # applied to reconstruction points: x -> level (s R x + t) - d z
-    world[:3, 3] = level @ t - np.array([0.0, 0.0, d])
-    pts = pts @ level.T - np.array([0.0, 0.0, d])
-    poses = np.empty_like(c2w)
-    poses[:, :3, :3] = level @ rot @ c2w[:, :3, :3]
-    poses[:, :3, 3] = c2w[:, :3, 3] @ world[:3, :3].T + world[:3, 3]
-    poses[:, 3] = [0, 0, 0, 1]
+    poses, pts, scale, gps_median, share = align(c2w, points, [im.name for im in reg], positions, known_distance,
+                                                 config, gps)
     cam = model.cameras[reg[0].camera_id]
     report = PosesReport(len(paths), len(reg), float(model.compute_mean_reprojection_error()), len(points), scale,
                          gps_median, share, times, [nm for nm in names if nm not in {im.name for im in reg}])
