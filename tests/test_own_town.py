@@ -63,15 +63,15 @@ def test_a_drone_capture_and_a_map_become_a_driving_env_and_a_report(tmp_path):
     assert main(["bake", str(tmp_path / "field"), "--out", str(tmp_path / "scene")]) == 0
 
     route = [str(ids[n]) for n in NAMED_ROUTES["loop"]]
-    env = gym.make("NerfCity-v0", scene=str(tmp_path / "scene"), route=route, max_episode_steps=300)
-    obs, info = env.reset(seed=0)
-    images, done, steps = [obs], False, 0
+    env = gym.make("NerfCity-v0", scene=str(tmp_path / "scene"), route=route)
+    obs, info = env.reset(seed=0, options={"start": 0.0})
+    views, done = [obs], False
     while not done:
         obs, _, terminated, truncated, info = env.step(info["expert_action"])
-        images.append(obs)
-        done, steps = terminated or truncated, steps + 1
-    assert not terminated and steps == 300  # the expert stays on the route
-    assert np.std(images[-1]) > 10  # it sees a town, not a blank
+        views.append(obs)
+        done = terminated or truncated
+    assert info["is_success"] and not (info["off_road"] or info["off_route"] or info["collision"])  # the loop, driven
+    assert info["distance"] > 14.0 and np.std(views[len(views) // 2]) > 10  # it sees a town, not a blank
 
     report = tmp_path / "report"
     assert main(["reproduce", "--tiny", "--aerial", str(mycity / "aerial"), "--roads",

@@ -51,7 +51,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
 
     p, seeds = protocol, experiment_seeds(seed)
     scene_arg = None if scene is None else str(scene)
-    city = NerfCityEnv(scene=scene_arg)  # the field, the camera and the road graph
+    city = NerfCityEnv(scene=scene_arg, route=route_arg(p.route))  # the field, the camera and the road graph
     car = p.car if real == "reference" else RealCar.ideal()  # the real car's camera is the real town's
     n_val = max(64, p.views // 8)
 
