@@ -12,7 +12,7 @@ Two parts, each against the fit on the exact poses of the same images, at the sa
   field, as ``nerfgym eval`` does).
 
 Run: python ablations/own_capture.py --out OUT --part sfm|refine [--steps 4000] [--gps-sigma 0.1]
-     [--noise-m 0.1] [--noise-deg 2]
+     [--neighbours 20] [--noise-m 0.1] [--noise-deg 2]
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def fit(dataset: Path, out: Path, config: FieldConfig) -> dict:
             "poses": metrics.get("poses"), "refined": tr.pose_refine}
 
 
-def part_sfm(out: Path, config: FieldConfig, gps_sigma: float) -> dict:
+def part_sfm(out: Path, config: FieldConfig, gps_sigma: float, neighbours: int) -> dict:
     town = out / "town_1024"
     if not (town / "aerial" / "transforms.json").exists():
         capture_town(town, TownConfig(), CaptureConfig(aerial_width=1024, aerial_height=768, ground_images=8),
@@ -72,7 +72,7 @@ def part_sfm(out: Path, config: FieldConfig, gps_sigma: float) -> dict:
     user_capture(town / "aerial", out / "user", gps_sigma)
     dataset = out / "dataset"
     report = estimate_poses(out / "user" / "images", dataset, gps=out / "user" / "gps.csv",
-                            config=PosesConfig(downscale=4))
+                            config=PosesConfig(downscale=4, neighbours=neighbours))
     for name in (ROADS_FILE, SCENE_FILE):
         (dataset / name).write_bytes((town / "aerial" / name).read_bytes())
     got = load_transforms(dataset)
@@ -106,12 +106,14 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=FieldConfig().max_steps,
                         help="fit budget (default: nerfgym fit's)")
     parser.add_argument("--gps-sigma", type=float, default=0.1, help="GPS noise per axis [m] (sfm)")
+    parser.add_argument("--neighbours", type=int, default=PosesConfig().neighbours,
+                        help="images each is matched with, by GPS (0: exhaustive) (sfm)")
     parser.add_argument("--noise-m", type=float, default=0.1, help="pose position noise [m] (refine)")
     parser.add_argument("--noise-deg", type=float, default=2.0, help="pose rotation noise per axis [deg] (refine)")
     args = parser.parse_args()
     out = Path(args.out) / args.part
     config = replace(FieldConfig(), max_steps=args.steps, max_minutes=60.0)
-    result = (part_sfm(out, config, args.gps_sigma) if args.part == "sfm"
+    result = (part_sfm(out, config, args.gps_sigma, args.neighbours) if args.part == "sfm"
               else part_refine(out, config, args.noise_m, args.noise_deg))
     atomic_write_json(out / "result.json", result)
     print(json.dumps(result, indent=1))
