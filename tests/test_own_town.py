@@ -1,8 +1,9 @@
-"""End to end, as a user's data arrives (slow, about 12 minutes): a drone's aerial images without poses, GPS-grade
+"""End to end, as a user's data arrives (slow, about 14 minutes): a drone's aerial images without poses, GPS-grade
 positions beside them, and the town's roads as an OpenStreetMap file, through ``nerfgym roads`` -> ``nerfgym
-poses`` -> ``nerfgym fit`` -> ``nerfgym bake`` -> ``gym.make("NerfCity-v0", scene=...)``, where the expert drives,
-and ``nerfgym reproduce --aerial ... --roads ...``, which writes its report. docs/guide.md, "Your own town",
-walks the same path.
+poses`` (within 2 cm and 0.5 deg of the truth) -> ``nerfgym fit`` (within 1 dB of the fit on the true poses at the
+same small budget) -> ``nerfgym bake`` -> ``gym.make("NerfCity-v0", scene=...)``, where the expert drives, and
+``nerfgym reproduce --aerial ... --roads ...``, which writes its report. docs/guide.md, "Your own town", walks the
+same path.
 
 The reference town stands in for the world at its 1/10 scale: the full-size town (``nerfgym town --scale``) is
 not built yet (issue 30).
@@ -56,10 +57,18 @@ def test_a_drone_capture_and_a_map_become_a_driving_env_and_a_report(tmp_path):
     assert errors["position_m"] < 0.02 and errors["rotation_deg"] < 0.5
     assert got.images.shape[1:3] == (192, 256)
 
-    assert main(["fit", str(mycity / "aerial"), "--out", str(tmp_path / "field"), "--max-steps", "600",
-                 "--resolution", "128", "--upsample-steps", "100", "300", "--quiet"]) == 0
-    metrics = json.loads((tmp_path / "field" / "metrics.json").read_text())["metrics"]
-    assert metrics["aerial_holdout"]["psnr"] > 20.0
+    # the fit on these poses, and on the true poses of the same images and the town's box, at the same budget
+    meta = json.loads((mycity / "aerial" / "transforms.json").read_text())
+    for frame, c2w in zip(meta["frames"], true_c2w, strict=True):
+        frame["transform_matrix"] = c2w.tolist()
+    meta["nerfgym"]["scene_box"] = truth.metadata["scene_box"]
+    (mycity / "aerial" / "transforms_exact.json").write_text(json.dumps(meta))
+    budget = ["--max-steps", "600", "--resolution", "128", "--upsample-steps", "100", "300", "--quiet"]
+    psnr = {}
+    for name, dataset in (("field", mycity / "aerial"), ("exact", mycity / "aerial" / "transforms_exact.json")):
+        assert main(["fit", str(dataset), "--out", str(tmp_path / name), *budget]) == 0
+        psnr[name] = json.loads((tmp_path / name / "metrics.json").read_text())["metrics"]["aerial_holdout"]["psnr"]
+    assert psnr["field"] > 20.0 and psnr["field"] > psnr["exact"] - 1.0
     assert main(["bake", str(tmp_path / "field"), "--out", str(tmp_path / "scene")]) == 0
 
     route = [str(ids[n]) for n in NAMED_ROUTES["loop"]]
