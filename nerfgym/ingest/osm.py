@@ -263,11 +263,14 @@ def osm_road_network(roads: OsmRoads, corner_radius: float | None = None,
                 lanes.append((pts[0], d0, pts[-1], d1))
             if lanes:
                 ends[(a, b)] = lanes
+    leaving_from: dict[str, list[tuple[str, list]]] = {}
+    for (a, c), lanes in ends.items():
+        leaving_from.setdefault(a, []).append((c, lanes))
     for (a, b), arriving in ends.items():
-        for (b2, c), leaving in ends.items():
-            if b2 != b or c == a:
-                continue
-            width = pieces[(min(a, b), max(a, b))].width
+        width = pieces[(min(a, b), max(a, b))].width
+        for c, leaving in leaving_from.get(b, []):
+            if c == a:
+                continue  # no U-turns
             for k, (_, _, p, d) in enumerate(arriving):
                 q, e, _, _ = leaving[min(k, len(leaving) - 1)]
                 net.add_lane(f"{a}>{b}:i", f"{b}>{c}:o", _connector(p, d, q, e, width))

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nerfgym.cameras import OPENGL_FROM_OPENCV
+from nerfgym.cameras import OPENGL_FROM_OPENCV, UP, rotation_from_axis_angle
 from nerfgym.errors import ConfigError, DatasetError
 from nerfgym.ingest.geo import LocalFrame
 from nerfgym.io import atomic_write_bytes, atomic_write_json, read_png, write_png
@@ -165,7 +165,7 @@ def gps_similarity(names: list[str], centres: np.ndarray, positions: dict[str, n
     target = np.array([positions[names[k]] for k in have])
     scale, rot, t = umeyama(centres[have], target)
     median = float(np.median(np.linalg.norm(scale * centres[have] @ rot.T + t - target, axis=1)))
-    spread = float(np.sqrt(((target - target.mean(0)) ** 2).sum(1).mean()))
+    spread = _spread(target)
     if median > tolerance * spread:
         raise DatasetError(f"{source}: the GPS positions disagree with the reconstruction: after the best similarity "
                            f"the median distance is {median:.3g} m, over {tolerance:.0%} of their {spread:.3g} m "
@@ -201,13 +201,16 @@ def ground_plane(points: np.ndarray, up: np.ndarray, threshold: float, rng: np.r
     return n, float(n @ centre), len(inliers) / len(points)
 
 
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation (3, 3) taking unit vector a onto unit vector b."""
-    v, c = np.cross(a, b), float(a @ b)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + k + k @ k / (1 + c)
+def _spread(xyz: np.ndarray) -> float:
+    """RMS distance [m] of points (N, 3) to their centroid."""
+    return float(np.sqrt(((xyz - xyz.mean(0)) ** 2).sum(1).mean()))
+
+
+def _level(n: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) taking the unit normal n (within 90 deg of up) onto up."""
+    axis = np.cross(n, UP)
+    sin = float(np.linalg.norm(axis))
+    return rotation_from_axis_angle(axis / sin * np.arctan2(sin, float(n @ UP)) if sin > 1e-12 else np.zeros(3))
 
 
 def gps_pairs(positions: dict[str, np.ndarray], names: list[str], k: int) -> list[tuple[str, str]]:
@@ -255,9 +258,8 @@ def align(c2w: np.ndarray, points: np.ndarray, names: list[str], positions: dict
     to_world = lambda p: scale * p @ rot.T + t  # noqa: E731
     pts, cams = to_world(points), to_world(centres)
     rng = np.random.default_rng(config.seed)
-    spread = float(np.sqrt(((cams - cams.mean(0)) ** 2).sum(1).mean()))
-    n, d, share = ground_plane(pts, np.array([0.0, 0.0, 1.0]), 0.005 * spread, rng)
-    level = _rotation_between(n, np.array([0.0, 0.0, 1.0]))
+    n, d, share = ground_plane(pts, UP, 0.005 * _spread(cams), rng)
+    level = _level(n)
     world = np.eye(4)
     world[:3, :3] = level @ rot * scale  # applied to reconstruction points: x -> level (s R x + t) - d z
     world[:3, 3] = level @ t - np.array([0.0, 0.0, d])
@@ -329,11 +331,11 @@ def estimate_poses(images: str | os.PathLike, out: str | os.PathLike, gps: str |
 
 def _estimate(images: Path, paths: list[Path], out: Path, work: Path, positions: dict[str, np.ndarray] | None,
               gps: str, known_distance: tuple[str, str, float] | None, config: PosesConfig) -> PosesReport:
-    pairs = (gps_pairs(positions, [p.name for p in paths], config.neighbours)
-             if positions is not None and config.neighbours > 0 else None)
-    model, times = reconstruct(images, work, config, pairs)
     names = [p.name for p in paths]
+    pairs = gps_pairs(positions, names, config.neighbours) if positions is not None and config.neighbours > 0 else None
+    model, times = reconstruct(images, work, config, pairs)
     reg = sorted(model.images.values(), key=lambda im: im.name) if model is not None else []
+    registered = [im.name for im in reg]
     if len(reg) < config.min_registered * len(paths):
         raise DatasetError(f"{images}: structure from motion registered {len(reg)} of {len(paths)} images, fewer than "
                            f"{config.min_registered:.0%}: the images overlap too little or are too small (a real "
@@ -343,11 +345,10 @@ def _estimate(images: Path, paths: list[Path], out: Path, work: Path, positions:
     c2w = np.stack([np.linalg.inv(np.vstack([im.cam_from_world().matrix(), [0, 0, 0, 1]])) for im in reg])
     c2w[:, :3, :3] = c2w[:, :3, :3] @ OPENGL_FROM_OPENCV
     points = np.array([p.xyz for p in model.points3D.values()])
-    poses, pts, scale, gps_median, share = align(c2w, points, [im.name for im in reg], positions, known_distance,
-                                                 config, gps)
+    poses, pts, scale, gps_median, share = align(c2w, points, registered, positions, known_distance, config, gps)
     cam = model.cameras[reg[0].camera_id]
     report = PosesReport(len(paths), len(reg), float(model.compute_mean_reprojection_error()), len(points), scale,
-                         gps_median, share, times, [nm for nm in names if nm not in {im.name for im in reg}])
+                         gps_median, share, times, sorted(set(names) - set(registered)))
     _write(out, images, reg, poses, cam, pts, config, report)
     if (out / "colmap").exists():
         shutil.rmtree(out / "colmap")
