@@ -2,7 +2,8 @@
 
 The paper's protocol: the policy drives the route from its start; when the
 car is farther than ``intervention_lateral`` from the route's centre line, or its heading error exceeds
-``max_heading``, or the env ends the episode early (off the road, into a house), the safety driver
+``max_heading``, or the env ends the episode early (off the road, into a house or, with traffic, into another car:
+``collisions`` counts those), the safety driver
 puts it back on the nearest centre-line point, heading along the route, and counts one
 intervention. Path RMSE, over every step of the run: ``position_rmse_m``, the distance to the centre
 line, and ``course_rmse_deg`` (Table II's yaw), the angle between the car's direction of travel (its
@@ -48,9 +49,9 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
     """Drive ``policy`` (anything with SB3's ``predict``; None: the pure-pursuit expert) along ``route``.
 
     ``renderer``: "reference" (the reference town, the default) or "surface"; ``options`` go to the env.
-    Returns interventions, path RMSE (``position_rmse_m`` [m], ``course_rmse_deg`` and
-    ``body_yaw_rmse_deg`` [deg]), steps, whether the route was finished, and the driven path (T, 3)
-    [x, y, yaw].
+    Returns interventions (``collisions``: those with another car), path RMSE (``position_rmse_m`` [m],
+    ``course_rmse_deg`` and ``body_yaw_rmse_deg`` [deg]), steps, whether the route was finished, and the driven
+    path (T, 3) [x, y, yaw].
     """
     # unwrapped: no time limit, the safety driver's max_steps is ours
     env = gym.make("NerfCity-v0", route=route, renderer=renderer, **options).unwrapped
@@ -83,6 +84,7 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
     path = np.stack(start + [i["pose"] for i in infos])
     course = course_errors(path, env.route)[0]  # type: ignore[attr-defined]
     return {"route": route, "renderer": renderer, "interventions": interventions,
+            "collisions": sum(bool(i.get("crashed", False)) for i in infos),
             "position_rmse_m": float(np.sqrt(np.mean(np.square(lateral)))),
             "course_rmse_deg": rms_deg(list(course)),
             "body_yaw_rmse_deg": rms_deg([i["heading_error"] for i in infos]),

@@ -13,7 +13,8 @@ from nerfgym.envs.control import encode_action, pure_pursuit
 
 
 class PurePursuitExpert:
-    """Pure pursuit on the env's route, with a first-order low-pass filter on the steering and constant speed.
+    """Pure pursuit on the env's route, with a first-order low-pass filter on the steering; the speed the env's
+    cruise control (IDM, with traffic) sets, or ``speed``.
 
     It reads the true pose of the env's car(s) (privileged), so it takes the env: a ``NerfCityEnv``
     (through any wrappers) or a ``NerfCityVectorEnv``. ``smoothing`` is the filter's time constant [s]
@@ -44,7 +45,7 @@ class PurePursuitExpert:
             xy = xy - np.asarray(self.lateral)[..., None] * np.stack([-np.sin(h), np.cos(h)], -1)
         raw = pure_pursuit(self.env.route, car.distance, xy, car.yaw, self.lookahead, cfg.wheelbase)
         self.steer += self.gain * (raw - self.steer)
-        out = encode_action(cfg, self.steer)
+        out = encode_action(cfg, self.steer, car.cruise)
         return (out if self.batched else out[0]), None
 
 

@@ -41,6 +41,17 @@ class CarState:
     speed: np.ndarray  # [m/s]
     steering: np.ndarray  # [rad], left positive
     distance: np.ndarray  # [m] along the route, at the nearest centre-line point
+    cruise: np.ndarray  # [m/s] the speed IDM sets for the next step (with traffic; ``speed`` without)
+
+
+@dataclass(frozen=True)
+class TrafficState:
+    """A copy of the other cars' state: arrays (N, M), N envs of M cars each."""
+
+    pose: np.ndarray  # (N, M, 3) [x [m], y [m], yaw [rad]], world frame
+    speed: np.ndarray  # [m/s]
+    present: np.ndarray  # bool: on the road (a car waits off it until a spawn slot is free)
+    colour: np.ndarray  # (N, M, 3) uint8, its body's colour in the pictures and on the map
 
 
 class CityView:
@@ -74,7 +85,14 @@ class CityView:
     def car_state(self) -> CarState:
         """Every car's pose, speed, steering and route position now (copies)."""
         f = self._fleet
-        return CarState(f.x.copy(), f.y.copy(), f.yaw.copy(), f.speed.copy(), f.steer.copy(), f.s.copy())
+        return CarState(f.x.copy(), f.y.copy(), f.yaw.copy(), f.speed.copy(), f.steer.copy(), f.s.copy(), f.cruise())
+
+    def traffic_state(self) -> TrafficState | None:
+        """The other cars now (copies); None without traffic."""
+        t = self._fleet.traffic
+        if t is None:
+            return None
+        return TrafficState(np.stack(t.poses(), -1), t.v[:, :t.n].copy(), t.present[:, :t.n].copy(), t.colour.copy())
 
     def camera_poses(self, poses: np.ndarray | None = None) -> np.ndarray:
         """(N, 4, 4) c2w of the cameras of cars at ``poses`` (N, 3) [x, y, yaw] (default: the cars now)."""
@@ -95,7 +113,11 @@ class CityView:
             self._map = MapView(self.scene, self.route)
         f, c = self._fleet, self._fleet.config
         view = obs["rgb"] if isinstance(obs, dict) else obs
-        return self._map.frame(np.array([f.x[i], f.y[i], f.yaw[i]]), view, c.car_length, c.car_width)
+        others, traffic = None, self.traffic_state()
+        if traffic is not None:
+            here = traffic.present[i]
+            others = (traffic.pose[i][here], traffic.colour[i][here])
+        return self._map.frame(np.array([f.x[i], f.y[i], f.yaw[i]]), view, c.car_length, c.car_width, others)
 
 
 class NerfCityEnv(CityView, gym.Env):

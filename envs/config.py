@@ -120,6 +120,11 @@ class CityConfig:
     """Standard deviation of a random heading offset at reset [rad]."""
     lookahead: float = 0.4
     """The pure-pursuit expert's lookahead [m] (info["expert_action"])."""
+    traffic: int = 0
+    """Other cars on the road graph (IDM speeds, the right of way at intersections); 0: the paper's empty roads.
+    With traffic under ``control="steer"`` the car's speed follows IDM towards ``speed``, as a cruise control."""
+    traffic_speed: float = 0.5
+    """The other cars' desired speed [m/s], each car's drawn within 20% of it."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -153,7 +158,11 @@ class CityConfig:
                      "lateral_weight", "heading_weight", "crash_penalty", "start_lateral", "start_heading"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected >= 0")
-        for name in ("speed", "min_speed", "max_speed", "dt", "wheelbase", "car_length", "car_width", "max_steer",
+        if not (isinstance(self.traffic, int) and not isinstance(self.traffic, bool) and self.traffic >= 0):
+            raise ConfigError(f"NerfCity: traffic={self.traffic!r}, expected a number of cars >= 0")
+        if not self.min_speed >= 0:
+            raise ConfigError(f"NerfCity: min_speed={self.min_speed!r}, expected >= 0")
+        for name in ("speed", "max_speed", "traffic_speed", "dt", "wheelbase", "car_length", "car_width", "max_steer",
                      "steer_rate", "max_depth", "lookahead", "offroad_lateral"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected > 0")

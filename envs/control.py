@@ -26,13 +26,15 @@ def pure_pursuit(route: Route, s: np.ndarray, xy: np.ndarray, yaw: np.ndarray, l
     return np.arctan2(2.0 * wheelbase * np.sin(alpha), distance)
 
 
-def encode_action(config, steering: np.ndarray) -> np.ndarray:
+def encode_action(config, steering: np.ndarray, speed: np.ndarray | float | None = None) -> np.ndarray:
     """(N, A) float32 env actions for steering angles (N,) [rad] under a ``CityConfig``: the steering
-    over ``max_steer``, and under ``control="steer_speed"`` the speed action that holds ``config.speed``."""
+    over ``max_steer``, and under ``control="steer_speed"`` the speed action for ``speed`` (N,) [m/s] (default:
+    ``config.speed``)."""
     out = [np.clip(steering / config.max_steer, -1, 1)]
     if config.control == "steer_speed":
         span = max(config.max_speed - config.min_speed, 1e-9)
-        out.append(np.full(len(steering), np.clip(2 * (config.speed - config.min_speed) / span - 1, -1, 1)))
+        target = config.speed if speed is None else speed
+        out.append(np.broadcast_to(np.clip(2 * (target - config.min_speed) / span - 1, -1, 1), steering.shape))
     return np.stack(out, -1).astype(np.float32)
 
 

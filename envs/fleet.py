@@ -22,6 +22,8 @@ from nerfgym.envs.realcar import RealCar, RealCarEffects
 from nerfgym.envs.reset_options import OptionLimits, ResetOptions, check_start
 from nerfgym.envs.reward import reward
 from nerfgym.envs.scene import load_scene
+from nerfgym.envs.traffic import Traffic, car_boxes
+from nerfgym.render.boxes import draw_boxes
 from nerfgym.town.routes import Route, wrap_angle
 
 
@@ -45,7 +47,8 @@ class Fleet:
             if device != "cpu":
                 self.renderer = TorchSurfaceRenderer(self.renderer, device)
         self.route = Route.build(self.scene.road, config.route if isinstance(config.route, str) else list(config.route))
-        self.limits = OptionLimits(self.route.name, self.route.length, config.offroad_lateral, self.scene.bounds)
+        self.limits = OptionLimits(self.route.name, self.route.length, config.offroad_lateral, self.scene.bounds,
+                                   config.traffic)
         self.start = check_start(config.start, self.limits, "NerfCity: start")
         self.car_camera = config.car_camera
         self.camera = self.car_camera.intrinsics(config.width, config.height)
@@ -54,6 +57,8 @@ class Fleet:
         self.x, self.y, self.yaw, self.speed, self.steer, self.s, self.lateral = (z.copy() for _ in range(7))
         self.idx = np.zeros(n, np.int64)
         self.real = RealCarEffects(RealCar.of(config), n, self.action_space().shape[0], config.dt)
+        self.traffic = Traffic(self.scene, self.route, config.traffic, n, config.traffic_speed, config.car_length,
+                               config.car_width) if config.traffic else None
 
     def action_space(self) -> spaces.Box:
         return spaces.Box(-1.0, 1.0, (1 if self.config.control == "steer" else 2,), np.float32)
@@ -72,11 +77,19 @@ class Fleet:
         return spaces.Dict(parts)
 
     def reset(self, i: int, rng: np.random.Generator, options: ResetOptions) -> None:
-        """Put car i at its start, drawing from ``rng``: at ``options.pose``, or ``options.start`` metres along the
-        route (default: the config's ``start``), ``options.offset`` (or a random offset) from the centre line."""
+        """Put car i at its start, drawing from ``rng``, and respawn its traffic (``options.cars`` first)."""
         c = self.config
         self.speed[i], self.steer[i] = c.speed if c.control == "steer" else 0.5 * (c.min_speed + c.max_speed), 0.0
         self.real.reset(i, rng)
+        self._place(i, rng, options)
+        if self.traffic is not None:
+            self.traffic.reset(i, rng, np.array([self.x[i], self.y[i]]), options.cars)
+            self._traffic_update()
+
+    def _place(self, i: int, rng: np.random.Generator, options: ResetOptions) -> None:
+        """Car i at ``options.pose``, or ``options.start`` metres along the route (default: the config's ``start``),
+        ``options.offset`` (or a random offset) from the centre line."""
+        c = self.config
         if options.pose is not None:
             x, y, yaw = options.pose
             self.x[i], self.y[i], self.yaw[i] = x, y, yaw
@@ -114,16 +127,39 @@ class Fleet:
         x, y, yaw = bicycle_step(self.x, self.y, self.yaw, driven, steer, c.dt, c.wheelbase)
         self.real.moved(self.yaw, yaw)
         self.x, self.y, self.yaw, self.steer = x, y, yaw, steer
+        if self.traffic is not None:  # every car moves at the speed it had, then its IDM acceleration applies
+            self.traffic.move(c.dt, np.stack([x, y], -1), active)
+            if speed is None:
+                self.speed = np.where(active, self.cruise(), self.speed)
         old_s = self.s
         self.idx, self.lateral = self.route.project(np.stack([x, y], -1), self.idx)
         self.s = self.route.s[self.idx]
         off_road, off_route, collision = self._ends()
         crash = off_road | off_route | collision
+        crashed = None
+        if self.traffic is not None:
+            self._traffic_update()
+            crashed = self.traffic.crashed(np.stack([self.x, self.y, self.yaw], -1))
+            crash = crash | crashed
         success = (self.s >= self.route.length - 1e-6) & ~crash
         r = reward(c, self.s - old_s, self.lateral, self.heading_error(), crash, self.lane_width)
         info = self.info()
         info.update(off_road=off_road, off_route=off_route, collision=collision, is_success=success)
+        if crashed is not None:
+            info["crashed"] = crashed
         return np.where(active, r, 0.0), (crash | success) & active, info
+
+    def _traffic_update(self) -> None:
+        """The traffic's right of way, leaders and accelerations, the ego cars where they are now."""
+        assert self.traffic is not None
+        self.traffic.set_ego(slice(None), self.s, self.speed, self.config.speed)
+        self.traffic.update()
+
+    def cruise(self) -> np.ndarray:
+        """(N,) [m/s] the speed the cruise control (IDM) sets for the next step; ``speed`` without traffic."""
+        if self.traffic is None:
+            return np.full(self.n, self.config.speed)
+        return np.maximum(0.0, self.speed + self.traffic.acc[:, -1] * self.config.dt)
 
     def _ends(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(N,) bool each: the car's centre is off the drivable surface; farther than ``offroad_lateral`` from the
@@ -143,13 +179,16 @@ class Fleet:
         """(N, A) float32: the pure-pursuit expert's action at the current states."""
         c = self.config
         steer = pure_pursuit(self.route, self.s, np.stack([self.x, self.y], -1), self.yaw, c.lookahead, c.wheelbase)
-        return encode_action(c, steer)
+        return encode_action(c, steer, self.cruise())
 
     def info(self) -> dict[str, np.ndarray]:
-        return {"lateral_error": self.lateral.copy(), "heading_error": self.heading_error(),
+        info = {"lateral_error": self.lateral.copy(), "heading_error": self.heading_error(),
                 "progress": self.s / self.route.length, "distance": self.s.copy(),
                 "pose": np.stack([self.x, self.y, self.yaw], -1), "speed": self.speed.copy(),
                 "steering": self.steer.copy(), "expert_action": self.expert_action()}
+        if self.traffic is not None:
+            info.update(gap=self.traffic.gap[:, -1].copy(), lead_speed=self.traffic.lead_v[:, -1].copy())
+        return info
 
     def camera_poses(self, poses: np.ndarray | None = None) -> np.ndarray:
         """(N, 4, 4) c2w of the cameras of cars at ``poses`` (N, 3) [x, y, yaw] (default: the fleet's)."""
@@ -167,10 +206,19 @@ class Fleet:
             c2w = offset_c2w(c2w, offsets)
         return np.concatenate([r.render(c2w[a:a + batch], self.camera)[0] for a in range(0, len(c2w), batch)])
 
+    def car_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The other cars as boxes (N, B, 7) and their colours (N, B, 3) (:func:`~nerfgym.render.boxes.draw_boxes`)."""
+        assert self.traffic is not None
+        t = self.traffic
+        return car_boxes(*t.poses(), t.present[:, :t.n], self.config.car_length, self.config.car_width, t.colour)
+
     def observe(self) -> Any:
         """Every car's observation, rendered in one call: (N, H, W, 3) uint8, or a dict of (N, ...) arrays."""
         c = self.config
-        rgb, depth = self.renderer.render(self.camera_poses(), self.camera)
+        c2w = self.camera_poses()
+        rgb, depth = self.renderer.render(c2w, self.camera)
+        if self.traffic is not None:
+            draw_boxes(rgb, depth, c2w, self.camera, *self.car_boxes())
         if self.real.on_camera:
             rgb = self.real.camera(rgb, self.camera.fx)
         if not (c.depth or c.state):

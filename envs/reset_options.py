@@ -18,7 +18,7 @@ import numpy as np
 from nerfgym.envs.config import is_number
 from nerfgym.errors import ConfigError
 
-KEYS = ("start", "offset", "pose")
+KEYS = ("start", "offset", "pose", "cars")
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,8 @@ class OptionLimits:
     """Farthest lateral "offset" from the centre line [m] (``CityConfig.offroad_lateral``)."""
     xy_box: tuple[float, float, float, float]
     """(xmin, ymin, xmax, ymax) [m], world frame: the scene's extent, where a "pose" must lie."""
+    traffic: int = 0
+    """The env's number of other cars: "cars" places at most this many."""
 
 
 @dataclass(frozen=True)
@@ -45,10 +47,13 @@ class ResetOptions:
     """(lateral [m], left positive; heading [rad], counter-clockwise) from the centre line at the start."""
     pose: tuple[float, float, float] | None = None
     """(x [m], y [m], yaw [rad]) in the world frame: the car is placed there, not on the route."""
+    cars: tuple[tuple[float, float], ...] = ()
+    """((distance along the route [m], desired speed [m/s]), ...): other cars placed on the route (speed 0:
+    parked); the rest of the traffic spawns at random."""
 
     @classmethod
     def parse(cls, options: Any, limits: OptionLimits) -> ResetOptions:
-        """Check ``options`` (a dict with keys among "start", "offset", "pose", or None)."""
+        """Check ``options`` (a dict with keys among "start", "offset", "pose", "cars", or None)."""
         if options is None:
             return cls()
         if not isinstance(options, Mapping):
@@ -56,7 +61,7 @@ class ResetOptions:
         unknown = set(options) - set(KEYS)
         if unknown:
             raise ConfigError(f"NerfCity reset: unknown option(s) {sorted(unknown, key=str)}; expected 'start', "
-                              "'offset', 'pose'")
+                              "'offset', 'pose', 'cars'")
         if "pose" in options and ("start" in options or "offset" in options):
             raise ConfigError("NerfCity reset: option 'pose' places the car anywhere; expected it without 'start' "
                               "and 'offset', which place it on the route")
@@ -79,7 +84,19 @@ class ResetOptions:
                 raise ConfigError(f"NerfCity reset: option 'pose'={options['pose']!r}, expected x in [{xmin:.2f}, "
                                   f"{xmax:.2f}] m and y in [{ymin:.2f}, {ymax:.2f}] m (the scene's extent)")
             pose = (x, y, yaw)
-        return cls(start, offset, pose)
+        cars: tuple[tuple[float, float], ...] = ()
+        if "cars" in options:
+            try:
+                a = np.asarray(options["cars"], dtype=np.float64).reshape(-1, 2)
+            except (ValueError, TypeError):
+                a = np.full((1, 2), np.nan)
+            ok = np.isfinite(a).all() and (a[:, 0] >= 0).all() and (a[:, 0] <= limits.route_length).all()
+            if not (ok and (a[:, 1] >= 0).all() and len(a) <= limits.traffic):
+                raise ConfigError(f"NerfCity reset: option 'cars'={options['cars']!r}, expected at most traffic="
+                                  f"{limits.traffic} pairs (distance in [0, {limits.route_length:.2f}] m along route "
+                                  f"{limits.route_name!r}, desired speed >= 0 m/s)")
+            cars = tuple((float(d), float(v)) for d, v in a)
+        return cls(start, offset, pose, cars)
 
 
 def check_start(start: Any, limits: OptionLimits, what: str) -> float | str:

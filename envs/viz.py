@@ -34,15 +34,22 @@ class MapView:
         return np.stack([(xy[:, 0] - self.bounds[0]) * self.scale, (self.bounds[3] - xy[:, 1]) * self.scale],
                         -1).round().astype(np.int32)
 
-    def frame(self, pose: np.ndarray, view: np.ndarray, length: float, width: float) -> np.ndarray:
+    def frame(self, pose: np.ndarray, view: np.ndarray, length: float, width: float,
+              others: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """(512, 512, 3) uint8: a car of ``length`` x ``width`` [m] at ``pose`` (x, y, yaw) on the map, its camera
-        view ``view`` (H, W, 3) inset at the top right."""
+        view ``view`` (H, W, 3) inset at the top right, and ``others``: the other cars' poses (M, 3) and colours
+        (M, 3) uint8."""
         import cv2
 
         from nerfgym.envs.car import footprint
 
         x, y, yaw = (float(v) for v in pose)
         img = self.base.copy()
+        if others is not None and len(others[0]):
+            p, colour = others
+            for body, rgb in zip(footprint(p[:, 0], p[:, 1], p[:, 2], length, width), colour, strict=True):
+                cv2.fillPoly(img, [self.px(body)], tuple(int(v) for v in rgb), cv2.LINE_AA)
+                cv2.polylines(img, [self.px(body)], True, (20, 20, 20), 1, cv2.LINE_AA)
         body = footprint(np.array([x]), np.array([y]), np.array([yaw]), length, width)[0]
         cv2.fillPoly(img, [self.px(body)], (230, 30, 30), cv2.LINE_AA)
         nose = self.px(np.array([[x, y], [x + length * np.cos(yaw), y + length * np.sin(yaw)]]))
