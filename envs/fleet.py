@@ -210,7 +210,7 @@ class Fleet:
         """The other cars as boxes (N, B, 7) and their colours (N, B, 3) (:func:`~nerfgym.render.boxes.draw_boxes`)."""
         assert self.traffic is not None
         t = self.traffic
-        return car_boxes(*t.poses(), t.present[:, :t.n], self.config.car_length, self.config.car_width, t.colour)
+        return car_boxes(*t.poses(), t.present[:, :t.n], self.config.car_length, self.config.car_width), t.box_colour
 
     def observe(self) -> Any:
         """Every car's observation, rendered in one call: (N, H, W, 3) uint8, or a dict of (N, ...) arrays."""

@@ -91,7 +91,7 @@ class LaneMap:
 
     def pose(self, lane: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y [m], heading [rad] of points ``s`` [m] along lanes ``lane`` (same shapes)."""
-        k = self.start[lane] + np.clip((s / SPACING).astype(np.int64), 0, self.count[lane] - 1)
+        k = self.start[lane] + np.minimum(np.maximum((s / SPACING).astype(np.int64), 0), self.count[lane] - 1)
         return self.xy[k, 0], self.xy[k, 1], self.heading[k]
 
 
@@ -273,19 +273,24 @@ def _move(lane, s, v, v0, path, acc, wait, present, length, succ, u, dt):
 BODY, CABIN, GLASS = (0.0, 0.5, 0.5, 0.0, 0.2), (-0.06, 0.28, 0.45, 0.2, 0.13), np.array([45, 55, 68], np.uint8)
 
 
-def car_boxes(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, present: np.ndarray, length: float, width: float,
-              colour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cars at x, y [m], yaw [rad] (E, N), those ``present``, as boxes (E, 2N, 7) [x, y, z, yaw, half extents] and
-    their colours (E, 2N, 3): a body of ``colour`` (E, N, 3) and a cabin of glass; absent cars' boxes are empty."""
-    boxes = np.zeros((*x.shape, 2, 7))
-    for k, (ahead, hl, hw, bottom, height) in enumerate((BODY, CABIN)):
-        boxes[..., k, 0] = x + ahead * length * np.cos(yaw)
-        boxes[..., k, 1] = y + ahead * length * np.sin(yaw)
-        boxes[..., k, 2] = (bottom + height / 2) * length
-        boxes[..., k, 3] = yaw
-        boxes[..., k, 4:] = np.array([hl * length, hw * width, height / 2 * length]) * present[..., None]
-    colours = np.stack([colour, np.broadcast_to(GLASS, colour.shape)], -2)
-    return boxes.reshape(len(x), -1, 7), colours.reshape(len(x), -1, 3)
+def car_boxes(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, present: np.ndarray, length: float,
+              width: float) -> np.ndarray:
+    """Cars at x, y [m], yaw [rad] (E, N), those ``present``, as boxes (E, 2N, 7) [x, y, z, yaw, half extents]: a
+    body, then a cabin; absent cars' boxes are empty."""
+    ahead = np.array([BODY[0], CABIN[0]]) * length
+    z = np.array([BODY[3] + BODY[4] / 2, CABIN[3] + CABIN[4] / 2]) * length
+    half = np.array([[p[1] * length, p[2] * width, p[4] / 2 * length] for p in (BODY, CABIN)])
+    c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
+    boxes = np.empty((*x.shape, 2, 7))
+    boxes[..., 0], boxes[..., 1] = x[..., None] + ahead * c, y[..., None] + ahead * s
+    boxes[..., 2], boxes[..., 3] = z, yaw[..., None]
+    boxes[..., 4:] = half * present[..., None, None]
+    return boxes.reshape(len(x), -1, 7)
+
+
+def box_colours(colour: np.ndarray) -> np.ndarray:
+    """The colours (E, 2N, 3) of :func:`car_boxes`' boxes for car bodies of ``colour`` (E, N, 3): cabins of glass."""
+    return np.stack([colour, np.broadcast_to(GLASS, colour.shape)], -2).reshape(len(colour), -1, 3)
 
 
 class Traffic:
@@ -312,6 +317,8 @@ class Traffic:
         self.present = np.zeros(shape, bool)
         self.present[:, n] = True
         self.colour = np.zeros((n_envs, n, 3), np.uint8)
+        self.box_colour = np.zeros((n_envs, 2 * n, 3), np.uint8)  # the colours of car_boxes' boxes
+        self.x, self.y, self.yaw = (np.zeros((n_envs, n)) for _ in range(3))  # where the cars are, kept by _locate
         self.rngs = [np.random.default_rng(0) for _ in range(n_envs)]
 
     # -- the ego car's column -----------------------------------------------------------------------------------
@@ -340,6 +347,8 @@ class Traffic:
                 self._place_on_route(e, i, *placed[i])
             else:
                 self._spawn(e, i, ego_xy)
+        self.box_colour[e] = box_colours(self.colour[e:e + 1])[0]
+        self._locate()
 
     def _place_on_route(self, e: int, i: int, distance: float, speed: float) -> None:
         k = int(np.clip(np.searchsorted(self.route_start, distance, "right") - 1, 0, len(self.route_ids) - 1))
@@ -393,16 +402,23 @@ class Traffic:
         present = self.present[:, :n] & active[:, None]
         gone = _move(self.lane[:, :n], self.s[:, :n], self.v[:, :n], self.v0[:, :n], self.path[:, :n],
                      self.acc[:, :n], self.wait[:, :n], present, self.map.length, self.map.succ, u, dt)
-        x, y, _ = self.poses()
-        far = np.hypot(x - ego_xy[:, :1], y - ego_xy[:, 1:]) > SPAWN_DISTANCE
-        stuck = (self.wait[:, :n] > STUCK_TIME) & far
-        for e, i in zip(*np.nonzero(gone | stuck | ~self.present[:, :n] & active[:, None]), strict=True):
-            self.present[e, i] = False
-            self._spawn(int(e), int(i), ego_xy[e])
+        self._locate()
+        leave = gone | ~self.present[:, :n] & active[:, None]
+        if (self.wait[:, :n] > STUCK_TIME).any():
+            far = np.hypot(self.x - ego_xy[:, :1], self.y - ego_xy[:, 1:]) > SPAWN_DISTANCE
+            leave |= (self.wait[:, :n] > STUCK_TIME) & far
+        if leave.any():
+            for e, i in zip(*np.nonzero(leave), strict=True):
+                self.present[e, i] = False
+                self._spawn(int(e), int(i), ego_xy[e])
+            self._locate()
+
+    def _locate(self) -> None:
+        self.x, self.y, self.yaw = self.map.pose(self.lane[:, :self.n], self.s[:, :self.n])
 
     def poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y [m], yaw [rad] (E, N) of the traffic cars (absent ones too)."""
-        return self.map.pose(self.lane[:, :self.n], self.s[:, :self.n])
+        return self.x, self.y, self.yaw
 
     def crashed(self, ego: np.ndarray) -> np.ndarray:
         """(E,) bool: the ego car at ``ego`` (E, 3) [x, y, yaw] touches one of its env's cars."""

@@ -159,8 +159,7 @@ def test_every_renderer_shows_a_car_where_its_boxes_project(renderer):
     base, _ = empty.reset(seed=0, options={"start": 0.2})
     changed = (obs["rgb"] != base["rgb"]).any(-1)
     poses = env.traffic_state().pose
-    boxes, _ = car_boxes(*(poses[..., k] for k in range(3)), np.ones((1, 1), bool), LENGTH, WIDTH,
-                         np.zeros((1, 1, 3), np.uint8))
+    boxes = car_boxes(*(poses[..., k] for k in range(3)), np.ones((1, 1), bool), LENGTH, WIDTH)
     corners = []
     for x, y, z, yaw, hl, hw, hh in boxes[0]:
         for lx in (-hl, hl):
