@@ -102,7 +102,8 @@ class CityView:
               offsets: np.ndarray | None = None) -> np.ndarray:
         """Camera images (N, H, W, 3) uint8 of cars at ``poses`` (N, 3) [x, y, yaw], rendered ``batch`` at a
         time by the env's renderer or the scene's ``renderer`` (:data:`~nerfgym.envs.config.RENDERERS`); with
-        ``offsets`` (N, 3), each camera moved up [m], pitched up and rolled [rad] (the car's suspension)."""
+        ``offsets`` (N, 3), each camera moved up [m], pitched up and rolled [rad] (the car's suspension). The scene
+        alone: the other cars of ``traffic`` are not drawn."""
         return self._fleet.views(poses, renderer, batch, offsets)
 
     def _map_frame(self, i: int, obs: Any) -> np.ndarray:
@@ -147,23 +148,40 @@ class NerfCityEnv(CityView, gym.Env):
     ``steer_bias`` and ``steer_noise`` [rad], ``speed_noise``, ``camera_noise``, auto-``exposure`` and
     ``motion_blur`` (:class:`nerfgym.envs.realcar.RealCar`; ``**RealCar().options()`` sets a racecar's).
 
+    ## Traffic
+    ``traffic=N`` puts N other cars on the road graph (0, the default, is the paper's empty town). Each keeps its
+    lane's centre line through the intersections, taking a random turn at each, at a speed set by highway-env's
+    Intelligent Driver Model (its constants scaled to ``car_length``) towards a desired speed within 20% of
+    ``traffic_speed``. At an intersection a car enters only when no car holds a crossing path and its exit has
+    room, the nearest to the stop line first; the others wait at the line. The ego car takes part in that rule and
+    is followed like any other car. A car that reaches a dead end, or waits 30 s in a jam, is respawned at a free
+    spot at least 2 m from the ego car; the same seed gives the same traffic. The cars are drawn into the camera
+    image (and the depth) of every renderer as boxes, a body and a cabin, hidden behind whatever the scene shows
+    nearer, and on the ``rgb_array`` map. With traffic, under ``control="steer"`` the ego car's speed follows IDM
+    towards ``speed`` by itself (a cruise control that also stops at the line); under ``control="steer_speed"``
+    the policy sets it and ``info["expert_action"]`` carries the cruise control's speed. ``reset(options={"cars":
+    [(distance [m], speed [m/s]), ...]})`` places cars on the route (speed 0: parked). ``traffic_state()`` gives
+    their poses, speeds and colours. ``views(poses)`` renders the scene alone, without the cars.
+
     ## Reward
     Progress along the route, in units of the distance driven per step at ``speed`` (about +1 per
     step on the centre line), minus ``lateral_weight * (lateral error / lane width)^2``, minus
     ``heading_weight * (heading error [rad])^2``, minus ``crash_penalty`` on leaving the road or the route,
-    or hitting a house (:func:`nerfgym.envs.reward.reward`).
+    or hitting a house or another car (:func:`nerfgym.envs.reward.reward`).
 
     ## Episode end
     Terminated when the car's centre leaves the drivable surface, or gets farther than
     ``offroad_lateral`` (0.7 m) from the route's centre line (it took another street), its body touches
-    a house, or it reaches the end of the route (``info["is_success"]``). Truncated by the registered time limit
-    (1000 steps).
+    a house or another car (``info["crashed"]``), or it reaches the end of the route (``info["is_success"]``).
+    Truncated by the registered time limit (1000 steps).
 
     ## Info
     ``lateral_error`` [m, left positive], ``heading_error`` [rad], ``progress`` (fraction of the route),
     ``distance`` [m along the route], ``pose`` (x [m], y [m], yaw [rad]), ``speed`` [m/s], ``steering`` [rad],
     ``expert_action`` (the pure-pursuit expert's action here), and after a step ``off_road``,
-    ``off_route``, ``collision``, ``is_success``.
+    ``off_route``, ``collision`` (a house), ``is_success``. With traffic also ``gap`` (to the car ahead along the
+    route, bumper to bumper [m]; inf when none is within two lanes), ``lead_speed`` (its speed [m/s]; nan when none)
+    and, after a step, ``crashed`` (the body touches another car).
 
     ## For agents and experiments
     ``env.unwrapped`` gives the scene, the route, the camera, a copy of the car's state
@@ -202,6 +220,8 @@ class NerfCityEnv(CityView, gym.Env):
         zero by default;
       - ``reset(options=...)`` values and the constructor's numbers are checked (non-finite numbers, a
         ``start`` beyond the route and bad reset options raise ``ConfigError``).
+      - ``traffic`` and ``traffic_speed`` (other cars; 0 by default, which leaves the env as it was), the reset
+        option "cars", ``traffic_state()``; ``min_speed`` may be 0.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}

@@ -6,6 +6,8 @@ Trains within a wall-clock budget, evaluates the deterministic policy on fixed s
 against environment steps) to ``--out``.
 
 Run: python examples/train_ppo.py --minutes 20 --out runs/ppo
+With traffic, the policy setting its speed too:
+python examples/train_ppo.py --traffic 8 --control steer_speed --min-speed 0 --minutes 20 --out runs/ppo_traffic
 (needs the rl extra: `pip install nerfgym[rl]`). The hyperparameters are rl-zoo3's file
 examples/hyperparams/ppo.py, which rl-zoo3 also takes (see that file).
 """
@@ -87,7 +89,10 @@ def plot(curve: dict, path: Path) -> None:
     ax.axhline(curve["random_return"], color="C3", ls="--", label="random policy, same starts")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
-    ax.set_title(f"PPO on NerfCity-v0 ({curve['route']}), {curve['minutes']:.0f} min on {curve['cpus']} CPUs")
+    env = curve.get("env", {})
+    extra = f", traffic={env['traffic']}, {env['control']}" if env.get("traffic") else ""
+    ax.set_title(f"PPO on NerfCity-v0 ({curve['route']}{extra}), {curve['minutes']:.0f} min on {curve['cpus']} CPUs",
+                 fontsize=9)
     ax.legend(fontsize=7)
     save_figure(fig, path)
 
@@ -100,19 +105,23 @@ def main() -> None:
     parser.add_argument("--timesteps", type=int, default=1_000_000, help="step budget (whichever ends first)")
     parser.add_argument("--eval-every", type=int, default=5000)
     parser.add_argument("--eval-starts", type=int, default=5)
+    parser.add_argument("--traffic", type=int, default=0, help="other cars on the roads")
+    parser.add_argument("--control", default="steer", choices=("steer", "steer_speed"))
+    parser.add_argument("--min-speed", type=float, default=0.2, help="[m/s] at speed action -1 (steer_speed)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/ppo")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    eval_env = gym.make("NerfCity-v0", route=args.route)
+    options = {"route": args.route, "traffic": args.traffic, "control": args.control, "min_speed": args.min_speed}
+    eval_env = gym.make("NerfCity-v0", **options)
     space = eval_env.action_space
     space.seed(args.seed)
     random_return = evaluate(eval_env, lambda o: space.sample(), args.eval_starts)
     print(f"random policy: mean return {random_return:.1f} over {args.eval_starts} fixed starts", flush=True)
 
-    vec = NerfCityVecEnv(args.num_envs, seed=args.seed, route=args.route)
+    vec = NerfCityVecEnv(args.num_envs, seed=args.seed, **options)
     model = PPO(ZOO["policy"], vec, seed=args.seed, device="cpu", verbose=0, policy_kwargs=ZOO["policy_kwargs"],
                 **HYPERPARAMS)
     cb = Curve(eval_env, args.eval_every, args.eval_starts, args.minutes * 60)
@@ -120,7 +129,8 @@ def main() -> None:
     cb._evaluate()
     model.save(out / "ppo_nerfcity")
 
-    curve = {"route": args.route, "seed": args.seed, "num_envs": args.num_envs, "hyperparams": HYPERPARAMS,
+    curve = {"route": args.route, "env": options, "seed": args.seed, "num_envs": args.num_envs,
+             "hyperparams": HYPERPARAMS,
              "minutes": (time.perf_counter() - cb.t0) / 60, "cpus": os.cpu_count(), "steps": model.num_timesteps,
              "random_return": random_return, "evals": cb.evals, "episodes": cb.episodes}
     atomic_write_bytes(out / "curve.json", json.dumps(curve, indent=1).encode())

@@ -149,7 +149,24 @@ def check_street_views(out: Path, stdout: str) -> None:
     _looks_like(scene, reference, tolerance=20)  # the default town's surface bake
 
 
-def check_train_ppo(out: Path, stdout: str) -> None:
+def check_traffic(out: Path, stdout: str) -> None:
+    import minari
+
+    report = json.loads((out / "traffic.json").read_text())
+    rows = report["results"]["0"]
+    assert sorted(rows) == ["Ours, no traffic", "Ours, traffic", "expert"]
+    for row in rows.values():
+        assert 0 <= row["collisions"] <= row["interventions"] and 0 <= row["position_rmse_m"] < 0.5
+    assert rows["expert"]["collisions"] == 0 and rows["expert"]["finished"] == 1.0
+    assert "| Ours, traffic |" in (out / "traffic.md").read_text()
+    os.environ["MINARI_DATASETS_PATH"] = str(out / "minari")
+    try:
+        assert list(minari.list_local_datasets()) == ["nerfcity/00_10-traffic2-s0-v0"]
+    finally:
+        os.environ.pop("MINARI_DATASETS_PATH")
+
+
+def check_train_ppo(out: Path, stdout: str, actions: int = 1) -> None:
     from stable_baselines3 import PPO
 
     curve = json.loads((out / "curve.json").read_text())
@@ -158,7 +175,7 @@ def check_train_ppo(out: Path, stdout: str) -> None:
     assert all(math.isfinite(e["eval_return"]) for e in curve["evals"]) and math.isfinite(curve["random_return"])
     model = PPO.load(out / "ppo_nerfcity.zip", device="cpu")
     action, _ = model.predict(np.zeros((64, 64, 3), np.uint8), deterministic=True)
-    assert action.shape == (1,) and abs(action[0]) <= 1
+    assert action.shape == (actions,) and (abs(action) <= 1).all()
     assert _png(out / "learning_curve.png").std() > 10
 
 
@@ -191,6 +208,14 @@ EXAMPLES = [
     pytest.param(Example("train_ppo.py", ("--num-envs", "2", "--timesteps", "256", "--eval-every", "100000",
                                           "--eval-starts", "1", "--out", "{out}"), check_train_ppo,
                          needs=("stable_baselines3",)), id="train_ppo", marks=SLOW),
+    pytest.param(Example("train_ppo.py", ("--num-envs", "2", "--timesteps", "256", "--eval-every", "100000",
+                                          "--eval-starts", "1", "--traffic", "2", "--control", "steer_speed",
+                                          "--min-speed", "0", "--out", "{out}"),
+                         lambda out, stdout: check_train_ppo(out, stdout, actions=2), needs=("stable_baselines3",)),
+                 id="train_ppo_traffic", marks=SLOW),
+    pytest.param(Example("traffic.py", ("--out", "{out}", "--cars", "2", "--route", "0,0 1,0", "--seeds", "0",
+                                        "--views", "32", "--epochs", "1"), check_traffic, needs=("minari",)),
+                 id="traffic", marks=SLOW),
 ]
 
 

@@ -96,3 +96,17 @@ def test_a_failed_write_leaves_no_dataset(minari_root, monkeypatch):
     alone, header = load_dataset("nerfcity/half-perturbations-v0")  # the views alone, once each
     assert len(alone["images"]) == 3 and (alone["episodes"] == -1).all() and header["views_of"] == "nerfcity/half-v0"
     assert len(load_dataset("nerfcity/half-v0")[0]["images"]) == 20 + 3
+
+
+def test_demos_with_traffic_go_through_minari(minari_root):
+    from nerfgym.agents.demos import load_dataset
+    from nerfgym.cli import main
+
+    args = ["collect", "--renderer", "flat", "--episodes", "1", "--quiet", "--format", "minari", "--traffic", "3"]
+    assert main([*args, "--dataset-id", "nerfcity/traffic-v0"]) == 0
+    ds = minari.load_dataset("nerfcity/traffic-v0")
+    episode = next(ds.iterate_episodes())
+    assert ds.storage.metadata["nerfgym"]["config"]["env"]["traffic"] == 3
+    assert not episode.infos["crashed"].any() and episode.infos["gap"].shape == (len(episode.actions) + 1,)
+    data, _ = load_dataset("nerfcity/traffic-v0")
+    assert len(data["images"]) == len(episode.actions) and data["actions"].shape[1] == 1

@@ -34,6 +34,7 @@ def add_collect(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--scene", default=None, help="scene folder (default: the town shipped with nerfgym)")
     parser.add_argument("--route", default="loop", help="named route (loop, outer, zigzag) (default: loop)")
     parser.add_argument("--renderer", default="surface", choices=(*RENDERERS, *RENDERER_ALIASES))
+    parser.add_argument("--traffic", type=natural, default=0, help="other cars on the roads (default: 0)")
     parser.add_argument("--episodes", type=positive_int, default=3, help="expert episodes (default: 3)")
     parser.add_argument("--noise", type=nonnegative_float, default=0.1,
                         help="std of the steering noise executed while the clean label is recorded (default: 0.1)")
@@ -71,7 +72,7 @@ def run_collect(args: argparse.Namespace) -> None:
         from nerfgym.agents.minari_io import new_dataset_ids, perturbation_rollouts, save_minari
 
         new_dataset_ids(args.dataset_id, bool(args.perturbations))  # before driving: a bad id fails at once
-    env = gym.make("NerfCity-v0", scene=args.scene, route=args.route, renderer=args.renderer)
+    env = gym.make("NerfCity-v0", scene=args.scene, route=args.route, renderer=args.renderer, traffic=args.traffic)
     rollouts = collect_rollouts(env, args.episodes, seed=args.seed, noise=args.noise, wander=args.wander,
                                 progress=not args.quiet)
     augment = args.augment_config
