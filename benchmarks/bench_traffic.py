@@ -43,7 +43,7 @@ def traffic_alone(cars: int, seconds: float) -> tuple[float, float]:
 
     def step_ours() -> None:
         ours.move(0.1, ego, active)
-        ours.set_ego(slice(None), np.zeros(1), np.full(1, 0.5), 0.5)
+        ours.set_ego(np.zeros(1), np.full(1, 0.5), 0.5)
         ours.update()
 
     q = IDM.scaled(0.45)

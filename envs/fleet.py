@@ -152,7 +152,7 @@ class Fleet:
     def _traffic_update(self) -> None:
         """The traffic's right of way, leaders and accelerations, the ego cars where they are now."""
         assert self.traffic is not None
-        self.traffic.set_ego(slice(None), self.s, self.speed, self.config.speed)
+        self.traffic.set_ego(self.s, self.speed, self.config.speed)
         self.traffic.update()
 
     def cruise(self) -> np.ndarray:

@@ -74,7 +74,8 @@ class LaneMap:
     """A road network as arrays: lane ``i`` is points ``xy[start[i]:start[i] + count[i]]`` (every ``SPACING`` m)
     with ``heading``; ``length`` (L,) [m]; ``succ`` (L, K) the lanes that follow (-1 pads); ``connector`` (L,)
     whether it lies inside an intersection; ``conflict`` (L, L) connectors that cars cannot drive at once;
-    ``slot_lane``, ``slot_s`` where cars are spawned (one per ``slot`` m of the road lanes, away from their ends)."""
+    ``slot_lane``, ``slot_s`` and ``slot_xy`` where cars are spawned (one per ``slot`` m of the road lanes, away from
+    their ends)."""
 
     ids: dict
     xy: np.ndarray
@@ -87,6 +88,7 @@ class LaneMap:
     conflict: np.ndarray
     slot_lane: np.ndarray
     slot_s: np.ndarray
+    slot_xy: np.ndarray
     slot: float
 
     def pose(self, lane: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -124,8 +126,9 @@ def lane_map(net, length: float, width: float) -> LaneMap:
         n = int(room // slot) + 1
         slot_lane += [i] * n
         slot_s += list(lane.length / 2 + (np.arange(n) - (n - 1) / 2) * slot)
+    slot_xy = np.array([lanes[i].position(s, 0.0) for i, s in zip(slot_lane, slot_s, strict=True)]).reshape(-1, 2)
     return LaneMap(ids, np.concatenate(xy), np.concatenate(heading), np.cumsum([0] + count[:-1]), np.array(count),
-                   lengths, succ, connector, conflict, np.array(slot_lane, np.int64), np.array(slot_s), slot)
+                   lengths, succ, connector, conflict, np.array(slot_lane, np.int64), np.array(slot_s), slot_xy, slot)
 
 
 def _conflicts(index, lanes, connector, length: float, width: float) -> np.ndarray:
@@ -239,6 +242,15 @@ def _update(lane, s, v, v0, path, grant, present, length, connector, conflict, c
 
 
 @njit(cache=True)
+def successor(succ: np.ndarray, lane: int, u: float) -> int:
+    """The lane after ``lane`` that a uniform draw ``u`` in [0, 1) picks among its successors (-1: a dead end)."""
+    options = 0
+    while options < succ.shape[1] and succ[lane, options] >= 0:
+        options += 1
+    return succ[lane, min(int(u * options), options - 1)] if options > 0 else -1
+
+
+@njit(cache=True)
 def _move(lane, s, v, v0, path, acc, wait, present, length, succ, u, dt):
     """Move the cars (E, N) along their lanes for ``dt`` [s] at their speeds, then change the speeds by ``acc``
     (highway-env's order), in place; at a lane's end the next lane comes from ``path`` and a random successor
@@ -260,11 +272,7 @@ def _move(lane, s, v, v0, path, acc, wait, present, length, succ, u, dt):
                 lane[e, i], path[e, i, 0] = path[e, i, 0], path[e, i, 1]
                 path[e, i, 1] = -1
                 if path[e, i, 0] >= 0:
-                    options = 0
-                    while options < succ.shape[1] and succ[path[e, i, 0], options] >= 0:
-                        options += 1
-                    if options > 0:
-                        path[e, i, 1] = succ[path[e, i, 0], min(int(u[e, i] * options), options - 1)]
+                    path[e, i, 1] = successor(succ, path[e, i, 0], u[e, i])
     return gone
 
 
@@ -322,17 +330,17 @@ class Traffic:
         self.rngs = [np.random.default_rng(0) for _ in range(n_envs)]
 
     # -- the ego car's column -----------------------------------------------------------------------------------
-    def set_ego(self, e: np.ndarray | slice, route_s: np.ndarray, speed: np.ndarray, target: float) -> None:
-        """The ego cars of envs ``e`` at ``route_s`` [m] along the route, at ``speed``, cruising towards ``target``."""
-        k = np.clip(np.searchsorted(self.route_start, route_s, "right") - 1, 0, len(self.route_ids) - 1)
-        r = len(self.route_ids)
+    def set_ego(self, route_s: np.ndarray, speed: np.ndarray, target: float) -> None:
+        """The ego cars (E,) at ``route_s`` [m] along the route, at ``speed`` [m/s], cruising towards ``target``."""
+        n, r = self.n, len(self.route_ids)
+        k = np.clip(np.searchsorted(self.route_start, route_s, "right") - 1, 0, r - 1)
         lane = self.route_ids[k]
-        moved = self.lane[e, self.n] != lane
-        self.grant[e, self.n] = np.where(moved & ~self.map.connector[lane], -1, self.grant[e, self.n])
-        self.lane[e, self.n], self.s[e, self.n] = lane, route_s - self.route_start[k]
-        self.path[e, self.n, 0] = np.where(k + 1 < r, self.route_ids[np.minimum(k + 1, r - 1)], -1)
-        self.path[e, self.n, 1] = np.where(k + 2 < r, self.route_ids[np.minimum(k + 2, r - 1)], -1)
-        self.v[e, self.n], self.v0[e, self.n] = speed, target
+        moved = self.lane[:, n] != lane
+        self.grant[:, n] = np.where(moved & ~self.map.connector[lane], -1, self.grant[:, n])
+        self.lane[:, n], self.s[:, n] = lane, route_s - self.route_start[k]
+        for j in (0, 1):
+            self.path[:, n, j] = np.where(k + j + 1 < r, self.route_ids[np.minimum(k + j + 1, r - 1)], -1)
+        self.v[:, n], self.v0[:, n] = speed, target
 
     # -- spawning -----------------------------------------------------------------------------------------------
     def reset(self, e: int, rng: np.random.Generator, ego_xy: np.ndarray, placed: tuple = ()) -> None:
@@ -362,12 +370,10 @@ class Traffic:
         """Car i of env e at a random free slot at least ``SPAWN_DISTANCE`` from the ego car (2 car lengths when
         none is that far); absent until one is free."""
         m, rng = self.map, self.rngs[e]
-        sx, sy, _ = m.pose(m.slot_lane, m.slot_s)
-        slots = np.stack([sx, sy], -1)
         others = np.flatnonzero(self.present[e, :self.n])
         ox, oy, _ = m.pose(self.lane[e, others], self.s[e, others])
-        free = (np.hypot(sx[:, None] - ox, sy[:, None] - oy) > self.idm.d0).all(1)
-        to_ego = np.linalg.norm(slots - ego_xy, axis=1)
+        free = (np.hypot(m.slot_xy[:, :1] - ox, m.slot_xy[:, 1:] - oy) > self.idm.d0).all(1)
+        to_ego = np.linalg.norm(m.slot_xy - ego_xy, axis=1)
         pick = np.flatnonzero(free & (to_ego > SPAWN_DISTANCE))
         if len(pick) == 0:
             pick = np.flatnonzero(free & (to_ego > 2 * self.length))
@@ -379,12 +385,8 @@ class Traffic:
         self.lane[e, i], self.s[e, i] = m.slot_lane[k], m.slot_s[k] + rng.uniform(-jitter, jitter)
         self.v0[e, i] = self.speed * rng.uniform(1 - SPEED_SPREAD, 1 + SPEED_SPREAD)
         self.v[e, i], self.wait[e, i] = self.v0[e, i], 0.0
-        nxt = self._successor(m.slot_lane[k], rng.random())
-        self.path[e, i] = [nxt, self._successor(nxt, rng.random()) if nxt >= 0 else -1]
-
-    def _successor(self, lane: int, u: float) -> int:
-        options = self.map.succ[lane][self.map.succ[lane] >= 0]
-        return int(options[min(int(u * len(options)), len(options) - 1)]) if len(options) else -1
+        nxt = successor(m.succ, m.slot_lane[k], rng.random())
+        self.path[e, i] = [nxt, successor(m.succ, nxt, rng.random()) if nxt >= 0 else -1]
 
     # -- stepping -----------------------------------------------------------------------------------------------
     def update(self) -> None:
