@@ -194,8 +194,9 @@ class NerfCityEnv(CityView, gym.Env):
     ``start_heading``). ``options={"start": s}`` starts at s metres along the route (or "random"),
     ``{"offset": (lateral [m], heading [rad])}`` sets the start's offset from the centre line (within
     ``offroad_lateral`` and pi), ``{"pose": (x [m], y [m], yaw [rad])}`` places the car anywhere in the
-    scene (alone: not with "start" or "offset"). An unknown key, or a value of the wrong type or shape,
-    not finite or out of range raises ``ConfigError`` (a ``ValueError``) naming the option.
+    scene (alone: not with "start" or "offset"); with traffic, ``{"cars": [(distance [m], speed [m/s]), ...]}``
+    places other cars on the route (speed 0: parked) and the rest spawn at random. An unknown key, or a value of the
+    wrong type or shape, not finite or out of range raises ``ConfigError`` (a ``ValueError``) naming the option.
 
     ## Options
     Every field of :class:`nerfgym.envs.config.CityConfig`, as keyword arguments of ``gym.make``:

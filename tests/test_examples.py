@@ -159,6 +159,8 @@ def check_traffic(out: Path, stdout: str) -> None:
         assert 0 <= row["collisions"] <= row["interventions"] and 0 <= row["position_rmse_m"] < 0.5
     assert rows["expert"]["collisions"] == 0 and rows["expert"]["finished"] == 1.0
     assert "| Ours, traffic |" in (out / "traffic.md").read_text()
+    picture = _png(out / "traffic.png")
+    assert picture.shape == (512, 1024, 3) and picture.std() > 20  # the map, and the camera at 512x512
     os.environ["MINARI_DATASETS_PATH"] = str(out / "minari")
     try:
         assert list(minari.list_local_datasets()) == ["nerfcity/00_10-traffic2-s0-v0"]
@@ -220,7 +222,7 @@ EXAMPLES = [
 
 
 def test_every_example_has_a_test():
-    tested = sorted(p.values[0].script for p in EXAMPLES)
+    tested = sorted({p.values[0].script for p in EXAMPLES})
     assert tested == sorted(p.name for p in (ROOT / "examples").glob("*.py"))
 
 
