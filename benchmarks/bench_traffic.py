@@ -6,6 +6,8 @@
 3. highway-fast-v0 with a 64x64 grayscale image (the peer of ``bench_env.py``).
 4. The traffic alone, 8 cars on the default town's roads for one env step: nerfgym's kernels against highway-env's
    ``Road.act`` and ``Road.step`` over 8 ``IDMVehicle`` (why the kernels exist).
+5. How the traffic flows: the expert drives 3000 steps among the cars (flat renderer); the cars' mean speed
+   against their desired speed, the share of car-steps stopped, the ego car's collisions and any two cars touching.
 
 Run: python benchmarks/bench_traffic.py [--seconds 10] [--cars 8]
 """
@@ -74,6 +76,33 @@ def traffic_alone(cars: int, seconds: float) -> tuple[float, float]:
     return rates[0], rates[1]
 
 
+def flow(cars: int, steps: int = 3000) -> dict[str, float]:
+    """The traffic's mean speed over its desired speed, the share stopped, the ego's collisions and the steps with
+    two cars touching, over ``steps`` steps of the expert among ``cars`` cars."""
+    from nerfgym.agents.expert import PurePursuitExpert
+    from nerfgym.envs.traffic import rectangles_overlap
+
+    env = gym.make("NerfCity-v0", traffic=cars, renderer="flat").unwrapped
+    obs, _ = env.reset(seed=0)
+    expert = PurePursuitExpert(env)
+    speeds, stopped, crashes, touching = [], [], 0, 0
+    c = env.config
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(expert.predict(obs)[0])
+        traffic = env.traffic_state()
+        here = traffic.present[0]
+        p = traffic.pose[0][here]
+        i, j = np.triu_indices(len(p), 1)
+        touching += bool(rectangles_overlap(p[i], p[j], c.car_length, c.car_width).any())
+        speeds.append(traffic.speed[0][here].mean())
+        stopped.append((traffic.speed[0][here] < 1e-2).mean())
+        crashes += bool(info["crashed"])
+        if term or trunc:
+            obs, _ = env.reset()
+    return {"speed": float(np.mean(speeds)) / c.traffic_speed, "stopped": float(np.mean(stopped)),
+            "crashes": crashes, "touching": touching, "steps": steps}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="timing per configuration [s]")
@@ -92,6 +121,7 @@ def main() -> None:
                "weights": [0.2989, 0.5870, 0.1140]}
     peer = steps_per_second(gym.make("highway-fast-v0", config={"observation": obs_cfg}), args.seconds)
     ours, theirs = traffic_alone(args.cars, args.seconds / 2)
+    moving = flow(args.cars)
 
     (s0, b0), (s1, b1) = rates[0], rates[args.cars]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
@@ -105,6 +135,9 @@ def main() -> None:
     print(f"highway-fast-v0, 64x64 grayscale image (peer):          {peer:8.1f} steps/s")
     print(f"{args.cars} cars alone, one env step: nerfgym's kernels {ours:8.1f} steps/s, highway-env's IDMVehicle "
           f"{theirs:6.1f} steps/s ({ours / theirs:.0f}x)")
+    print(f"flow, the expert among {args.cars} cars for {moving['steps']} steps: the cars at {moving['speed']:.2f}x "
+          f"their desired speed, {moving['stopped']:.0%} of car-steps stopped; the ego's collisions "
+          f"{moving['crashes']}, steps with two cars touching {moving['touching']}")
     print(f"reproduce: {COMMAND} --seconds {args.seconds:g} --cars {args.cars}")
 
 
