@@ -174,20 +174,20 @@ def _update(lane, s, v, v0, path, grant, present, length, connector, conflict, c
     none within two lanes), ``lead_v`` its speed (nan: none). ``path`` (E, M, 2) the next two lanes (-1: none)."""
     n_env, m = lane.shape
     for e in range(n_env):
-        first = np.ones(m, np.bool_)  # no car ahead on the same lane: the queue's head
+        head = np.ones(m, np.bool_)  # no car ahead on the same lane: the queue's head
         for i in range(m):
             for j in range(m):
                 if j != i and present[e, j] and lane[e, j] == lane[e, i] and s[e, j] > s[e, i]:
-                    first[i] = False
+                    head[i] = False
         for i in range(m):  # a car on a connector holds it; a grant lapses for a connector no longer next, or behind
             if present[e, i] and connector[lane[e, i]]:
                 grant[e, i] = lane[e, i]
-            elif grant[e, i] >= 0 and (grant[e, i] != path[e, i, 0] or not first[i]):
+            elif grant[e, i] >= 0 and (grant[e, i] != path[e, i, 0] or not head[i]):
                 grant[e, i] = -1
         asked = np.full(m, math.inf)
         for i in range(m):
             nxt = path[e, i, 0]
-            if (present[e, i] and first[i] and grant[e, i] < 0 and not connector[lane[e, i]] and nxt >= 0
+            if (present[e, i] and head[i] and grant[e, i] < 0 and not connector[lane[e, i]] and nxt >= 0
                     and connector[nxt]):
                 to_line = length[lane[e, i]] - s[e, i]
                 if to_line < approach:
@@ -211,8 +211,8 @@ def _update(lane, s, v, v0, path, grant, present, length, connector, conflict, c
             if not present[e, i]:
                 continue
             ahead = (lane[e, i], path[e, i, 0], path[e, i, 1])
-            first = -s[e, i]
-            offset = (first, first + length[ahead[0]], first + length[ahead[0]] + (
+            here = -s[e, i]  # where each of the three lanes starts, from the car
+            offset = (here, here + length[ahead[0]], here + length[ahead[0]] + (
                 length[ahead[1]] if ahead[1] >= 0 else 0.0))
             best, best_v = math.inf, math.nan
             for j in range(m):
