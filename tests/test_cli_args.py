@@ -42,7 +42,7 @@ BUILDS = {"collect": ["--perturbations", "5"]}
 
 OWN = {("fit", "--seed"): (int, 0), ("eval", "--views"): (int, 1), ("collect", "--episodes"): (int, 1),
        ("collect", "--noise"): (float, 0.0), ("collect", "--wander"): (float, 0.0),
-       ("collect", "--perturbations"): (int, 0), ("collect", "--seed"): (int, 0),
+       ("collect", "--perturbations"): (int, 0), ("collect", "--seed"): (int, 0), ("collect", "--traffic"): (int, 0),
        ("reproduce", "--seed"): (int, 0), ("reproduce", "--seeds"): (int, 1), ("reproduce", "--workers"): (int, 1),
        ("reproduce", "--world-seed"): (int, 0), ("roads", "--corner-radius"): (float, 0.0),
        ("roads", "--lane-width"): (float, 0.0)}
