@@ -74,8 +74,8 @@ class LaneMap:
     """A road network as arrays: lane ``i`` is points ``xy[start[i]:start[i] + count[i]]`` (every ``SPACING`` m)
     with ``heading``; ``length`` (L,) [m]; ``succ`` (L, K) the lanes that follow (-1 pads); ``connector`` (L,)
     whether it lies inside an intersection; ``conflict`` (L, L) connectors that cars cannot drive at once;
-    ``slot_lane``, ``slot_s`` and ``slot_xy`` where cars are spawned (one per ``slot`` m of the road lanes, away from
-    their ends)."""
+    ``slot_lane``, ``slot_s``, ``slot_xy`` and ``slot_heading`` where cars are spawned (one per ``slot`` m of the road
+    lanes, away from their ends)."""
 
     ids: dict
     xy: np.ndarray
@@ -89,6 +89,7 @@ class LaneMap:
     slot_lane: np.ndarray
     slot_s: np.ndarray
     slot_xy: np.ndarray
+    slot_heading: np.ndarray
     slot: float
 
     def pose(self, lane: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -127,8 +128,10 @@ def lane_map(net, length: float, width: float) -> LaneMap:
         slot_lane += [i] * n
         slot_s += list(lane.length / 2 + (np.arange(n) - (n - 1) / 2) * slot)
     slot_xy = np.array([lanes[i].position(s, 0.0) for i, s in zip(slot_lane, slot_s, strict=True)]).reshape(-1, 2)
+    slot_heading = np.array([lanes[i].heading_at(s) for i, s in zip(slot_lane, slot_s, strict=True)])
     return LaneMap(ids, np.concatenate(xy), np.concatenate(heading), np.cumsum([0] + count[:-1]), np.array(count),
-                   lengths, succ, connector, conflict, np.array(slot_lane, np.int64), np.array(slot_s), slot_xy, slot)
+                   lengths, succ, connector, conflict, np.array(slot_lane, np.int64), np.array(slot_s), slot_xy,
+                   slot_heading, slot)
 
 
 def _conflicts(index, lanes, connector, length: float, width: float) -> np.ndarray:
@@ -367,12 +370,15 @@ class Traffic:
         self.wait[e, i], self.present[e, i] = 0.0, True
 
     def _spawn(self, e: int, i: int, ego_xy: np.ndarray) -> None:
-        """Car i of env e at a random free slot at least ``SPAWN_DISTANCE`` from the ego car (2 car lengths when
-        none is that far); absent until one is free."""
+        """Car i of env e at a random free slot (no car a jam distance ahead or behind in its direction, none nearer
+        than a car length) at least ``SPAWN_DISTANCE`` from the ego car (2 car lengths when none is that far);
+        absent until one is free."""
         m, rng = self.map, self.rngs[e]
         others = np.flatnonzero(self.present[e, :self.n])
-        ox, oy, _ = m.pose(self.lane[e, others], self.s[e, others])
-        free = (np.hypot(m.slot_xy[:, :1] - ox, m.slot_xy[:, 1:] - oy) > self.idm.d0).all(1)
+        ox, oy, oh = m.pose(self.lane[e, others], self.s[e, others])
+        apart = np.hypot(m.slot_xy[:, :1] - ox, m.slot_xy[:, 1:] - oy)
+        same_way = np.cos(m.slot_heading[:, None] - oh) > 0  # the oncoming lane's cars pass a car length away
+        free = ~((apart < self.idm.d0) & same_way | (apart < self.length)).any(1)
         to_ego = np.linalg.norm(m.slot_xy - ego_xy, axis=1)
         pick = np.flatnonzero(free & (to_ego > SPAWN_DISTANCE))
         if len(pick) == 0:

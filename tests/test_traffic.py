@@ -74,6 +74,16 @@ def test_cars_keep_the_right_of_way_and_never_touch():
     assert np.mean(speeds) > 0.4 * env.config.traffic_speed  # and the traffic flows
 
 
+def test_the_lanes_hold_as_many_cars_as_traffic_allows():
+    for seed in range(3):  # both lanes of a road take cars, and none overlaps another
+        env = gym.make("NerfCity-v0", traffic=20, renderer="flat").unwrapped
+        env.reset(seed=seed)
+        traffic = env.traffic_state()
+        i, j = np.triu_indices(20, 1)
+        assert traffic.present.all()
+        assert not rectangles_overlap(traffic.pose[0][i], traffic.pose[0][j], LENGTH, WIDTH).any()
+
+
 def test_expert_stops_behind_a_parked_car():
     env = gym.make("NerfCity-v0", traffic=1, renderer="flat").unwrapped
     env.reset(seed=0, options={"start": 0.5, "cars": [(4.3, 0.0)]})  # parked on the lane after the first turn
