@@ -188,6 +188,20 @@ def test_every_renderer_shows_a_car_where_its_boxes_project(renderer):
     assert dist.min() - 0.1 < metres[changed].min() and metres[changed].max() < dist.max() + 0.1
 
 
+def test_a_house_hides_a_car_behind_it():
+    pose, cars = (1.25, -0.22, np.pi / 2), [(7.66, 0.0)]  # facing north into a block; a car parked beyond its houses
+    changed = {}
+    for renderer in RENDERERS:
+        options = {"renderer": renderer, "width": 128, "height": 128}
+        busy = gym.make("NerfCity-v0", traffic=1, **options).unwrapped
+        empty = gym.make("NerfCity-v0", **options).unwrapped
+        seen, _ = busy.reset(seed=0, options={"pose": pose, "cars": cars})
+        base, _ = empty.reset(seed=0, options={"pose": pose})
+        changed[renderer] = int((seen != base).any(-1).sum())
+    assert changed["flat"] > 10  # no houses: the car is in view
+    assert changed["reference"] == changed["surface"] == changed["volumetric"] == 0  # the houses hide it
+
+
 def test_map_draws_the_other_cars():
     env = gym.make("NerfCity-v0", renderer="flat", traffic=3, render_mode="rgb_array")
     env.reset(seed=0)
