@@ -11,8 +11,8 @@ than ``STUCK_TIME``, leaves and is respawned at a free slot away from the ego ca
 runs it.
 
 highway-env's ``IDMVehicle`` is the model and the oracle (its constants, scaled to the car's size; the tests compare
-the accelerations), not the code that runs: its vehicles cost 650 us each per step here (5.2 ms for 8, seven times
-a traffic-free env step), so two numba kernels step every car of every env at once.
+the accelerations), not the code that runs: 8 of its vehicles cost 10.5 ms a step on 2 cores, six times a
+traffic-free env step (``benchmarks/bench_traffic.py``), so two numba kernels step every car of every env at once.
 """
 
 from __future__ import annotations
