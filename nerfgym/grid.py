@@ -47,9 +47,9 @@ def grid_shape(box: np.ndarray, resolution: int) -> tuple[int, int, int]:
     return int(n[0]), int(n[1]), int(n[2])
 
 
-# The kernels of nerfgym.field.voxel_kernels and nerfgym.render.volumetric inline these and freeze the constants
-# above into numba's on-disk cache, which only watches their own files: after editing this module, delete
-# the *.nbi / *.nbc files in nerfgym/field/__pycache__ and nerfgym/render/__pycache__.
+# The kernels of nerfgym.field.voxel_kernels, nerfgym.render.volumetric and nerfgym.render.boxes inline these and
+# freeze the constants above into numba's on-disk cache, which only watches their own files: after editing this
+# module, delete the *.nbi / *.nbc files in nerfgym/field/__pycache__ and nerfgym/render/__pycache__.
 @njit(inline="always")
 def _slab(o, d, lo, hi, t0, t1):
     """Clip [t0, t1] to the slab lo <= o + t d <= hi of one axis (scalars)."""

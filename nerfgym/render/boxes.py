@@ -13,8 +13,9 @@ import numpy as np
 from numba import njit
 
 from nerfgym.cameras import Camera
+from nerfgym.grid import box_interval
 
-SHADE = (0.8, 0.62, 1.0)  # faces across the box's x (ends), y (sides) and z (top)
+SHADE = np.array([0.8, 0.62, 1.0])  # faces across the box's x (ends), y (sides) and z (top)
 
 
 def draw_boxes(rgb: np.ndarray, depth: np.ndarray, c2w: np.ndarray, camera: Camera, boxes: np.ndarray,
@@ -23,7 +24,7 @@ def draw_boxes(rgb: np.ndarray, depth: np.ndarray, c2w: np.ndarray, camera: Came
     ``colours`` (N, B, 3) uint8 into renders ``rgb`` (N, H, W, 3) uint8 and ``depth`` (N, H, W) [m, along the
     viewing axis] seen by cameras ``c2w`` (N, 4, 4), in place. Boxes of zero half length are skipped."""
     _draw(rgb, depth, np.ascontiguousarray(c2w, np.float64), camera.fx, camera.fy, camera.cx, camera.cy,
-          np.ascontiguousarray(boxes, np.float64), colours, np.array(SHADE))
+          np.ascontiguousarray(boxes, np.float64), colours, SHADE)
 
 
 @njit(cache=True)
@@ -53,9 +54,11 @@ def _draw(rgb, depth, c2w, fx, fy, cx, cy, boxes, colours, shade):
             if behind:
                 u0, u1, v0, v1 = 0, w - 1, 0, h - 1
             u0, u1, v0, v1 = max(u0, 0), min(u1, w - 1), max(v0, 0), min(v1, h - 1)
-            # the ray's origin and the box's axes in the box's frame
+            # the ray's origin and the box's axes in the box's frame, where the box spans -half to half
             ox, oy, oz = o[0] - bx, o[1] - by, o[2] - bz
             ox, oy = c * ox + s * oy, -s * ox + c * oy
+            hi = np.array([hl, hw, hh])
+            lo = -hi
             for v in range(v0, v1 + 1):
                 dv = -(v + 0.5 - cy) / fy
                 for u in range(u0, u1 + 1):
@@ -64,22 +67,12 @@ def _draw(rgb, depth, c2w, fx, fy, cx, cy, boxes, colours, shade):
                     dy = r[1, 0] * du + r[1, 1] * dv - r[1, 2]
                     dz = r[2, 0] * du + r[2, 1] * dv - r[2, 2]
                     dx, dy = c * dx + s * dy, -s * dx + c * dy
-                    t_near, t_far, face = -math.inf, math.inf, -1
-                    for axis in range(3):
-                        oa = ox if axis == 0 else (oy if axis == 1 else oz)
-                        da = dx if axis == 0 else (dy if axis == 1 else dz)
-                        half = hl if axis == 0 else (hw if axis == 1 else hh)
-                        if abs(da) < 1e-12:
-                            if abs(oa) > half:
-                                t_near = math.inf
-                            continue
-                        t1, t2 = (-half - oa) / da, (half - oa) / da
-                        if t1 > t2:
-                            t1, t2 = t2, t1
-                        if t1 > t_near:
-                            t_near, face = t1, axis
-                        t_far = min(t_far, t2)
-                    if face >= 0 and 0.0 < t_near <= t_far and t_near < depth[k, v, u]:
-                        depth[k, v, u] = t_near
-                        for ch in range(3):
-                            rgb[k, v, u, ch] = min(255, int(colours[k, b, ch] * shade[face] + 0.5))
+                    t0, t1 = box_interval(ox, oy, oz, dx, dy, dz, lo, hi)
+                    if not (t1 > t0 > 0.0 and t0 < depth[k, v, u]):
+                        continue
+                    depth[k, v, u] = t0
+                    # the face it enters: the axis on which the entry point lies at the box's extent
+                    px, py, pz = abs(ox + t0 * dx) / hl, abs(oy + t0 * dy) / hw, abs(oz + t0 * dz) / hh
+                    face = 0 if px >= py and px >= pz else (1 if py >= pz else 2)
+                    for ch in range(3):
+                        rgb[k, v, u, ch] = min(255, int(colours[k, b, ch] * shade[face] + 0.5))
