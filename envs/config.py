@@ -154,14 +154,12 @@ class CityConfig:
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
                 raise ConfigError(f"NerfCity: {name}={value!r}, expected a positive int")
-        for name in ("latency", "steer_noise", "speed_noise", "camera_noise", "exposure", "motion_blur",
+        for name in ("min_speed", "latency", "steer_noise", "speed_noise", "camera_noise", "exposure", "motion_blur",
                      "lateral_weight", "heading_weight", "crash_penalty", "start_lateral", "start_heading"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"NerfCity: {name}={getattr(self, name)!r}, expected >= 0")
         if not (isinstance(self.traffic, int) and not isinstance(self.traffic, bool) and self.traffic >= 0):
             raise ConfigError(f"NerfCity: traffic={self.traffic!r}, expected a number of cars >= 0")
-        if not self.min_speed >= 0:
-            raise ConfigError(f"NerfCity: min_speed={self.min_speed!r}, expected >= 0")
         for name in ("speed", "max_speed", "traffic_speed", "dt", "wheelbase", "car_length", "car_width", "max_steer",
                      "steer_rate", "max_depth", "lookahead", "offroad_lateral"):
             if not getattr(self, name) > 0:

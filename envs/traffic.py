@@ -284,13 +284,20 @@ def _move(lane, s, v, v0, path, acc, wait, present, length, succ, u, dt):
 BODY, CABIN, GLASS = (0.0, 0.5, 0.5, 0.0, 0.2), (-0.06, 0.28, 0.45, 0.2, 0.13), np.array([45, 55, 68], np.uint8)
 
 
+@functools.lru_cache(maxsize=8)
+def _car_shape(length: float, width: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The body's and the cabin's centres ahead (2,) and up (2,), and their half extents (2, 3) [m]."""
+    ahead = np.array([BODY[0], CABIN[0]]) * length
+    z = np.array([BODY[3] + BODY[4] / 2, CABIN[3] + CABIN[4] / 2]) * length
+    half = np.array([[p[1] * length, p[2] * width, p[4] / 2 * length] for p in (BODY, CABIN)])
+    return ahead, z, half
+
+
 def car_boxes(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, present: np.ndarray, length: float,
               width: float) -> np.ndarray:
     """Cars at x, y [m], yaw [rad] (E, N), those ``present``, as boxes (E, 2N, 7) [x, y, z, yaw, half extents]: a
     body, then a cabin; absent cars' boxes are empty."""
-    ahead = np.array([BODY[0], CABIN[0]]) * length
-    z = np.array([BODY[3] + BODY[4] / 2, CABIN[3] + CABIN[4] / 2]) * length
-    half = np.array([[p[1] * length, p[2] * width, p[4] / 2 * length] for p in (BODY, CABIN)])
+    ahead, z, half = _car_shape(length, width)
     c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
     boxes = np.empty((*x.shape, 2, 7))
     boxes[..., 0], boxes[..., 1] = x[..., None] + ahead * c, y[..., None] + ahead * s
@@ -337,10 +344,7 @@ class Traffic:
         """The ego cars (E,) at ``route_s`` [m] along the route, at ``speed`` [m/s], cruising towards ``target``."""
         n, r = self.n, len(self.route_ids)
         k = np.clip(np.searchsorted(self.route_start, route_s, "right") - 1, 0, r - 1)
-        lane = self.route_ids[k]
-        moved = self.lane[:, n] != lane
-        self.grant[:, n] = np.where(moved & ~self.map.connector[lane], -1, self.grant[:, n])
-        self.lane[:, n], self.s[:, n] = lane, route_s - self.route_start[k]
+        self.lane[:, n], self.s[:, n] = self.route_ids[k], route_s - self.route_start[k]  # update() lapses grants
         for j in (0, 1):
             self.path[:, n, j] = np.where(k + j + 1 < r, self.route_ids[np.minimum(k + j + 1, r - 1)], -1)
         self.v[:, n], self.v0[:, n] = speed, target
