@@ -27,7 +27,13 @@ LENGTH, WIDTH = 0.45, 0.2  # the env's default car
 
 
 def test_idm_is_highway_envs_scaled_to_the_car():
-    q = IDM.scaled(LENGTH)
+    q, raw = IDM.scaled(LENGTH), IDM.scaled(IDMVehicle.LENGTH)  # a 5 m car gets highway-env's own constants
+    assert (raw.a, raw.b, raw.acc_max, raw.d0, raw.time_gap, raw.delta) == (
+        IDMVehicle.COMFORT_ACC_MAX, -IDMVehicle.COMFORT_ACC_MIN, IDMVehicle.ACC_MAX, IDMVehicle.DISTANCE_WANTED,
+        IDMVehicle.TIME_WANTED, IDMVehicle.DELTA)
+    k = LENGTH / IDMVehicle.LENGTH  # distances and accelerations by the car's size, times unchanged
+    assert (q.a, q.b, q.acc_max, q.d0) == pytest.approx((raw.a * k, raw.b * k, raw.acc_max * k, raw.d0 * k))
+    assert (q.time_gap, q.delta) == (raw.time_gap, raw.delta)
 
     class Scaled(IDMVehicle):  # highway-env's IDM with the constants the env uses
         COMFORT_ACC_MAX, COMFORT_ACC_MIN, ACC_MAX = q.a, -q.b, q.acc_max
