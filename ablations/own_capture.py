@@ -30,7 +30,8 @@ from nerfgym.data import load_transforms
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.evaluate import evaluate, pose_errors
 from nerfgym.field.trainer import Trainer
-from nerfgym.ingest.sfm import PosesConfig, estimate_poses, user_capture
+from nerfgym.ingest.gps import user_capture
+from nerfgym.ingest.sfm import PosesConfig, estimate_poses
 from nerfgym.io import atomic_write_json
 from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
 from nerfgym.town import TownConfig

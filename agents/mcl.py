@@ -51,8 +51,13 @@ class MCLConfig:
     converged."""
     refine: bool = True
     """Search a 3 x 3 x 3 grid (one refine_xy and refine_yaw step either way) around the estimate."""
-    refine_xy: float = 0.02
+    refine_xy: float = follows_scale(0.02)
+    """Step [m; 0.02 at scale 1] of that grid in x and y."""
     refine_yaw: float = 0.02
+    """Step [rad] of that grid in yaw."""
+    locked: float = follows_scale(0.3)
+    """Position error [m; 0.3 at scale 1] under which a drive's estimates count as locked on (:func:`converged_from`:
+    the RMSE the tables report is over the frames from there)."""
     metric: str = "gradient"
     """"gradient" (NCC of x and y gradients of grey images) or "colour" (NCC of the colour images)."""
     seed: int = 0
@@ -170,7 +175,7 @@ def localize_drive(localizer: MapLocalizer, frames: np.ndarray, rate: np.ndarray
     return np.array(out), np.array(conv)
 
 
-def converged_from(error: np.ndarray, locked: float = 0.3) -> int | None:
+def converged_from(error: np.ndarray, locked: float) -> int | None:
     """The first frame from which a localizer's position ``error`` (T,) [m] stays under ``locked``, or None."""
     bad = np.flatnonzero(error >= locked)
     if len(bad) == 0:

@@ -58,7 +58,7 @@ def main() -> None:
         est, _ = localize_drive(loc, frames, rate, speed, dt)
         fps = len(frames) / (time.perf_counter() - t0)
         err = np.linalg.norm(est[:, :2] - truth[:, :2], axis=1)
-        k = converged_from(err)
+        k = converged_from(err, loc.config.locked)
         after = pose_rmse(est[k:], truth[k:]) if k is not None else {"position_rmse_m": np.nan, "yaw_rmse_deg": np.nan}
         when = "never" if k is None else f"{k * dt:.1f}"
         print(f"| {metric} | {when} | {after['position_rmse_m']:.3f} | {after['yaw_rmse_deg']:.1f} | {fps:.1f} |",
@@ -74,7 +74,7 @@ def main() -> None:
     loc = MapLocalizer(city, MCLConfig(**{**options, "seed": args.seed}))
     est, _ = localize_drive(loc, k_frames, k_rate, k_speed, dt)
     err = np.linalg.norm(est[:, :2] - k_truth[:, :2], axis=1)
-    k = converged_from(err[half:])
+    k = converged_from(err[half:], loc.config.locked)
     moved = np.linalg.norm(truth[half - 1, :2] - truth[j0, :2])
     print(f"kidnapped at {half * dt:.1f} s (put down {moved:.1f} m away): "
           + ("not recovered" if k is None else f"recovered after {k * dt:.1f} s"))

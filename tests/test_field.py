@@ -346,3 +346,18 @@ def test_the_budget_is_steps_and_the_clock_only_a_safety_limit_that_says_when_it
     with pytest.warns(UserWarning, match="stopped by FieldConfig.max_minutes .* at step"):
         clocked.run(progress=False, save=False)
     assert 0 < clocked.step < 10**6 and clocked.stopped_by_clock
+
+
+def test_a_fit_without_a_road_network_runs_without_the_prior_and_says_so(tiny_aerial, tmp_path, capsys):
+    from nerfgym.cli import main
+
+    ds = tmp_path / "aerial"
+    shutil.copytree(tiny_aerial / "aerial", ds)
+    (ds / "road_network.json").unlink()
+    assert main(["fit", str(ds), "--out", str(tmp_path / "run"), "--quiet", "--max-steps", "20", "--resolution", "32",
+                 "--coarse-stages", "1", "--upsample-steps", "10", "--batch-rays", "256"]) == 0
+    out = capsys.readouterr().out
+    assert "no road network at" in out and "fitting without the road prior" in out and "held-out aerial PSNR" in out
+    assert Trainer.from_run(tmp_path / "run").config.road_prior is False  # the checkpoint says so too
+    with pytest.raises(ArtifactError, match="missing.json: file not found"):  # asked for and absent: an error
+        Trainer(ds, tmp_path / "other", TINY_FIT, roads=tmp_path / "missing.json")

@@ -158,7 +158,7 @@ def _similarity(rng):
 
 
 def test_umeyama_recovers_a_similarity():
-    from nerfgym.ingest.sfm import umeyama
+    from nerfgym.ingest.align import umeyama
 
     rng = np.random.default_rng(0)
     src = rng.normal(size=(30, 3))
@@ -169,7 +169,7 @@ def test_umeyama_recovers_a_similarity():
 
 
 def test_gps_that_disagrees_with_the_reconstruction_is_refused():
-    from nerfgym.ingest.sfm import gps_similarity
+    from nerfgym.ingest.align import gps_similarity
 
     rng = np.random.default_rng(1)
     centres = rng.uniform(-1, 1, (40, 3))
@@ -187,7 +187,7 @@ def test_gps_that_disagrees_with_the_reconstruction_is_refused():
 
 
 def test_the_ground_plane_is_found_under_roofs_and_trees():
-    from nerfgym.ingest.sfm import ground_plane
+    from nerfgym.ingest.align import ground_plane
 
     rng = np.random.default_rng(2)
     ground = np.column_stack([rng.uniform(-5, 5, (600, 2)), rng.normal(0, 0.002, 600)])
@@ -201,7 +201,8 @@ def test_the_ground_plane_is_found_under_roofs_and_trees():
 
 
 def test_bad_image_folders_and_gps_files_name_what_is_wrong(tmp_path):
-    from nerfgym.ingest.sfm import list_images, read_gps
+    from nerfgym.ingest.gps import read_gps, to_world
+    from nerfgym.ingest.sfm import list_images
     from nerfgym.io import write_png
 
     folder = tmp_path / "images"
@@ -215,12 +216,21 @@ def test_bad_image_folders_and_gps_files_name_what_is_wrong(tmp_path):
     gps = tmp_path / "gps.csv"
     for text, message in (("a,b,c\n1,2,3\n", "expected a CSV header"), ("name,x,y,z\nimg0.png,1,oops,3\n",
                                                                          "row 2: expected numbers"),
-                          ("name,lat,lon,alt\nimg0.png,42.3,-71.1,10\n", "need the world frame's origin")):
+                          ("name,x,y,z\nimg0.png,1,nan,3\n", "row 2: NaN")):
         gps.write_text(text)
-        with pytest.raises((DatasetError, ConfigError), match=message):
+        with pytest.raises(DatasetError, match=message):
             read_gps(gps)
-    gps.write_text("name,lat,lon,alt\nimg0.png,42.3601,-71.0942,12.5\n")
-    assert np.allclose(read_gps(gps, LocalFrame(42.3601, -71.0942, 10.0))["img0.png"], [0, 0, 2.5], atol=1e-6)
+    gps.write_text("name,lat,lon,alt\nimg0.png,42.3601,-71.0942,12.5\nimg1.png,42.3603,-71.0940,12.5\n")
+    positions, geodetic = read_gps(gps)
+    assert geodetic
+    world, origin = to_world(positions, geodetic, LocalFrame(42.3601, -71.0942, 10.0), "gps.csv")
+    assert np.allclose(world["img0.png"], [0, 0, 2.5], atol=1e-6) and origin.alt == 10.0
+    world, origin = to_world(positions, geodetic, None, "gps.csv")  # no origin: the positions' centre
+    assert (origin.lat, origin.lon) == pytest.approx((42.3602, -71.0941)) and np.allclose(
+        world["img0.png"] + world["img1.png"], [0, 0, 25.0], atol=1e-3)
+    for wrong, message in (("-71.0942,42.3601", "looks like LON,LAT"), ("42.9,-71.0942", "off the GPS positions")):
+        with pytest.raises(ConfigError, match=f"gps.csv: origin={wrong}.*{message}"):
+            to_world(positions, geodetic, LocalFrame.parse(wrong), "gps.csv")
 
 
 def test_a_capture_that_structure_from_motion_cannot_register_is_refused(tmp_path):
@@ -238,7 +248,7 @@ def test_a_capture_that_structure_from_motion_cannot_register_is_refused(tmp_pat
 
 
 def test_gps_pairs_match_each_image_with_its_nearest():
-    from nerfgym.ingest.sfm import gps_pairs
+    from nerfgym.ingest.gps import gps_pairs
 
     names = [f"img{k}.png" for k in range(10)]
     positions = {n: np.array([float(k), 0.0, 3.0]) for k, n in enumerate(names[:9])}  # a line; img9 has no GPS
@@ -288,7 +298,7 @@ def _moved(c2w, points, s, r, t):
 
 def test_align_puts_a_reconstruction_in_the_world_frame_by_gps_or_a_known_distance():
     from nerfgym.field.evaluate import pose_errors
-    from nerfgym.ingest.sfm import PosesConfig, align
+    from nerfgym.ingest.align import align
 
     rng = np.random.default_rng(4)
     c2w, points = _scene(rng)
@@ -296,15 +306,14 @@ def test_align_puts_a_reconstruction_in_the_world_frame_by_gps_or_a_known_distan
     s, r, t = _similarity(rng)
     rec_c2w, rec_points = _moved(c2w, points, s, r, t)
     gps = {n: p + rng.normal(0, 0.01, 3) for n, p in zip(names, c2w[:, :3, 3], strict=True)}
-    poses, pts, scale, median, share = align(rec_c2w, rec_points, names, gps, None, PosesConfig())
+    poses, pts, scale, median, share = align(rec_c2w, rec_points, names, gps, None)
     errors = pose_errors(poses, c2w)
     assert errors["position_m"] < 0.01 and errors["rotation_deg"] < 0.2
     assert scale == pytest.approx(s, rel=0.01) and median < 0.03 and share == pytest.approx(0.8, abs=0.01)
     assert np.abs(pts[:800, 2]).max() < 1e-6  # the ground is at z = 0
 
     distance = float(np.linalg.norm(c2w[0, :3, 3] - c2w[7, :3, 3]))
-    poses, pts, scale, median, _ = align(rec_c2w, rec_points, names, None, ("img0.png", "img7.png", distance),
-                                         PosesConfig())
+    poses, pts, scale, median, _ = align(rec_c2w, rec_points, names, None, ("img0.png", "img7.png", distance))
     assert median is None and scale == pytest.approx(s, rel=1e-6)
     assert np.allclose(poses[:, 2, 3], c2w[:, 2, 3], atol=1e-6)  # heights above the ground, and level
     assert np.allclose(poses[:, 2, :3], c2w[:, 2, :3], atol=1e-6)

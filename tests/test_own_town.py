@@ -22,8 +22,8 @@ from nerfgym.cli import main
 from nerfgym.data import load_transforms
 from nerfgym.field.evaluate import pose_errors
 from nerfgym.ingest.geo import LocalFrame
+from nerfgym.ingest.gps import user_capture
 from nerfgym.ingest.osm import town_osm
-from nerfgym.ingest.sfm import user_capture
 from nerfgym.town import TownConfig
 from nerfgym.town.routes import NAMED_ROUTES
 

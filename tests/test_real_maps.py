@@ -63,3 +63,14 @@ def test_an_env_on_a_maps_roads_alone_builds_and_drives_a_route_of_its_own(maps)
     assert city.scene.drivable.nbytes < 400e6  # 117 km of road; a dense raster of its 10 km box: 23 GB
     obs, _ = env.reset(seed=0)
     assert obs.shape == (city.config.height, city.config.width, 3)
+
+
+def test_an_origin_off_the_map_or_swapped_is_refused(tmp_path):
+    from nerfgym.errors import ConfigError
+    from nerfgym.ingest.geo import LocalFrame
+
+    monaco = next(p for p in MAPS if p.name.startswith("monaco"))  # about 43.73 N, 7.42 E
+    for origin, message in ((LocalFrame(7.42, 43.73), "looks like LON,LAT"), (LocalFrame(44.5, 7.42), "off the map")):
+        with pytest.raises(ConfigError, match=message):
+            map_roads(monaco, tmp_path / "road_network.json", origin)
+    assert not (tmp_path / "road_network.json").exists()

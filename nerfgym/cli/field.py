@@ -43,12 +43,16 @@ def run_fit(args: argparse.Namespace) -> None:
     from nerfgym.field.trainer import Trainer
 
     trainer = Trainer(args.dataset, args.out, args.field_config, roads=args.roads, seed=args.seed)
+    for note in trainer.notes:
+        print(f"nerfgym fit: {note}")
     if trainer.resume():
         print(f"resuming {args.out} at step {trainer.step} ({trainer.elapsed:.0f} s)")
     trainer.run(progress=not args.quiet)
     metrics = evaluate(args.out, trainer=trainer)
+    held = metrics["aerial_holdout"]
     print(f"fit {args.out}: {trainer.step} steps in {trainer.elapsed:.0f} s at scene scale {trainer.scale:g}, "
-          f"held-out aerial PSNR {metrics['aerial_holdout']['psnr']:.2f} dB (metrics.json)")
+          f"held-out aerial PSNR {held['psnr']:.2f} dB, {held['psnr_seen']:.2f} dB over the {held['seen_share']:.0%} "
+          "of their pixels a training view sees (metrics.json)")
     if trainer.pose_refine:
         poses = metrics.get("poses")
         print("refined the poses" + (

@@ -92,17 +92,20 @@ def add_poses(sub: argparse._SubParsersAction) -> None:
 
     parser = sub.add_parser("poses", help="camera poses from aerial images (structure from motion, pycolmap)",
                             description="Reconstruct the cameras of a folder of aerial images with pycolmap (SIFT, "
-                                        "exhaustive matching, incremental mapping, on the CPU) and write OUT/"
-                                        "transforms.json in nerfgym's world frame: metres, z up, the ground at z = 0, "
-                                        "x east. Scale and heading come from --gps, or from --known-distance.",
+                                        "matching, incremental mapping, on the CPU), estimate the lens and write "
+                                        "OUT/transforms.json with the undistorted images, in nerfgym's world frame: "
+                                        "metres, z up, the ground at z = 0, x east. Scale and heading come from "
+                                        "--gps, --known-distance, or else the images' own EXIF GPS.",
                             configure=configure_poses)
-    parser.add_argument("images", help="folder of the aerial images (one camera, one size, no lens distortion)")
+    parser.add_argument("images", help="folder of the aerial images (one camera, one size)")
     parser.add_argument("--out", required=True, help="dataset folder to write (transforms.json, images/, colmap/)")
     parser.add_argument("--gps", default=None,
-                        help="CSV of camera positions: header name,x,y,z (world metres) or name,lat,lon,alt")
+                        help="CSV of camera positions: header name,x,y,z (world metres) or name,lat,lon,alt "
+                             "(default: the GPS in the images' EXIF)")
     parser.add_argument("--origin", default=None,
-                        help="LAT,LON[,ALT] of the world frame's origin, for a lat/lon GPS file (use nerfgym roads' "
-                             "origin, so that the cameras and the roads share the frame)")
+                        help="LAT,LON[,ALT] of the world frame's origin for latitudes and longitudes (default: their "
+                             "centre, printed); give nerfgym roads the same, so that the cameras and the roads share "
+                             "the frame")
     parser.add_argument("--known-distance", nargs=3, default=None, dest="known_distance",
                         metavar=("IMAGE_A", "IMAGE_B", "METRES"),
                         help="without GPS: two images whose camera centres are METRES apart set the scale")
@@ -142,3 +145,7 @@ def run_poses(args: argparse.Namespace) -> None:
         shutil.copyfile(args.roads, Path(args.out) / ROADS_FILE)
     took = ", ".join(f"{k} {v:.0f} s" for k, v in report.seconds.items())
     print(f"wrote {Path(args.out) / 'transforms.json'}: {report.summary()} ({took})")
+    if report.origin is not None and origin is None:
+        o = report.origin
+        print(f"origin {o['lat']:.7f},{o['lon']:.7f} (the GPS centre): give nerfgym roads --origin "
+              f"{o['lat']:.7f},{o['lon']:.7f} for roads in the same frame")

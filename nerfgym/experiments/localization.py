@@ -102,9 +102,9 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     if p.particles > 0:  # the map-based localizer: the field as a map, started with no pose (not the paper's)
         from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
 
-        found, _ = localize_drive(MapLocalizer(city, MCLConfig(particles=p.particles, seed=seeds["mcl"])), frames, rate,
-                                  speed, dt)
-        k = converged_from(np.linalg.norm(found[:, :2] - truth[:, :2], axis=1))
+        localizer = MapLocalizer(city, MCLConfig(particles=p.particles, seed=seeds["mcl"]))
+        found, _ = localize_drive(localizer, frames, rate, speed, dt)
+        k = converged_from(np.linalg.norm(found[:, :2] - truth[:, :2], axis=1), localizer.config.locked)
         after = 0 if k is None else k  # never converged: the whole drive
         table[MAP_ROW] = {**pose_rmse(found[after:], truth[after:]),
                           "converged_after_s": None if k is None else round(k * dt, 2)}

@@ -191,9 +191,10 @@ class Protocol:
     @classmethod
     def quick(cls) -> Protocol:
         # the full flight (100 aerial views): a fit's cost is its steps, not its images, and the map-based
-        # localizer needs the views (on 60 it does not converge, benchmarks/RESULTS.md)
+        # localizer needs the views (on 60 it does not converge, benchmarks/RESULTS.md). max_minutes is a safety
+        # cap, three times the 900 steps' time: at 10, a ground-view fit sharing the cores stopped at 896 steps
         return cls(seeds=2, capture=CaptureConfig(ground_images=100),
-                   fit=FieldConfig(backend="voxel", max_steps=900, max_minutes=10.0, resolution=256, coarse_stages=1,
+                   fit=FieldConfig(backend="voxel", max_steps=900, max_minutes=30.0, resolution=256, coarse_stages=1,
                                    upsample_steps=(150,), road_prior_street=1.0),
                    driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15),
                    localization=LocalizationProtocol(views=2000, epochs=15))

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nerfgym.cameras import Camera, camera_rays, project
 from nerfgym.data.transforms import load_transforms
 from nerfgym.field.backend import render_image
 from nerfgym.field.metrics import psnr, ssim
@@ -48,6 +49,19 @@ def pose_errors(c2w: np.ndarray, true_c2w: np.ndarray) -> dict[str, float]:
     return {"position_m": raw[0], "rotation_deg": raw[1], "aligned_position_m": ali[0], "aligned_rotation_deg": ali[1]}
 
 
+def seen_by(points: np.ndarray, c2w: np.ndarray, camera: Camera) -> np.ndarray:
+    """Whether each world point (..., 3) lies in front of and inside the image of at least one of the cameras
+    c2w (N, 4, 4), occlusion aside: the pixels of a held-out view that some training view sees. A capture's
+    outermost views see ground no other view does (a flight line's end): no field can know it, and
+    ``psnr_seen`` leaves it out."""
+    flat = points.reshape(-1, 3)
+    seen = np.zeros(len(flat), bool)
+    for pose in c2w:
+        uv, depth = project(flat, pose, camera)
+        seen |= (depth > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < camera.width) & (uv[:, 1] >= 0) & (uv[:, 1] < camera.height)
+    return seen.reshape(points.shape[:-1])
+
+
 def _side_by_side(rows: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
     """reference | field | 4 x absolute error, one row per view; float images in [0, 1] -> uint8."""
     out = [np.concatenate([ref, pred, np.clip(4 * np.abs(pred - ref), 0, 1)], axis=1) for ref, pred in rows]
@@ -70,13 +84,17 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
     poses = tr.current_poses()
     aerial, rows = [], []
     for k, i in enumerate(tr.held_idx):
-        rgb, _, _ = render_image(tr.field, poses[i], tr.camera)
-        aerial.append((psnr(rgb, tr.images[i]), ssim(rgb, tr.images[i])))
+        rgb, depth, _ = render_image(tr.field, poses[i], tr.camera)
+        origins, dirs = camera_rays(poses[i][None], tr.camera)
+        seen = seen_by((origins + depth[None, ..., None] * dirs)[0], poses[tr.train_idx], tr.camera)
+        aerial.append((psnr(rgb, tr.images[i]), ssim(rgb, tr.images[i]), psnr(rgb, tr.images[i], seen), seen.mean()))
         if k < 3:
             rows.append((tr.images[i], rgb))
     write_png(run / "aerial_side_by_side.png", _side_by_side(rows))
     metrics: dict = {"aerial_holdout": {"views": len(aerial), "psnr": float(np.mean([a[0] for a in aerial])),
-                                        "ssim": float(np.mean([a[1] for a in aerial]))},
+                                        "ssim": float(np.mean([a[1] for a in aerial])),
+                                        "psnr_seen": float(np.mean([a[2] for a in aerial])),
+                                        "seen_share": float(np.mean([a[3] for a in aerial]))},
                      "scale": tr.scale, "steps": tr.step, "seconds": tr.elapsed,
                      "stopped_by_clock": tr.stopped_by_clock}
     if other_aerial is not None:

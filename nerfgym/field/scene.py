@@ -17,8 +17,9 @@ BOX_BELOW, BOX_ABOVE = 0.05, 0.1  # [m] at scale 1: the scene box's padding unde
 def scene_scale(ds: Dataset, roads: Path | None = None) -> float:
     """The scale (:mod:`nerfgym.scale`) of the scene ``ds`` shows: its town config's ``scale`` (``nerfgym town``
     writes the town config into the transforms.json's ``nerfgym.config.town``), else that of the road network
-    ``roads`` if the file exists (its median lane width: a user's town, or a capture older than the scale), else 1,
-    the reference town's."""
+    ``roads`` if the file exists (its median lane width: a user's town, or a capture older than the scale), else
+    the dataset's own ``nerfgym.scale`` (``nerfgym poses`` writes it: 10 for a capture in real metres), else 1, the
+    reference town's."""
     config = ds.metadata.get("config") if isinstance(ds.metadata, dict) else None
     town = config.get("town") if isinstance(config, dict) else None
     if isinstance(town, dict) and town.get("scale") is not None:
@@ -27,6 +28,8 @@ def scene_scale(ds: Dataset, roads: Path | None = None) -> float:
         from nerfgym.town.roads import load_road_network
 
         return road_scale(load_road_network(roads))
+    if isinstance(ds.metadata, dict) and ds.metadata.get("scale") is not None:
+        return check_scale(ds.metadata["scale"], f"{ds.path}: nerfgym.scale")
     return 1.0
 
 

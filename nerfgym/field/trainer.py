@@ -84,6 +84,11 @@ class Trainer:
         self.roads_path = Path(roads).resolve() if roads else self.ds.path.parent / ROADS_FILE
         self.scale = (scene_scale(self.ds, self.roads_path) if scale is None
                       else check_scale(scale, "Trainer: scale"))
+        self.notes: list[str] = []  # what the fit chose that a person should know (nerfgym fit prints them)
+        if config.road_prior and roads is None and not self.roads_path.exists():
+            config = replace(config, road_prior=False)
+            self.notes.append(f"no road network at {self.roads_path}: fitting without the road prior (--roads FILE "
+                              "gives one)")
         self.config = config = at_scale(config, self.scale)
         self.camera = self.ds.camera(0)
         self.pose_refine = (bool(self.ds.metadata.get("pose_noise")) if config.pose_refine is None

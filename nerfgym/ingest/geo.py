@@ -60,6 +60,21 @@ class LocalFrame:
         return {"lat": self.lat, "lon": self.lon, "alt": self.alt}
 
 
+def check_origin(origin: LocalFrame, lo: np.ndarray, hi: np.ndarray, owner: str, what: str = "the map") -> None:
+    """A ConfigError naming ``owner`` unless ``origin`` lies on ``what`` (a map, GPS positions) whose (lat, lon) box
+    is lo..hi, or within half its size (and 0.01 deg) of it; it says so if LON,LAT would lie on it."""
+    margin = np.maximum((hi - lo) / 2, 0.01)
+    inside = bool((np.array([origin.lat, origin.lon]) >= lo - margin).all() and
+                  (np.array([origin.lat, origin.lon]) <= hi + margin).all())
+    if inside:
+        return
+    swapped = bool((np.array([origin.lon, origin.lat]) >= lo - margin).all() and
+                   (np.array([origin.lon, origin.lat]) <= hi + margin).all())
+    raise ConfigError(f"{owner}={origin.lat:g},{origin.lon:g} is off {what} (latitudes {lo[0]:.5f} to {hi[0]:.5f}, "
+                      f"longitudes {lo[1]:.5f} to {hi[1]:.5f})" + ("; it looks like LON,LAT: give LAT,LON"
+                                                                   if swapped else "; expected LAT,LON on it"))
+
+
 @lru_cache(maxsize=8)
 def _transformer(lat: float, lon: float, inverse: bool):
     """The projection to (or from) the frame at ``lat``, ``lon``: built once per origin (building takes ms)."""

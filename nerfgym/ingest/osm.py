@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from nerfgym.errors import ArtifactError, ConfigError
-from nerfgym.ingest.geo import LocalFrame
+from nerfgym.errors import ArtifactError
+from nerfgym.ingest.geo import LocalFrame, check_origin
 from nerfgym.town.config import TownConfig
 from nerfgym.town.roads import intersection_centres, intersection_name
 
@@ -100,21 +100,6 @@ def _box(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
     if not box.valid():
         return None
     return (np.array([box.bottom_left.lat, box.bottom_left.lon]), np.array([box.top_right.lat, box.top_right.lon]))
-
-
-def check_origin(origin: LocalFrame, lo: np.ndarray, hi: np.ndarray, owner: str) -> None:
-    """A ConfigError naming ``owner`` unless ``origin`` lies on the map whose (lat, lon) box is lo..hi, or within
-    half its size (and 0.01 deg) of it."""
-    margin = np.maximum((hi - lo) / 2, 0.01)
-    inside = bool((np.array([origin.lat, origin.lon]) >= lo - margin).all() and
-                  (np.array([origin.lat, origin.lon]) <= hi + margin).all())
-    if inside:
-        return
-    swapped = bool((np.array([origin.lon, origin.lat]) >= lo - margin).all() and
-                   (np.array([origin.lon, origin.lat]) <= hi + margin).all())
-    raise ConfigError(f"{owner}={origin.lat:g},{origin.lon:g} is off the map (latitudes {lo[0]:.5f} to {hi[0]:.5f}, "
-                      f"longitudes {lo[1]:.5f} to {hi[1]:.5f})" + ("; it looks like LON,LAT: give LAT,LON"
-                                                                   if swapped else "; expected LAT,LON on it"))
 
 
 def _count(tags: dict[str, str], key: str) -> int | None:

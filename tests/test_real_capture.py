@@ -1,0 +1,36 @@
+"""A real drone capture (tests/data/drone/brighton_beach: 18 DJI photos, GPS in their EXIF) through ``nerfgym
+poses`` as it comes: no GPS file, no origin, no flag (slow: about 3 minutes)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nerfgym.cli import main
+
+CAPTURE = Path(__file__).parent / "data" / "drone" / "brighton_beach"
+GPS_CENTRE = (46.842657, -91.994008)  # the mean of the images' EXIF positions (tests/data/drone/PROVENANCE.md)
+
+
+@pytest.mark.slow
+def test_poses_reconstructs_a_real_drone_capture_from_its_exif_gps(tmp_path, capsys):
+    assert main(["poses", str(CAPTURE), "--out", str(tmp_path / "aerial")]) == 0
+    out = capsys.readouterr().out
+    assert f"origin {GPS_CENTRE[0]:.6f}" in out and "(the GPS centre)" in out  # printed, as nerfgym roads does
+    meta = json.loads((tmp_path / "aerial" / "transforms.json").read_text())
+    sfm = meta["nerfgym"]["sfm"]
+    assert sfm["registered"] >= 0.9 * sfm["images"] and sfm["reprojection_px"] < 1.0, sfm
+    assert sfm["gps_median_m"] is not None and sfm["gps_median_m"] < 1.0, sfm  # 0.34 m measured
+    assert sfm["origin"]["lat"] == pytest.approx(GPS_CENTRE[0], abs=1e-6)
+    assert sfm["lens"]["model"] == "SIMPLE_RADIAL" and meta["camera_model"] == "PINHOLE"  # undistorted
+    assert meta["nerfgym"]["scale"] == 10.0  # real metres: the fit's defaults are full size
+    c2w = np.array([f["transform_matrix"] for f in meta["frames"]])
+    height = np.median(c2w[:, 2, 3])
+    assert 35 < height < 55  # the drone flew about 40 m above its take-off point
+    lo, hi = np.array(meta["nerfgym"]["scene_box"])
+    assert hi[2] >= 15.0 and lo[2] <= 0.0  # the trees (about 15 m) are in the box
+    assert (hi[:2] - lo[:2] > 100).all()  # 85 m of camera positions and what they see around them
+    assert len(list((tmp_path / "aerial" / "images").iterdir())) == sfm["registered"]
