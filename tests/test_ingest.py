@@ -319,3 +319,21 @@ def test_align_puts_a_reconstruction_in_the_world_frame_by_gps_or_a_known_distan
     assert np.allclose(poses[:, 2, :3], c2w[:, 2, :3], atol=1e-6)
     d = lambda x: np.linalg.norm(x[:, None, :3, 3] - x[None, :, :3, 3], axis=-1)  # noqa: E731
     assert np.allclose(d(poses), d(c2w), atol=1e-6)
+
+
+def test_the_scene_box_holds_what_the_cameras_see_even_where_the_points_do_not():
+    """Nadir cameras 40 m up over points all near the ground (structure from motion misses the trees): the box
+    covers each image's footprint and reaches half the cameras' height; a shore below the ground is inside."""
+    from nerfgym.cameras import Camera, look_at
+    from nerfgym.ingest.align import scene_box
+
+    camera = Camera.from_fov(800, 450, 80.0)
+    eyes = np.array([[x, y, 40.0] for x in (0.0, 20.0) for y in (0.0, 20.0)])
+    poses = np.stack([look_at(e, e - [0.0, -1e-3, 40.0]) for e in eyes])
+    rng = np.random.default_rng(0)
+    points = np.column_stack([rng.uniform(0, 20, (500, 2)), rng.normal(0, 0.1, 500)])
+    points[:20, 2] = -3.0  # a shore
+    lo, hi = np.array(scene_box(poses, camera, points))
+    half_width = 40.0 * np.tan(np.radians(40.0))  # 33.6 m to each side of a camera
+    assert lo[0] == pytest.approx(-half_width, abs=0.5) and hi[0] == pytest.approx(20 + half_width, abs=0.5)
+    assert hi[2] == pytest.approx(20.0, abs=0.1) and lo[2] == pytest.approx(-3.6, abs=0.1)

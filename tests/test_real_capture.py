@@ -34,3 +34,21 @@ def test_poses_reconstructs_a_real_drone_capture_from_its_exif_gps(tmp_path, cap
     assert hi[2] >= 15.0 and lo[2] <= 0.0  # the trees (about 15 m) are in the box
     assert (hi[:2] - lo[:2] > 100).all()  # 85 m of camera positions and what they see around them
     assert len(list((tmp_path / "aerial" / "images").iterdir())) == sfm["registered"]
+
+
+def test_images_without_enough_exif_gps_are_refused_naming_the_flags(tmp_path, capsys):
+    """One photo keeps its EXIF, two lose it (OpenCV writes none): no scale without --gps or --known-distance."""
+    import shutil
+
+    import cv2
+
+    folder = tmp_path / "images"
+    folder.mkdir()
+    names = sorted(CAPTURE.iterdir())[:3]
+    shutil.copy(names[0], folder / names[0].name)
+    for p in names[1:]:
+        cv2.imwrite(str(folder / p.name), cv2.imread(str(p)))
+    assert main(["poses", str(folder), "--out", str(tmp_path / "aerial")]) == 2
+    err = capsys.readouterr().err
+    assert "1 of 3 images have GPS in their EXIF" in err and "--gps FILE, or --known-distance" in err
+    assert not (tmp_path / "aerial" / "transforms.json").exists()

@@ -74,3 +74,19 @@ def test_an_origin_off_the_map_or_swapped_is_refused(tmp_path):
         with pytest.raises(ConfigError, match=message):
             map_roads(monaco, tmp_path / "road_network.json", origin)
     assert not (tmp_path / "road_network.json").exists()
+
+
+@pytest.mark.slow
+def test_the_expert_drives_a_kilometre_of_a_city_among_traffic_without_an_intervention(maps):
+    """A part of benchmarks/bench_city_drive.py (which drives 20 km over every map): the passenger car at 10 m/s
+    on Sydney's streets among 20 other cars."""
+    from nerfgym.agents.deploy import SafetyDriver, deploy
+    from nerfgym.town.routes import tours
+
+    net, _, _, folder = maps["sydney_cbd.osm.pbf"]
+    routes = tours(net, 1000.0, shortest=200.0, seed=0)
+    assert sum(r.length for r in routes) >= 1000.0
+    for route in routes:
+        r = deploy(None, tuple(route.name.split("->")), renderer="flat", scene=str(folder), speed=10.0, dt=0.1,
+                   traffic=20, seed=0, safety=SafetyDriver(max_steps=int(1.5 * route.length) + 100))
+        assert r["finished"] and r["interventions"] == 0 and r["collisions"] == 0, (route.name, r)

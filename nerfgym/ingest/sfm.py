@@ -202,6 +202,9 @@ def estimate_poses(images: str | os.PathLike, out: str | os.PathLike, gps: str |
             found, source = csv, str(gps)
         elif known_distance is None:
             found, source = (exif_gps(work / "database.db"), True), f"{images}'s EXIF GPS"
+            if len(found[0]) < 3:
+                raise ConfigError(f"{images}: {len(found[0])} of {len(paths)} images have GPS in their EXIF, at least "
+                                  "3 needed; give --gps FILE, or --known-distance IMAGE_A IMAGE_B METRES")
         else:
             found, source = None, "a known distance"
         positions, frame = to_world(*found, origin, source) if found is not None else (None, None)

@@ -1,0 +1,90 @@
+"""A real drone capture through the whole chain, as a user runs it: ``nerfgym poses`` -> ``nerfgym roads`` ->
+``nerfgym fit`` -> ``nerfgym bake`` -> ``gym.make(scene=...)`` -> the expert's drive.
+
+By default the committed capture (tests/data/drone/brighton_beach: 18 DJI photos with GPS in their EXIF) and its
+hand-traced roads. Prints the reconstruction, the held-out aerial PSNR (over every pixel, and over the pixels a
+training view sees), the expert's drive on the scene's default route, and writes a picture of the held-out views
+(the photo | the field) and of the car's view to ``--figure``.
+
+Run: python ablations/real_capture.py --out OUT [--images FOLDER] [--osm MAP] [--figure docs/images/real_capture.png]
+     [--fit-args "--max-steps 2000"]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+from pathlib import Path
+
+import numpy as np
+
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "drone"
+COMMAND = "python ablations/real_capture.py"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", required=True, help="working folder (aerial/, field/, scene/)")
+    parser.add_argument("--images", default=str(DATA / "brighton_beach"), help="the drone's images")
+    parser.add_argument("--osm", default=str(DATA / "brighton_beach_roads.osm"), help="the roads, as an OSM file")
+    parser.add_argument("--fit-args", default="", help="more nerfgym fit flags, e.g. '--max-steps 2000'")
+    parser.add_argument("--figure", default=None, help="PNG of held-out views and the car's view")
+    args = parser.parse_args(argv)
+
+    import gymnasium as gym
+
+    import nerfgym  # noqa: F401  (registers NerfCity-v0)
+    from nerfgym.agents.deploy import deploy
+    from nerfgym.cli import main as cli
+
+    out = Path(args.out)
+    aerial, field, scene = out / "aerial", out / "field", out / "scene"
+    if not (aerial / "transforms.json").exists():
+        assert cli(["poses", args.images, "--out", str(aerial)]) == 0
+    sfm = json.loads((aerial / "transforms.json").read_text())["nerfgym"]["sfm"]
+    origin = f"{sfm['origin']['lat']:.7f},{sfm['origin']['lon']:.7f}"
+    assert cli(["roads", "--osm", args.osm, "--origin", origin, "--out", str(aerial / "road_network.json")]) == 0
+    assert cli(["fit", str(aerial), "--out", str(field), "--quiet", *shlex.split(args.fit_args)]) == 0
+    assert cli(["bake", str(field), "--out", str(scene)]) == 0
+    metrics = json.loads((field / "metrics.json").read_text())["metrics"]["aerial_holdout"]
+    env = gym.make("NerfCity-v0", scene=str(scene))
+    city = env.unwrapped
+    drive = deploy(None, city.route.name, renderer="surface", scene=str(scene))
+    print(f"poses: {sfm['registered']} of {sfm['images']} images, {sfm['reprojection_px']:.2f} px, GPS residual "
+          f"{sfm['gps_median_m']:.2f} m")
+    print(f"fit: held-out aerial PSNR {metrics['psnr']:.2f} dB over every pixel of {metrics['views']} views, "
+          f"{metrics['psnr_seen']:.2f} dB over the {metrics['seen_share']:.0%} a training view sees")
+    print(f"env: scale {city.scene.scale:.2f}, car {city.config.car}, route {city.route.name} "
+          f"({city.route.length:.0f} m); the expert: {drive['interventions']} interventions, finished "
+          f"{drive['finished']}")
+    if args.figure:
+        figure(field, env, Path(args.figure))
+    print(f"reproduce: {COMMAND} --out {args.out}" + (f" --fit-args {shlex.quote(args.fit_args)}"
+                                                      if args.fit_args else ""))
+    return 0
+
+
+def figure(field: Path, env, path: Path) -> None:
+    """Two held-out views (photo | field) over the car's first view of the baked scene."""
+    import cv2
+
+    from nerfgym.field.backend import render_image
+    from nerfgym.field.trainer import Trainer
+    from nerfgym.io import write_png
+
+    tr = Trainer.from_run(field)
+    rows = []
+    for i in tr.held_idx[:2]:
+        rgb = render_image(tr.field, tr.current_poses()[i], tr.camera)[0]
+        rows.append(np.concatenate([tr.images[i], np.clip(rgb, 0, 1)], 1))
+    top = np.concatenate(rows, 0)
+    obs, _ = env.reset(seed=0)
+    car = cv2.resize(obs, (top.shape[1], round(obs.shape[0] * top.shape[1] / obs.shape[1])),
+                     interpolation=cv2.INTER_NEAREST).astype(np.float32) / 255
+    write_png(path, (np.concatenate([top, car], 0) * 255 + 0.5).astype(np.uint8))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
