@@ -198,7 +198,11 @@ def test_no_length_silently_assumes_the_reference_towns_scale():
                 if not any("at scale 1" in b or "any scale" in b for b in block):
                     bad.append(f"{rel}:{i + 1}: {line.strip()}")
             field = re.match(r"^    [a-z_0-9]+: float = ([0-9.e-]+)\s*$", line)
-            if field and float(field.group(1)) != 0 and lines[i + 1].strip().startswith('"""'):
+            if field and float(field.group(1)) != 0 and not lines[i + 1].strip().startswith('"""'):
+                owner = next((b for b in reversed(lines[:i]) if b.startswith("class ")), "")
+                if re.match(r"class \w*Config\b", owner):  # a config's number says its unit (MCLConfig.refine_xy)
+                    bad.append(f"{rel}:{i + 1}: {line.strip()} (no docstring to say its unit)")
+            elif field and float(field.group(1)) != 0:
                 doc = [lines[i + 1]]
                 while not (doc[-1].rstrip().endswith('"""') and len(doc[-1].strip()) > 3 or len(doc) > 1
                            and doc[-1].rstrip().endswith('"""')):
