@@ -2,7 +2,8 @@
 extract (tests/data/osm), on routes that add up to --km per map.
 
 Each map becomes a scene folder of just its roads (``nerfgym roads``' road_network.json); the env drives it with
-the flat renderer. Prints, per map and in all: the kilometres and intersections driven, the safety driver's
+the flat renderer. Prints, per map and in all: the kilometres driven and the intersections of the routes driven
+to their end, the safety driver's
 interventions, the collisions with other cars, the time to build the env and the time per km driven; and the
 time per step against that of the reference town's ``outer`` route driven the same way in the same run (the
 peer, among as many cars).
@@ -19,6 +20,7 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.deploy import SafetyDriver, deploy
@@ -40,11 +42,11 @@ def drive_map(osm: Path, folder: Path, km: float, speed: float, traffic: int, se
     t0 = time.perf_counter()
     for route in routes:
         nodes = route.name.split("->")
-        steps = int(1.5 * route.length / (speed * 0.1)) + 100
+        steps = int(4 * route.length / (speed * 0.1)) + 200  # room to wait behind cars and at intersections
         r = deploy(None, tuple(nodes), renderer="flat", safety=SafetyDriver(max_steps=steps), seed=seed,
                    scene=str(folder), speed=speed, dt=0.1, traffic=traffic)
-        total["km"] += route.length / 1000
-        total["intersections"] += len(nodes)
+        total["km"] += driven(r["path"], speed * 0.1) / 1000
+        total["intersections"] += len(nodes) if r["finished"] else 0
         total["interventions"] += r["interventions"]
         total["collisions"] += r["collisions"]
         total["finished"] += int(r["finished"])
@@ -53,6 +55,13 @@ def drive_map(osm: Path, folder: Path, km: float, speed: float, traffic: int, se
     total["seconds"] = time.perf_counter() - t0
     total["build_s"] = build
     return total
+
+
+def driven(path, step: float) -> float:
+    """The distance [m] a drive's path (T, 3) covers, the safety driver's resets (jumps past twice a step) left
+    out."""
+    d = np.linalg.norm(np.diff(np.asarray(path)[:, :2], axis=0), axis=1)
+    return float(d[d < 2 * step].sum())
 
 
 def main(argv: list[str] | None = None) -> int:

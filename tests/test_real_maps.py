@@ -88,5 +88,5 @@ def test_the_expert_drives_a_kilometre_of_a_city_among_traffic_without_an_interv
     assert sum(r.length for r in routes) >= 1000.0
     for route in routes:
         r = deploy(None, tuple(route.name.split("->")), renderer="flat", scene=str(folder), speed=10.0, dt=0.1,
-                   traffic=20, seed=0, safety=SafetyDriver(max_steps=int(1.5 * route.length) + 100))
+                   traffic=20, seed=0, safety=SafetyDriver(max_steps=int(4 * route.length) + 200))
         assert r["finished"] and r["interventions"] == 0 and r["collisions"] == 0, (route.name, r)

@@ -94,6 +94,15 @@ class FieldConfig:
     front of the road point is penalised, since the road is the first thing on such a ray. The expected-depth term
     alone pulls density in anywhere along a ray that is still clear, which the street sees as haze. 0: off (voxel
     only)."""
+    points_prior_fraction: float = 0.1
+    """Rays at the dataset's reconstructed points per step, as a fraction of batch_rays (where ``nerfgym poses``
+    wrote them, ``points3d.npz``): from a training camera that saw the point, with the point's colour and distance
+    as targets (DS-NeRF's depth supervision). Without it a few views of a real place fit as sheets of colour
+    hanging over the ground. 0: off."""
+    points_prior_weight: float = 0.3
+    """Weight of the point rays' colour loss."""
+    points_prior_depth_weight: float = follows_scale(1.0, -2)
+    """Weight of the point rays' depth loss [1/m^2]; 1 at scale 1, divided by the scale squared."""
     road_prior_street: float = 0.0
     """Share of the road-prior rays that graze the road from a car camera's height (road_prior_street_height)
     instead of coming straight down (:func:`~nerfgym.field.rays.street_prior_rays`); 0: all vertical. A vertical

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from nerfgym.data.transforms import load_transforms
+from nerfgym.data.transforms import POINTS_FILE, POINTS_FORMAT, POINTS_VERSION, load_transforms
 from nerfgym.errors import ArtifactError
 from nerfgym.field.backend import (
     CHECKPOINT,
@@ -40,7 +40,7 @@ from nerfgym.field.rays import (
     world_rays,
 )
 from nerfgym.field.scene import scene_box, scene_scale, split
-from nerfgym.io import atomic_write_json, write_npz_artifact
+from nerfgym.io import atomic_write_json, read_npz_artifact, write_npz_artifact
 from nerfgym.scale import at_scale, check_scale
 from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
 from nerfgym.town.roads import sample_lane_points
@@ -65,6 +65,27 @@ class _Adam:
 def checkpoint_seed(header: dict) -> int:
     """The fit's seed a checkpoint header holds (older checkpoints kept it inside their config)."""
     return int(header.get("seed", header["config"].get("seed", 0)))
+
+
+@dataclass(frozen=True)
+class SfmPoints:
+    """A reconstruction's points seen by training views: positions (M, 3) [m], colours (M, 3) in [0, 1], and one
+    (point, frame) pair per training view that saw a point (``nerfgym poses``' points3d.npz)."""
+
+    xyz: np.ndarray
+    rgb: np.ndarray
+    point: np.ndarray
+    frame: np.ndarray
+
+    @classmethod
+    def load(cls, path: Path, train_idx: np.ndarray) -> SfmPoints | None:
+        _, a = read_npz_artifact(path, POINTS_FORMAT, POINTS_VERSION, "reconstructed points")
+        point = np.repeat(np.arange(len(a["xyz"])), np.diff(a["track_start"]))
+        keep = np.isin(a["track"], train_idx)
+        if not keep.any():
+            return None
+        return cls(a["xyz"].astype(np.float64), a["rgb"].astype(np.float64) / 255.0, point[keep],
+                   a["track"][keep].astype(np.int64))
 
 
 class Trainer:
@@ -99,6 +120,8 @@ class Trainer:
         self.images = self.ds.images.astype(np.float32) / 255.0
         self.dirs_cam = pixel_directions(self.camera)
         self.road = load_road_network(self.roads_path) if config.road_prior else None
+        self.points = (SfmPoints.load(self.ds.path.parent / POINTS_FILE, self.train_idx)
+                       if config.points_prior_fraction > 0 and (self.ds.path.parent / POINTS_FILE).exists() else None)
         self.drivable = None if self.road is None or not config.road_prior_street else (  # 1 cm cells at scale 1
             DrivableSurface.for_scale(self.road, self.scale, tuple(self.box[0, :2])))
         # what a bake copies into the scene folder, kept in the checkpoint so that the run stands alone
@@ -201,6 +224,17 @@ class Trainer:
             depth = np.concatenate([depth, pdepth])
             w_rgb = np.concatenate([w_rgb, np.full(n, cfg.road_prior_weight)])
             w_depth = np.concatenate([w_depth, np.full(n, cfg.road_prior_depth_weight)])
+        if prior and self.points is not None:
+            n = max(1, int(cfg.batch_rays * cfg.points_prior_fraction))
+            pair = rng.integers(0, len(self.points.frame), n)
+            eye = poses[self.points.frame[pair], :3, 3]
+            ray = self.points.xyz[self.points.point[pair]] - eye
+            dist = np.linalg.norm(ray, axis=1)
+            o, d = np.concatenate([o, eye]), np.concatenate([d, ray / dist[:, None]])
+            rgb = np.concatenate([rgb, self.points.rgb[self.points.point[pair]]])
+            depth = np.concatenate([depth, dist])
+            w_rgb = np.concatenate([w_rgb, np.full(n, cfg.points_prior_weight)])
+            w_depth = np.concatenate([w_depth, np.full(n, cfg.points_prior_depth_weight)])
         return img, o, d, rng.uniform(0, 1, len(o)), rgb.astype(np.float64), depth, w_rgb, w_depth
 
     def pose_lr(self) -> np.ndarray:

@@ -26,11 +26,12 @@ from typing import Any
 import numpy as np
 
 from nerfgym.cameras import OPENGL_FROM_OPENCV, Camera
+from nerfgym.data.transforms import POINTS_FILE, POINTS_FORMAT, POINTS_VERSION
 from nerfgym.errors import ConfigError, DatasetError
 from nerfgym.ingest.align import align, scene_box
 from nerfgym.ingest.geo import LocalFrame
 from nerfgym.ingest.gps import exif_gps, gps_pairs, read_gps, to_world
-from nerfgym.io import atomic_write_json, read_png, write_png
+from nerfgym.io import atomic_write_json, read_png, write_npz_artifact, write_png
 from nerfgym.scale import FULL_SIZE, check_scale
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -240,24 +241,31 @@ def _estimate(images: Path, paths: list[Path], work: Path, positions: dict[str, 
     # camera-to-world in the reconstruction's frame, OpenGL axes
     c2w = np.stack([np.linalg.inv(np.vstack([im.cam_from_world().matrix(), [0, 0, 0, 1]])) for im in reg])
     c2w[:, :3, :3] = c2w[:, :3, :3] @ OPENGL_FROM_OPENCV
+    frame_of = {im.image_id: k for k, im in enumerate(reg)}
     points = np.array([p.xyz for p in model.points3D.values()])
+    colours = np.array([p.color for p in model.points3D.values()], np.uint8)
+    tracks = [np.array(sorted({frame_of[e.image_id] for e in p.track.elements}), np.int32)
+              for p in model.points3D.values()]
     poses, pts, scale, gps_median, share = align(c2w, points, registered, positions, known_distance,
                                                  config.gps_tolerance, config.seed, source)
     cam = model.cameras[reg[0].camera_id]
     report = PosesReport(len(paths), len(reg), float(model.compute_mean_reprojection_error()), len(points), scale,
                          source, None, {"model": cam.model_name, "params": [float(v) for v in cam.params]},
                          gps_median, share, times, sorted(set(names) - set(registered)))
-    return report, Placed(registered, poses, cam, pts)
+    return report, Placed(registered, poses, cam, pts, colours, tracks)
 
 
 @dataclass(frozen=True)
 class Placed:
-    """A reconstruction in the world frame: its images' names, poses (N, 4, 4), pycolmap camera and points."""
+    """A reconstruction in the world frame: its images' names, poses (N, 4, 4), pycolmap camera, points (M, 3),
+    their colours (M, 3) uint8 and, for each, the indices into ``names`` of the images that saw it."""
 
     names: list[str]
     poses: np.ndarray
     camera: Any
     points: np.ndarray
+    colours: np.ndarray
+    tracks: list[np.ndarray]
 
 
 def _write(out: Path, images: Path, placed: Placed, report: PosesReport, config: PosesConfig) -> None:
@@ -290,3 +298,14 @@ def _write(out: Path, images: Path, placed: Placed, report: PosesReport, config:
                         "config": {"poses": asdict(config)}, "scale": config.scale,
                         "scene_box": scene_box(placed.poses, camera, placed.points), "sfm": asdict(report)}}
     atomic_write_json(out / "transforms.json", meta)
+    write_points(out / POINTS_FILE, placed.points, placed.colours, placed.tracks, config)
+
+
+def write_points(path: Path, xyz: np.ndarray, rgb: np.ndarray, tracks: list[np.ndarray], config: PosesConfig) -> None:
+    """The points (M, 3) [m, world], their colours (M, 3) uint8 and the frames (of transforms.json) that saw each,
+    as one artifact: ``track`` holds every point's frames one after another, ``track_start`` (M + 1,) where each
+    point's begin."""
+    starts = np.concatenate([[0], np.cumsum([len(t) for t in tracks])]).astype(np.int64)
+    track = np.concatenate(tracks).astype(np.int32) if tracks else np.zeros(0, np.int32)
+    write_npz_artifact(path, {"format": POINTS_FORMAT, "format_version": POINTS_VERSION, "config": asdict(config)},
+                       {"xyz": xyz.astype(np.float32), "rgb": rgb, "track": track, "track_start": starts})

@@ -11,6 +11,7 @@ the car can drive between two searches.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from highway_env.road.road import RoadNetwork
@@ -199,6 +200,12 @@ class Route:
         xy, h = self.at(s)
         return np.stack([xy[:, 0] - np.sin(h) * lateral, xy[:, 1] + np.cos(h) * lateral], -1), h
 
+    @cached_property
+    def _tree(self):
+        from scipy.spatial import cKDTree
+
+        return cKDTree(self.xy)
+
     def window(self, reach: float) -> np.ndarray:
         """(K,) point offsets searched around the last known point by a car that drives at most ``reach`` [m]
         between two searches: :data:`WINDOW` behind and ahead, and twice ``reach`` further ahead."""
@@ -213,9 +220,11 @@ class Route:
         With ``hint`` (N,) the last indices, only a window around them is searched (:meth:`window`): ``reach`` [m],
         the farthest a car drives since those indices.
         """
-        if hint is None:
-            d = ((xy[:, None, :] - self.xy[None]) ** 2).sum(-1)
-            idx = d.argmin(1)
+        if hint is None:  # the nearest of all points: a k-d tree, not (N, M) distances (GBs on a city's route)
+            dist, near = self._tree.query(xy, k=min(2, len(self.xy)))
+            near = near.reshape(len(xy), -1)
+            tie = (dist.reshape(len(xy), -1)[:, -1] == dist.reshape(len(xy), -1)[:, 0]) & (near[:, -1] < near[:, 0])
+            idx = np.where(tie, near[:, -1], near[:, 0])  # of two as near, the first along the route, as argmin
         else:
             cand = np.clip(hint[:, None] + self.window(reach)[None], 0, len(self.s) - 1)
             d = ((xy[:, None, :] - self.xy[cand]) ** 2).sum(-1)
