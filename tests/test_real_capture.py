@@ -4,6 +4,7 @@ poses`` as it comes: no GPS file, no origin, no flag (slow: about 3 minutes)."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,8 @@ GPS_CENTRE = (46.842657, -91.994008)  # the mean of the images' EXIF positions (
 def test_poses_reconstructs_a_real_drone_capture_from_its_exif_gps(tmp_path, capsys):
     assert main(["poses", str(CAPTURE), "--out", str(tmp_path / "aerial")]) == 0
     out = capsys.readouterr().out
-    assert f"origin {GPS_CENTRE[0]:.6f}" in out and "(the GPS centre)" in out  # printed, as nerfgym roads does
+    printed = re.search(r"origin (-?[0-9.]+),(-?[0-9.]+) \(the GPS centre\)", out)  # as nerfgym roads prints it
+    assert printed and (float(printed[1]), float(printed[2])) == pytest.approx(GPS_CENTRE, abs=1e-6)
     meta = json.loads((tmp_path / "aerial" / "transforms.json").read_text())
     sfm = meta["nerfgym"]["sfm"]
     assert sfm["registered"] >= 0.9 * sfm["images"] and sfm["reprojection_px"] < 1.0, sfm
@@ -34,6 +36,7 @@ def test_poses_reconstructs_a_real_drone_capture_from_its_exif_gps(tmp_path, cap
     assert hi[2] >= 15.0 and lo[2] <= 0.0  # the trees (about 15 m) are in the box
     assert (hi[:2] - lo[:2] > 100).all()  # 85 m of camera positions and what they see around them
     assert len(list((tmp_path / "aerial" / "images").iterdir())) == sfm["registered"]
+    assert (tmp_path / "aerial" / "points3d.npz").exists()  # the fit's points prior
 
 
 def test_images_without_enough_exif_gps_are_refused_naming_the_flags(tmp_path, capsys):
