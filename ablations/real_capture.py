@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     metrics = json.loads((field / "metrics.json").read_text())["metrics"]["aerial_holdout"]
     env = gym.make("NerfCity-v0", scene=str(scene))
     city = env.unwrapped
-    drive = deploy(None, city.route.name, renderer="surface", scene=str(scene))
+    drive = deploy(None, tuple(city.route.name.split("->")), renderer="surface", scene=str(scene))
     print(f"poses: {sfm['registered']} of {sfm['images']} images, {sfm['reprojection_px']:.2f} px, GPS residual "
           f"{sfm['gps_median_m']:.2f} m")
     print(f"fit: held-out aerial PSNR {metrics['psnr']:.2f} dB over every pixel of {metrics['views']} views, "
@@ -82,7 +82,10 @@ def figure(field: Path, env, path: Path) -> None:
     obs, _ = env.reset(seed=0)
     car = cv2.resize(obs, (top.shape[1], round(obs.shape[0] * top.shape[1] / obs.shape[1])),
                      interpolation=cv2.INTER_NEAREST).astype(np.float32) / 255
-    write_png(path, (np.concatenate([top, car], 0) * 255 + 0.5).astype(np.uint8))
+    picture = (np.concatenate([top, car], 0) * 255 + 0.5).astype(np.uint8)
+    width = min(800, picture.shape[1])
+    write_png(path, cv2.resize(picture, (width, round(picture.shape[0] * width / picture.shape[1])),
+                               interpolation=cv2.INTER_AREA))
     print(f"wrote {path}")
 
 
