@@ -366,15 +366,14 @@ def test_a_fit_without_a_road_network_runs_without_the_prior_and_says_so(tiny_ae
 def test_the_points_prior_casts_rays_from_a_training_view_that_saw_each_point(tiny_aerial, tmp_path):
     """nerfgym poses' points3d.npz beside a dataset: each prior ray starts at a training camera that saw the point
     and ends on it (its target depth); a point only a held-out view saw is never used."""
-    from nerfgym.data.transforms import POINTS_FILE
-    from nerfgym.ingest.sfm import PosesConfig, write_points
+    from nerfgym.data.points import POINTS_FILE, write_points
 
     ds = tmp_path / "aerial"
     shutil.copytree(tiny_aerial / "aerial", ds)
     xyz = np.array([[1.0, 1.0, 0.0], [2.0, 3.0, 0.1], [0.5, 2.0, 0.0]])
     rgb = np.array([[255, 0, 0], [0, 255, 0], [0, 0, 255]], np.uint8)
     held = 4  # TINY_FIT holds out every 8th frame from the 5th: frame 4
-    write_points(ds / POINTS_FILE, xyz, rgb, [np.array([0, 2]), np.array([held]), np.array([1, held])], PosesConfig())
+    write_points(ds / POINTS_FILE, xyz, rgb, [np.array([0, 2]), np.array([held]), np.array([1, held])], {})
     tr = Trainer(ds, tmp_path / "run", TINY_FIT)
     assert held in tr.held_idx and set(tr.points.frame) == {0, 1, 2} and 1 not in tr.points.point
     img, o, d, _, colour, depth, w_rgb, w_depth = tr.batch()

@@ -37,9 +37,6 @@ from nerfgym.io import read_png
 
 DISTORTION = ("k1", "k2", "k3", "k4", "p1", "p2")
 PINHOLE_MODELS = ("OPENCV", "PINHOLE", "SIMPLE_PINHOLE")
-# beside transforms.json, where nerfgym poses wrote it: the reconstruction's points and the frames that saw each
-# (the fit's points prior, FieldConfig.points_prior_fraction)
-POINTS_FILE, POINTS_FORMAT, POINTS_VERSION = "points3d.npz", "nerfgym.points", 1
 
 
 @dataclass

@@ -97,3 +97,8 @@ def read_checkpoint(path: str | os.PathLike, arrays: bool = True) -> tuple[dict,
 def checkpoint_scale(header: dict) -> float:
     """The scene scale a checkpoint header holds; 1 for a checkpoint older than scales, which was fitted as one."""
     return float(header.get("scale", 1.0))
+
+
+def checkpoint_seed(header: dict) -> int:
+    """The fit's seed a checkpoint header holds (older checkpoints kept it inside their config)."""
+    return int(header.get("seed", header["config"].get("seed", 0)))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from highway_env.road.road import RoadNetwork
 
@@ -96,3 +98,19 @@ def estimate_border_colour(box: np.ndarray, band: float, images: np.ndarray, c2w
     xy = rng.uniform(lo, hi, (20 * n_points, 2))
     xy = xy[(np.minimum(xy - lo, hi - xy) < width).any(1)][:n_points]
     return median_colour(np.column_stack([xy, np.zeros(len(xy))]), images, c2w, camera)
+
+
+@dataclass
+class PoseAdam:
+    """Adam for the small pose-correction array."""
+
+    x: np.ndarray
+    m: np.ndarray
+    v: np.ndarray
+    t: int = 0
+
+    def step(self, g: np.ndarray, lr: float | np.ndarray, betas: tuple[float, float]) -> None:
+        self.t += 1
+        self.m = betas[0] * self.m + (1 - betas[0]) * g
+        self.v = betas[1] * self.v + (1 - betas[1]) * g * g
+        self.x -= lr * (self.m / (1 - betas[0] ** self.t)) / (np.sqrt(self.v / (1 - betas[1] ** self.t)) + 1e-12)

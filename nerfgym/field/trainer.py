@@ -10,19 +10,21 @@ from __future__ import annotations
 import os
 import time
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from nerfgym.data.transforms import POINTS_FILE, POINTS_FORMAT, POINTS_VERSION, load_transforms
+from nerfgym.data.points import POINTS_FILE, SeenPoints
+from nerfgym.data.transforms import load_transforms
 from nerfgym.errors import ArtifactError
 from nerfgym.field.backend import (
     CHECKPOINT,
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
     checkpoint_scale,
+    checkpoint_seed,
     make_backend,
     pixel_directions,
     read_checkpoint,
@@ -32,6 +34,7 @@ from nerfgym.field.config import FieldConfig
 from nerfgym.field.metrics import psnr
 from nerfgym.field.profile import StepProfile, timed
 from nerfgym.field.rays import (
+    PoseAdam,
     corrected_poses,
     estimate_border_colour,
     estimate_road_colour,
@@ -40,52 +43,10 @@ from nerfgym.field.rays import (
     world_rays,
 )
 from nerfgym.field.scene import scene_box, scene_scale, split
-from nerfgym.io import atomic_write_json, read_npz_artifact, write_npz_artifact
+from nerfgym.io import atomic_write_json, write_npz_artifact
 from nerfgym.scale import at_scale, check_scale
 from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
 from nerfgym.town.roads import sample_lane_points
-
-
-@dataclass
-class _Adam:
-    """Adam for the small pose-correction array."""
-
-    x: np.ndarray
-    m: np.ndarray
-    v: np.ndarray
-    t: int = 0
-
-    def step(self, g: np.ndarray, lr: float | np.ndarray, betas: tuple[float, float]) -> None:
-        self.t += 1
-        self.m = betas[0] * self.m + (1 - betas[0]) * g
-        self.v = betas[1] * self.v + (1 - betas[1]) * g * g
-        self.x -= lr * (self.m / (1 - betas[0] ** self.t)) / (np.sqrt(self.v / (1 - betas[1] ** self.t)) + 1e-12)
-
-
-def checkpoint_seed(header: dict) -> int:
-    """The fit's seed a checkpoint header holds (older checkpoints kept it inside their config)."""
-    return int(header.get("seed", header["config"].get("seed", 0)))
-
-
-@dataclass(frozen=True)
-class SfmPoints:
-    """A reconstruction's points seen by training views: positions (M, 3) [m], colours (M, 3) in [0, 1], and one
-    (point, frame) pair per training view that saw a point (``nerfgym poses``' points3d.npz)."""
-
-    xyz: np.ndarray
-    rgb: np.ndarray
-    point: np.ndarray
-    frame: np.ndarray
-
-    @classmethod
-    def load(cls, path: Path, train_idx: np.ndarray) -> SfmPoints | None:
-        _, a = read_npz_artifact(path, POINTS_FORMAT, POINTS_VERSION, "reconstructed points")
-        point = np.repeat(np.arange(len(a["xyz"])), np.diff(a["track_start"]))
-        keep = np.isin(a["track"], train_idx)
-        if not keep.any():
-            return None
-        return cls(a["xyz"].astype(np.float64), a["rgb"].astype(np.float64) / 255.0, point[keep],
-                   a["track"][keep].astype(np.int64))
 
 
 class Trainer:
@@ -120,7 +81,7 @@ class Trainer:
         self.images = self.ds.images.astype(np.float32) / 255.0
         self.dirs_cam = pixel_directions(self.camera)
         self.road = load_road_network(self.roads_path) if config.road_prior else None
-        self.points = (SfmPoints.load(self.ds.path.parent / POINTS_FILE, self.train_idx)
+        self.points = (SeenPoints.load(self.ds.path.parent / POINTS_FILE, self.train_idx)
                        if config.points_prior_fraction > 0 and (self.ds.path.parent / POINTS_FILE).exists() else None)
         self.drivable = None if self.road is None or not config.road_prior_street else (  # 1 cm cells at scale 1
             DrivableSurface.for_scale(self.road, self.scale, tuple(self.box[0, :2])))
@@ -140,7 +101,7 @@ class Trainer:
         if ground is None:  # no band asked for, or no view sees it: the median of every pixel
             ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
         self.field = make_backend(config, self.box, ground, seed, self.scale)
-        self.poses = _Adam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
+        self.poses = PoseAdam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
         self.history: list[dict] = []
         self.profile: StepProfile | None = None  # set to time each part of a step (benchmarks/bench_field.py)
@@ -188,7 +149,7 @@ class Trainer:
             raise ArtifactError(f"{path}: was written with another config, seed or scene scale; fit into a new --out "
                                 "folder, or pass the same options")
         self.field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})
-        self.poses = _Adam(arrays["poses/x"], arrays["poses/m"], arrays["poses/v"], header["pose_t"])
+        self.poses = PoseAdam(arrays["poses/x"], arrays["poses/m"], arrays["poses/v"], header["pose_t"])
         self.step, self.elapsed, self.history = header["step"], header["elapsed"], header["history"]
         self.eval_seconds = header["eval_seconds"]
         self.rng.bit_generator.state = header["rng"]
@@ -207,8 +168,9 @@ class Trainer:
         pix = rng.integers(0, self.camera.width * self.camera.height, cfg.batch_rays)
         poses = self.current_poses()
         o, d = world_rays(poses, img, self.dirs_cam[pix])
-        rgb = self.images.reshape(len(self.ds), -1, 3)[img, pix]
-        depth, w_rgb, w_depth = np.zeros(len(img)), np.ones(len(img)), np.zeros(len(img))
+        n = len(img)
+        # (origins, directions, colours, depths, colour weights, depth weights): the image rays', then the priors'
+        parts = [(o, d, self.images.reshape(len(self.ds), -1, 3)[img, pix], np.zeros(n), np.ones(n), np.zeros(n))]
         if (prior and self.road is not None and self.road_colour is not None and cfg.road_prior_fraction > 0
                 and self.step >= cfg.road_prior_warmup):
             n = max(1, int(cfg.batch_rays * cfg.road_prior_fraction))
@@ -219,22 +181,17 @@ class Trainer:
             if k and self.drivable is not None:
                 po[:k], pd[:k], pdepth[:k] = street_prior_rays(points[:k], heading[:k], cfg.road_prior_street_height,
                                                                rng, self.drivable)
-            o, d = np.concatenate([o, po]), np.concatenate([d, pd])
-            rgb = np.concatenate([rgb, np.tile(self.road_colour, (n, 1))])
-            depth = np.concatenate([depth, pdepth])
-            w_rgb = np.concatenate([w_rgb, np.full(n, cfg.road_prior_weight)])
-            w_depth = np.concatenate([w_depth, np.full(n, cfg.road_prior_depth_weight)])
+            parts.append((po, pd, np.tile(self.road_colour, (n, 1)), pdepth, np.full(n, cfg.road_prior_weight),
+                          np.full(n, cfg.road_prior_depth_weight)))
         if prior and self.points is not None:
             n = max(1, int(cfg.batch_rays * cfg.points_prior_fraction))
             pair = rng.integers(0, len(self.points.frame), n)
             eye = poses[self.points.frame[pair], :3, 3]
             ray = self.points.xyz[self.points.point[pair]] - eye
             dist = np.linalg.norm(ray, axis=1)
-            o, d = np.concatenate([o, eye]), np.concatenate([d, ray / dist[:, None]])
-            rgb = np.concatenate([rgb, self.points.rgb[self.points.point[pair]]])
-            depth = np.concatenate([depth, dist])
-            w_rgb = np.concatenate([w_rgb, np.full(n, cfg.points_prior_weight)])
-            w_depth = np.concatenate([w_depth, np.full(n, cfg.points_prior_depth_weight)])
+            parts.append((eye, ray / dist[:, None], self.points.rgb[self.points.point[pair]], dist,
+                          np.full(n, cfg.points_prior_weight), np.full(n, cfg.points_prior_depth_weight)))
+        o, d, rgb, depth, w_rgb, w_depth = (np.concatenate(column) for column in zip(*parts, strict=True))
         return img, o, d, rng.uniform(0, 1, len(o)), rgb.astype(np.float64), depth, w_rgb, w_depth
 
     def pose_lr(self) -> np.ndarray:

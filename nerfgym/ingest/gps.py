@@ -51,8 +51,9 @@ def read_gps(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], bool]:
 def exif_gps(database: str | os.PathLike) -> dict[str, np.ndarray]:
     """Image name -> (latitude, longitude, altitude) from the EXIF GPS tags that pycolmap's feature extraction
     kept in ``database`` as pose priors (images without them are left out)."""
-    import pycolmap
+    from nerfgym.ingest.colmap import import_pycolmap
 
+    pycolmap = import_pycolmap()
     db = pycolmap.Database.open(str(database))
     try:
         names = {im.image_id: im.name for im in db.read_all_images()}

@@ -26,12 +26,13 @@ from typing import Any
 import numpy as np
 
 from nerfgym.cameras import OPENGL_FROM_OPENCV, Camera
-from nerfgym.data.transforms import POINTS_FILE, POINTS_FORMAT, POINTS_VERSION
+from nerfgym.data.points import POINTS_FILE, write_points
 from nerfgym.errors import ConfigError, DatasetError
 from nerfgym.ingest.align import align, scene_box
+from nerfgym.ingest.colmap import extract, import_pycolmap, reconstruct
 from nerfgym.ingest.geo import LocalFrame
 from nerfgym.ingest.gps import exif_gps, gps_pairs, read_gps, to_world
-from nerfgym.io import atomic_write_json, read_png, write_npz_artifact, write_png
+from nerfgym.io import atomic_write_json, read_png, write_png
 from nerfgym.scale import FULL_SIZE, check_scale
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -127,59 +128,6 @@ def list_images(folder: str | os.PathLike) -> list[Path]:
     return paths
 
 
-
-
-def import_pycolmap():
-    """pycolmap, imported after OpenCV: the other way round, their two zlibs clash and OpenCV's next PNG write
-    aborts the process ("free(): invalid pointer")."""
-    import cv2  # noqa: F401
-    import pycolmap
-
-    return pycolmap
-
-
-def extract(images: Path, work: Path, config: PosesConfig) -> float:
-    """pycolmap's SIFT features of ``images`` (and their EXIF GPS, as pose priors) into WORK/database.db, at
-    ``sfm_size``; the seconds it took."""
-    pycolmap = import_pycolmap()
-    pycolmap.set_random_seed(config.seed)
-    if work.exists():
-        shutil.rmtree(work)
-    (work / "sparse").mkdir(parents=True)
-    t0 = time.perf_counter()
-    extraction = pycolmap.FeatureExtractionOptions()
-    extraction.sift.max_num_features = config.max_features
-    extraction.max_image_size = config.sfm_size or -1
-    extraction.use_gpu = False
-    pycolmap.extract_features(work / "database.db", images, camera_mode=pycolmap.CameraMode.SINGLE,
-                              reader_options=pycolmap.ImageReaderOptions(camera_model=config.camera_model),
-                              extraction_options=extraction, device=pycolmap.Device.cpu)
-    return time.perf_counter() - t0
-
-
-def reconstruct(images: Path, work: Path, config: PosesConfig, pairs: list[tuple[str, str]] | None = None):
-    """pycolmap's matching of the features :func:`extract` found (``pairs``, None: every pair) and incremental
-    mapping in ``work``: the largest model (None if none), and the seconds each part took."""
-    pycolmap = import_pycolmap()
-    db = work / "database.db"
-    times = {}
-    t0 = time.perf_counter()
-    if pairs is None:
-        pycolmap.match_exhaustive(db, device=pycolmap.Device.cpu)
-    else:
-        listed = work / "pairs.txt"
-        listed.write_text("".join(f"{a} {b}\n" for a, b in pairs))
-        pycolmap.match_image_pairs(db, pairing_options=pycolmap.ImportedPairingOptions(match_list_path=str(listed)),
-                                   device=pycolmap.Device.cpu)
-    times["matching"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    options = pycolmap.IncrementalPipelineOptions()
-    options.random_seed = config.seed
-    models = pycolmap.incremental_mapping(db, images, work / "sparse", options)
-    times["mapping"] = time.perf_counter() - t0
-    if not models:
-        return None, times
-    return max(models.values(), key=lambda m: m.num_reg_images()), times
 
 
 def estimate_poses(images: str | os.PathLike, out: str | os.PathLike, gps: str | os.PathLike | None = None,
@@ -298,14 +246,5 @@ def _write(out: Path, images: Path, placed: Placed, report: PosesReport, config:
                         "config": {"poses": asdict(config)}, "scale": config.scale,
                         "scene_box": scene_box(placed.poses, camera, placed.points), "sfm": asdict(report)}}
     atomic_write_json(out / "transforms.json", meta)
-    write_points(out / POINTS_FILE, placed.points, placed.colours, placed.tracks, config)
+    write_points(out / POINTS_FILE, placed.points, placed.colours, placed.tracks, {"poses": asdict(config)})
 
-
-def write_points(path: Path, xyz: np.ndarray, rgb: np.ndarray, tracks: list[np.ndarray], config: PosesConfig) -> None:
-    """The points (M, 3) [m, world], their colours (M, 3) uint8 and the frames (of transforms.json) that saw each,
-    as one artifact: ``track`` holds every point's frames one after another, ``track_start`` (M + 1,) where each
-    point's begin."""
-    starts = np.concatenate([[0], np.cumsum([len(t) for t in tracks])]).astype(np.int64)
-    track = np.concatenate(tracks).astype(np.int32) if tracks else np.zeros(0, np.int32)
-    write_npz_artifact(path, {"format": POINTS_FORMAT, "format_version": POINTS_VERSION, "config": asdict(config)},
-                       {"xyz": xyz.astype(np.float32), "rgb": rgb, "track": track, "track_start": starts})
