@@ -55,7 +55,8 @@ def test_a_drone_capture_and_a_map_become_a_driving_env_and_a_report(tmp_path):
     errors = pose_errors(got.c2w, true_c2w)
     assert len(got) == len(truth)
     assert errors["position_m"] < 0.02 and errors["rotation_deg"] < 0.5
-    assert got.images.shape[1:3] == (192, 256)
+    h, w = got.images.shape[1:3]
+    assert 188 <= h <= 192 and 252 <= w <= 256  # a quarter, less the pixels the lens undistortion crops
 
     # the fit on these poses, and on the true poses of the same images and the town's box, at the same budget
     meta = json.loads((mycity / "aerial" / "transforms.json").read_text())
