@@ -24,7 +24,8 @@ from nerfgym.scene_folder import ROADS_FILE, SURFACE_FILE, VOLUMETRIC_FILE, Surf
 # how each option scales: a length by the scale, an area by its square, a density per metre by its inverse, a depth
 # weight per m^2 by its inverse square; written out so that an option that stops following the scale is caught
 FIELD_POWERS = {"road_height": 1, "road_prior_street_height": 1, "solid_interiors": 1, "pose_lr_translation": 1,
-                "roof_min_area": 2, "occupancy_threshold": -1, "haze_threshold": -1, "road_prior_depth_weight": -2}
+                "roof_min_area": 2, "occupancy_threshold": -1, "haze_threshold": -1, "road_prior_depth_weight": -2,
+                "points_prior_depth_weight": -2}
 BAKE_POWERS = {"fill_height": 1, "ground_tolerance": 1, "carve_margin": 1, "roof_min_area": 2, "threshold": -1}
 LANE_LENGTHS = ("start", "end", "width", "center", "radius")  # the lengths of highway-env's lanes' configs
 # a tiny fit with every length of the fit at work: both kinds of road-prior rays, pose refinement
@@ -91,6 +92,9 @@ def test_the_fit_reads_the_scale_from_the_town_then_the_roads_then_takes_1(tiny_
     ds = load_transforms(untold / "aerial")
     assert scene_scale(ds, untold / "aerial" / ROADS_FILE) == pytest.approx(10.0)  # lanes of 4.5 m
     assert scene_scale(ds, tmp_path / "no_roads.json") == 1.0
+    ds.metadata["scale"] = 7.0  # nerfgym poses writes the dataset's own, under the roads'
+    assert scene_scale(ds, tmp_path / "no_roads.json") == 7.0
+    assert scene_scale(ds, untold / "aerial" / ROADS_FILE) == pytest.approx(10.0)
 
 
 def test_a_scene_10_times_larger_fits_the_same_field(fits):
