@@ -140,10 +140,8 @@ def scene_box(poses: np.ndarray, camera: Camera, points: np.ndarray, reach: floa
     0, up to ``headroom`` times the highest (their 99.9th percentile) or ``clearance`` times the cameras' median
     height, whichever is higher: structure from motion matches foliage poorly, so a drone's points often miss
     the trees it sees."""
-    u = np.array([0.0, camera.width, 0.0, camera.width, camera.width / 2])
-    v = np.array([0.0, 0.0, camera.height, camera.height, camera.height / 2])
-    rays = np.column_stack([(u - camera.cx) / camera.fx, -(v - camera.cy) / camera.fy, -np.ones(5)])  # OpenGL
-    d = np.einsum("nij,kj->nki", poses[:, :3, :3], rays)
+    rows, cols = [0, 0, -1, -1, camera.height // 2], [0, -1, 0, -1, camera.width // 2]
+    d = np.einsum("nij,kj->nki", poses[:, :3, :3], camera.directions()[rows, cols])  # the corners' and centre's
     eye = poses[:, None, :3, 3]
     height = np.maximum(eye[..., 2], 1e-9)
     t = np.where(d[..., 2] < 0, height / np.maximum(-d[..., 2], 1e-12), np.inf)

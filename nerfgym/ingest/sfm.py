@@ -128,8 +128,6 @@ def list_images(folder: str | os.PathLike) -> list[Path]:
     return paths
 
 
-
-
 def estimate_poses(images: str | os.PathLike, out: str | os.PathLike, gps: str | os.PathLike | None = None,
                    origin: LocalFrame | None = None, known_distance: tuple[str, str, float] | None = None,
                    config: PosesConfig = PosesConfig()) -> PosesReport:
@@ -245,6 +243,6 @@ def _write(out: Path, images: Path, placed: Placed, report: PosesReport, config:
             "nerfgym": {"format": POSES_FORMAT, "format_version": POSES_FORMAT_VERSION, "kind": "sfm",
                         "config": {"poses": asdict(config)}, "scale": config.scale,
                         "scene_box": scene_box(placed.poses, camera, placed.points), "sfm": asdict(report)}}
-    atomic_write_json(out / "transforms.json", meta)
     write_points(out / POINTS_FILE, placed.points, placed.colours, placed.tracks, {"poses": asdict(config)})
+    atomic_write_json(out / "transforms.json", meta)  # last: a dataset with a transforms.json has its points
 
