@@ -386,3 +386,15 @@ def test_the_points_prior_casts_rays_from_a_training_view_that_saw_each_point(ti
     assert np.allclose(pc, rgb[which] / 255.0) and (w_depth[-n:] > 0).all() and (w_rgb[-n:] == 0.3).all()
     centres = tr.ds.c2w[:, :3, 3]
     assert all(np.linalg.norm(centres[[0, 1, 2]] - p, axis=1).min() < 1e-9 for p in po)
+
+
+def test_seen_by_says_which_points_a_training_view_sees():
+    from nerfgym.field.evaluate import seen_by
+
+    camera = Camera.from_fov(64, 48, 60.0)
+    above = look_at(np.array([0.0, 0.0, 10.0]), np.array([0.0, 1e-3, 0.0]))
+    # below it, to one side, far off, behind it
+    points = np.array([[0.0, 0.0, 0.0], [3.0, 2.0, 0.0], [40.0, 0.0, 0.0], [0.0, 0.0, 20.0]])
+    assert seen_by(points, above[None], camera).tolist() == [True, True, False, False]
+    aside = look_at(np.array([40.0, 0.0, 10.0]), np.array([40.0, 1e-3, 0.0]))
+    assert seen_by(points[None], np.stack([above, aside]), camera).tolist() == [[True, True, True, False]]

@@ -71,3 +71,18 @@ def test_bad_road_files(tmp_path, town):
     path.write_text(text.replace("StraightLane", "NoSuchLane"))
     with pytest.raises(ArtifactError, match="graph"):
         load_road_network(path)
+
+
+def test_projecting_onto_a_route_finds_its_nearest_point_first_along_it():
+    """Without a hint, the k-d tree gives the brute-force argmin over every centre-line point, ties (where the route
+    passes a place twice) going to the first along the route."""
+    import gymnasium as gym
+
+    import nerfgym  # noqa: F401
+
+    for name in ("loop", "zigzag"):
+        route = gym.make("NerfCity-v0", renderer="flat", route=name).unwrapped.route
+        xy = np.vstack([route.xy[::5] + np.random.default_rng(0).normal(0, 0.05, (len(route.xy[::5]), 2)), route.xy])
+        idx, lateral = route.project(xy)
+        brute = ((xy[:, None] - route.xy[None]) ** 2).sum(-1).argmin(1)
+        assert (idx == brute).all(), name
