@@ -48,6 +48,21 @@ def idm_acceleration(v: float, v0: float, d: float, dv: float, a: float, b: floa
 
 
 @njit(cache=True)
+def next_stop(lane: int, s: float, path: np.ndarray, length: np.ndarray, connector: np.ndarray) -> tuple[int, float]:
+    """The first connector among a car's next two lanes ``path`` that a road lane leads into, and how far its start
+    lies ahead of the car at ``s`` [m] along ``lane`` (-1, inf: none)."""
+    before, to_start = lane, length[lane] - s
+    for k in range(2):
+        nxt = path[k]
+        if nxt < 0:
+            break
+        if connector[nxt] and not connector[before]:
+            return nxt, to_start
+        before, to_start = nxt, to_start + length[nxt]
+    return -1, math.inf
+
+
+@njit(cache=True)
 def right_of_way(lane, s, v, v0, path, grant, present, length, connector, conflict, car_length, margin, approach,
                  a, b, acc_max, d0, time_gap, delta, acc, gap, lead_v):
     """Right of way, leaders and IDM accelerations of every car of every env (E, M), in place: ``grant`` (E, M) the
@@ -60,29 +75,28 @@ def right_of_way(lane, s, v, v0, path, grant, present, length, connector, confli
             for j in range(m):
                 if j != i and present[e, j] and lane[e, j] == lane[e, i] and s[e, j] > s[e, i]:
                     head[i] = False
-        for i in range(m):  # a car on a connector holds it; a grant lapses for a connector no longer next, or behind
-            if present[e, i] and connector[lane[e, i]]:
-                grant[e, i] = lane[e, i]
-            elif grant[e, i] >= 0 and (grant[e, i] != path[e, i, 0] or not head[i]):
-                grant[e, i] = -1
         asked = np.full(m, math.inf)
-        for i in range(m):
-            nxt = path[e, i, 0]
-            if (present[e, i] and head[i] and grant[e, i] < 0 and not connector[lane[e, i]] and nxt >= 0
-                    and connector[nxt]):
-                to_line = length[lane[e, i]] - s[e, i]
-                if to_line < approach:
-                    asked[i] = to_line
+        for i in range(m):  # a grant lapses for a connector no longer the next to ask for, or behind another car
+            want, to_line = next_stop(lane[e, i], s[e, i], path[e, i], length, connector)
+            if present[e, i] and connector[lane[e, i]] and grant[e, i] == lane[e, i]:
+                pass  # entered on its grant: it holds that connector by being on it, and may ask for the next
+            elif grant[e, i] >= 0 and (grant[e, i] != want or not head[i]):
+                grant[e, i] = -1
+            # a car on a connector may ask too: the road piece after it can be shorter than the car (two of a
+            # map's intersections a metre apart), and its stop line then lies behind the car's front
+            if present[e, i] and head[i] and want >= 0 and grant[e, i] != want and to_line < approach:
+                asked[i] = to_line
         for _ in range(m):  # the nearest to its stop line first
             i = int(np.argmin(asked))
             if asked[i] == math.inf:
                 break
             asked[i] = math.inf
-            want, free = path[e, i, 0], True
-            for j in range(m):
-                if j != i and present[e, j] and grant[e, j] >= 0 and conflict[grant[e, j], want]:
+            want, free = next_stop(lane[e, i], s[e, i], path[e, i], length, connector)[0], True
+            for j in range(m):  # held by a grant, or by a car on it
+                if j != i and present[e, j] and (grant[e, j] >= 0 and conflict[grant[e, j], want]
+                                                 or connector[lane[e, j]] and conflict[lane[e, j], want]):
                     free = False
-            out = path[e, i, 1]
+            out = path[e, i, 1] if want == path[e, i, 0] else -1
             for j in range(m):  # the exit must have room for one more car
                 if out >= 0 and j != i and present[e, j] and lane[e, j] == out and s[e, j] < d0:
                     free = False
@@ -107,15 +121,11 @@ def right_of_way(lane, s, v, v0, path, grant, present, length, connector, confli
                         break
             gap[e, i], lead_v[e, i] = best - car_length, best_v
             d, dv = best, v[e, i] - best_v
-            for k in range(1, 3):  # the stop line of the first connector ahead it may not enter
-                if ahead[k] < 0:
-                    break
-                if connector[ahead[k]] and not connector[ahead[k - 1]]:
-                    if grant[e, i] != ahead[k]:
-                        line = offset[k] - car_length / 2 - margin + d0
-                        if line < d:
-                            d, dv = line, v[e, i]
-                    break
+            want, to_line = next_stop(lane[e, i], s[e, i], path[e, i], length, connector)
+            if want >= 0 and grant[e, i] != want:  # the stop line of the first connector ahead it may not enter
+                line = to_line - car_length / 2 - margin + d0
+                if line < d:
+                    d, dv = line, v[e, i]
             if v0[e, i] <= 0.0:  # parked
                 acc[e, i] = 0.0
             else:

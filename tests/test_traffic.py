@@ -299,3 +299,38 @@ def test_bad_traffic_options_are_refused():
     for cars in ([(1.0, 0.0), (2.0, 0.0)], [(-1.0, 0.0)], [(1.0, -0.5)], [(1e6, 0.0)], "x"):
         with pytest.raises(ConfigError, match="option 'cars'"):
             env.reset(options={"cars": cars})
+
+
+def test_a_car_crosses_two_intersections_closer_than_its_length(tmp_path):
+    """Two side streets meet a main street 2 m apart (common on real maps: Aguascalientes has over a thousand
+    road pieces shorter than a passenger car). A car waiting on the first intersection's connector for the second
+    has its stop line behind its front, on no road lane: it must still ask for, and be given, the second."""
+    from nerfgym.envs.flow import move, next_stop, right_of_way
+    from nerfgym.envs.lanes import lane_map
+    from nerfgym.envs.traffic import MARGIN
+    from nerfgym.ingest.geo import LocalFrame
+    from nerfgym.ingest.network import osm_road_network
+    from nerfgym.ingest.osm import read_osm, write_osm
+
+    frame, path = LocalFrame(52.52, 13.405), tmp_path / "m.osm"
+    nodes = {1: (-60.0, 0.0), 2: (0.0, 0.0), 3: (2.0, 0.0), 4: (60.0, 0.0), 5: (0.0, 60.0), 6: (2.0, -60.0)}
+    ways = [(1, [1, 2, 3, 4], {"highway": "residential"}), (2, [2, 5], {"highway": "residential"}),
+            (3, [3, 6], {"highway": "residential"})]
+    write_osm(path, frame, {k: np.array(v) for k, v in nodes.items()}, ways)
+    net = osm_road_network(read_osm(path, frame))
+    length, width, scale = 4.5, 1.8, 10.0
+    m = lane_map(net, length, width, scale)
+    c1, r, c2 = (m.ids[("1>2:i", "2>3:o", 0)], m.ids[("2>3:o", "2>3:i", 0)], m.ids[("2>3:i", "3>4:o", 0)])
+    assert m.connector[c1] and not m.connector[r] and m.connector[c2] and m.length[r] < length / 2
+    q, margin = IDM.scaled(length), MARGIN * scale
+    # at rest where a car stops for the second connector's stop line: on the first connector
+    s0 = m.length[c1] + m.length[r] - length / 2 - margin
+    assert 0 < s0 < m.length[c1] and next_stop(c1, s0, np.array([r, c2]), m.length, m.connector)[0] == c2
+    lane, s, v, v0 = np.array([[c1]]), np.array([[s0]]), np.zeros((1, 1)), np.full((1, 1), 10.0)
+    route, grant, present = np.array([[[r, c2]]]), np.array([[c1]]), np.ones((1, 1), bool)
+    acc, gap, lead_v, wait = (np.zeros((1, 1)) for _ in range(4))
+    for _ in range(100):
+        right_of_way(lane, s, v, v0, route, grant, present, m.length, m.connector, m.conflict, length, margin,
+                     10 * length, q.a, q.b, q.acc_max, q.d0, q.time_gap, q.delta, acc, gap, lead_v)
+        move(lane, s, v, v0, route, acc, wait, present, m.length, m.succ, np.zeros((1, 1)), 0.1)
+    assert lane[0, 0] not in (c1, r), "the car never left the first intersection"
