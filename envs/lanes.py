@@ -11,7 +11,7 @@ import numpy as np
 
 from nerfgym.envs.car import footprint
 from nerfgym.envs.flow import IDM
-from nerfgym.town.roads import is_road_segment, lane_indices
+from nerfgym.town.roads import PolylineLane, is_road_segment, lane_indices
 
 # at scale 1, times the scene's scale
 SPACING = 0.01  # [m] between a lane's sample points
@@ -59,10 +59,10 @@ def lane_map(net, length: float, width: float, scale: float) -> LaneMap:
     lengths = np.array([lane.length for lane in lanes])
     xy, heading, count = [], [], []
     for lane in lanes:
-        s = np.arange(0.0, lane.length + spacing / 2, spacing)
-        xy.append(np.array([lane.position(v, 0.0) for v in s]))
-        heading.append(np.array([lane.heading_at(v) for v in s]))
-        count.append(len(s))
+        p, h = centre(lane, np.arange(0.0, lane.length + spacing / 2, spacing))
+        xy.append(p)
+        heading.append(h)
+        count.append(len(h))
     succ_lists = [[ids[(idx[1], v, k)] for v in sorted(net.graph.get(idx[1], {}))
                    for k in range(len(net.graph[idx[1]][v]))] for idx in index]
     succ = np.full((len(index), max(1, max(map(len, succ_lists)))), -1, np.int64)
@@ -86,6 +86,14 @@ def lane_map(net, length: float, width: float, scale: float) -> LaneMap:
                    slot_heading, slot, spacing)
 
 
+def centre(lane, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (N, 2) [m] and headings (N,) [rad] along ``lane``'s centre line at ``s`` (N,) [m]: at once for a map's
+    :class:`PolylineLane`, one by one for highway-env's lanes."""
+    if isinstance(lane, PolylineLane):
+        return lane.centre(s)
+    return np.array([lane.position(v, 0.0) for v in s]).reshape(-1, 2), np.array([lane.heading_at(v) for v in s])
+
+
 def _conflicts(index, lanes, connector, length: float, width: float, spare: float) -> np.ndarray:
     """(L, L) bool: two connectors of one intersection along which two cars' bodies (``length`` x ``width`` [m],
     with ``spare`` [m] to spare) can touch; every connector conflicts with itself."""
@@ -95,15 +103,17 @@ def _conflicts(index, lanes, connector, length: float, width: float, spare: floa
         if connector[i]:
             junction.setdefault(idx[0].split(">")[1].split(":")[0], []).append(i)
     step = length / 4
-    for members in junction.values():
-        poses = []
+    for members in junction.values():  # every pair of samples of the junction's connectors, tested at once
+        poses, owner = [], []
         for i in members:
             s = np.linspace(0.0, lanes[i].length, max(2, int(np.ceil(lanes[i].length / step)) + 1))
-            poses.append(np.array([[*lanes[i].position(v, 0.0), lanes[i].heading_at(v)] for v in s]))
-        for a, i in enumerate(members):
-            for b, j in enumerate(members):
-                p, q = np.repeat(poses[a], len(poses[b]), 0), np.tile(poses[b], (len(poses[a]), 1))
-                conflict[i, j] = rectangles_overlap(p, q, length + spare, width + spare).any()
+            poses.append(np.column_stack(centre(lanes[i], s)))
+            owner += [i] * len(s)
+        pose, owner = np.concatenate(poses), np.array(owner)
+        a, b = np.triu_indices(len(pose))
+        touch = rectangles_overlap(pose[a], pose[b], length + spare, width + spare)
+        conflict[owner[a[touch]], owner[b[touch]]] = True
+        conflict[owner[b[touch]], owner[a[touch]]] = True
     return conflict
 
 

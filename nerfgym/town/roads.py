@@ -57,8 +57,16 @@ class PolylineLane(AbstractLane):
         self.forbidden, self.speed_limit, self.priority = forbidden, speed_limit, priority
 
     def _segment(self, longitudinal: float) -> int:
-        k = np.searchsorted(self.seg_start, longitudinal, side="right") - 1
-        return int(np.clip(k, 0, len(self.seg_length) - 1))
+        k = int(np.searchsorted(self.seg_start, longitudinal, side="right")) - 1
+        return min(max(k, 0), len(self.seg_length) - 1)
+
+    def centre(self, longitudinal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``position(s, 0)`` (N, 2) [m] and ``heading_at(s)`` (N,) [rad] at every ``s`` of ``longitudinal`` (N,)
+        at once."""
+        s = np.asarray(longitudinal, dtype=np.float64)
+        k = np.clip(np.searchsorted(self.seg_start, s, side="right") - 1, 0, len(self.seg_length) - 1)
+        d = self.seg_dir[k]
+        return self.points[k] + d * (s - self.seg_start[k])[:, None], np.arctan2(d[:, 1], d[:, 0])
 
     def position(self, longitudinal: float, lateral: float) -> np.ndarray:
         k = self._segment(longitudinal)
