@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nerfgym.ingest.geo import LocalFrame
-from nerfgym.ingest.network import offset_lane, osm_road_network, turns
+from nerfgym.ingest.network import offset_lane, osm_road_network, round_corners, turns
 from nerfgym.ingest.osm import read_osm, write_osm
 from nerfgym.town.routes import Route
 
@@ -78,3 +78,17 @@ def test_a_closed_way_and_a_roundabout_are_split_into_drivable_roads(tmp_path):
     assert loop.length > 2 * np.pi * 20 * 0.9
     into = Route.build(net, ["1", str(rb_ids[0]), str(rb_ids[9]), "3"])  # round the roundabout, its way
     assert 15 * 2 * np.pi * 9 / 12 * 0.8 < into.length - 40
+
+
+def test_a_ways_corner_becomes_an_arc_of_the_radius_its_pieces_allow():
+    """A right angle in a way (one node) is a quarter circle of the radius, its ends where they were; where a
+    piece is too short for it, the arc takes half of that piece."""
+    corner = round_corners(np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0]]), 5.0)
+    assert (corner[[0, -1]] == [[0, 0], [20, 20]]).all()
+    assert np.degrees(turns(corner).max()) <= 10 + 1e-9
+    arc = corner[1:-1]
+    assert np.allclose(np.linalg.norm(arc - [15.0, 5.0], axis=1), 5.0)  # centred a radius inside the corner
+    short = round_corners(np.array([[0.0, 0.0], [20.0, 0.0], [20.0, -2.0]]), 5.0)  # right turn, 2 m piece
+    assert np.allclose(short[1], [19.0, 0.0]) and np.allclose(short[-2], [20.0, -1.0])
+    gentle = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 1.0]])  # under 10 degrees: as it was
+    assert (round_corners(gentle, 5.0) == gentle).all()

@@ -10,7 +10,7 @@ import pytest
 import shapely
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
-from nerfgym.ingest.network import map_roads, turns
+from nerfgym.ingest.network import MAX_TURN, map_roads, turns
 from nerfgym.town.roads import PolylineLane, is_road_segment, lane_indices
 
 MAPS = sorted(p for p in (Path(__file__).parent / "data" / "osm").iterdir() if p.suffix != ".md")
@@ -35,8 +35,9 @@ def test_the_maps_are_four_cities_on_several_continents(maps):
 
 
 def test_no_lane_of_any_map_folds_back_or_crosses_itself(maps):
-    """Every lane of every map is a simple line; no road lane turns back (a fold turns by about 180 degrees;
-    the sharpest bend of these maps' roads is about 110)."""
+    """Every lane of every map is a simple line; no road lane turns back or has a corner (a way's corner is one
+    node: 655 road lanes of these maps turned more than 30 degrees at one before their corners were rounded, up
+    to 144), and no connector turns back (a fork at an acute angle)."""
     for name, (net, _, _, _) in maps.items():
         for idx in lane_indices(net):
             lane = net.get_lane(idx)
@@ -44,7 +45,10 @@ def test_no_lane_of_any_map_folds_back_or_crosses_itself(maps):
                 continue
             assert shapely.LineString(lane.points).is_simple, (name, idx)
             if is_road_segment(idx) and len(lane.points) > 2:
-                assert np.degrees(turns(lane.points).max()) < 150, (name, idx)
+                assert np.degrees(turns(lane.points).max()) <= 10.0 + 1e-6, (name, idx)
+            if not is_road_segment(idx):
+                start, end = lane.heading_at(0.0), lane.heading_at(lane.length)
+                assert np.cos(end - start) >= np.cos(MAX_TURN) - 1e-9, (name, idx)
 
 
 def test_closed_ways_are_split_into_roads_and_none_is_dropped(maps):

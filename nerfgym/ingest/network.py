@@ -9,9 +9,11 @@ Built as the reference town's roads are (:mod:`nerfgym.town.roads`):
   b->a left of it (right-hand traffic; a one-way road's lanes are centred on it), lane 0 the innermost. A road
   starts a clearance away from each intersection (the wider road's half width plus the kerb radius) and runs
   along the way's polyline, each lane its offset curve (shapely's, which drops the loops an offset makes where
-  a bend is tighter than the offset);
-* inside an intersection, connector lanes join every arriving lane to the leaving roads (no U-turns): straight
-  where the two line up, else a cubic Bezier that is the circular arc where the geometry allows one.
+  a bend is tighter than the offset), and a corner of the way (one node) is a circular arc of the road's half
+  width plus the kerb radius (:func:`round_corners`);
+* inside an intersection, connector lanes join every arriving lane to the leaving roads (no U-turns, nor turns
+  sharper than :data:`MAX_TURN`): straight where the two line up, else a cubic Bezier that is the circular arc
+  where the geometry allows one.
 
 The node names ``a>b:o`` / ``a>b:i`` are those of :mod:`nerfgym.town.roads`, so routes are lists of OSM node
 ids, and :func:`nerfgym.town.routes.lanes_through` finds the shortest path between two that no road joins.
@@ -34,6 +36,8 @@ from nerfgym.town.roads import PolylineLane, save_road_network
 
 KERB_RATIO = 2 / 3
 """Kerb radius at intersections over the lane width, by default (the reference town's 0.3 m over 0.45 m)."""
+MAX_TURN = np.radians(150.0)
+"""Sharpest turn [rad] a connector makes; one sharper is a turn back (a car cannot make it in its lane)."""
 MITRE_LIMIT = 2.0
 """Longest mitred corner of an offset lane, in offsets; a sharper corner is bevelled."""
 
@@ -78,7 +82,8 @@ def osm_road_network(roads: OsmRoads, corner_radius: float | None = None, lane_w
         s0, s1 = clearance[road.a], clearance[road.b]
         if s0 + s1 > 0.8 * length:  # intersections closer than their clearances: keep a fifth of the road
             s0, s1 = (0.8 * length * s / (s0 + s1) for s in (s0, s1))
-        centre = _cut(road.xy, s0, s1)
+        kerb = corner_radius if corner_radius is not None else KERB_RATIO * road.width
+        centre = _cut(round_corners(road.xy, road.half_width + kerb), s0, s1)
         for a, b, n, line in ((road.a, road.b, road.fwd, centre), (road.b, road.a, road.bwd, centre[::-1])):
             lanes = []
             for k in range(n):
@@ -98,9 +103,12 @@ def osm_road_network(roads: OsmRoads, corner_radius: float | None = None, lane_w
         for c, leaving in leaving_from.get(b, []):
             if c == a:
                 continue  # no U-turns
-            for k, (_, _, p, d) in enumerate(arriving):
-                q, e, _, _ = leaving[min(k, len(leaving) - 1)]
-                net.add_lane(f"{a}>{b}:i", f"{b}>{c}:o", _connector(p, d, q, e, width))
+            turn = [_connector(p, d, *leaving[min(k, len(leaving) - 1)][:2], width)
+                    for k, (_, _, p, d) in enumerate(arriving)]
+            if any(np.cos(lane.heading_at(lane.length) - lane.heading_at(0.0)) < np.cos(MAX_TURN) for lane in turn):
+                continue  # nor a turn back as sharp (a fork at an acute angle)
+            for lane in turn:
+                net.add_lane(f"{a}>{b}:i", f"{b}>{c}:o", lane)
     return net
 
 
@@ -192,6 +200,38 @@ def offset_lane(xy: np.ndarray, d: float) -> np.ndarray:
         chord = _unit(xy[-1] - xy[0])
         out = xy[[0, -1]] + d * np.array([chord[1], -chord[0]])
     return out
+
+
+def round_corners(xy: np.ndarray, radius: float, sharp: float = np.radians(10.0)) -> np.ndarray:
+    """The polyline xy (M, 2) with each inner vertex turning more than ``sharp`` [rad] replaced by a circular arc of
+    ``radius`` [m] (smaller where the two segments are too short for it: each gives at most half its length), so
+    that a lane's heading never jumps (a way's corners are single nodes; a car cannot turn on the spot).
+    Its ends stay where they are."""
+    xy = np.asarray(xy, np.float64)
+    xy = xy[np.concatenate([[True], np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-9])]
+    if len(xy) < 3:
+        return xy
+    seg = np.diff(xy, axis=0)
+    length = np.linalg.norm(seg, axis=1)
+    d = seg / length[:, None]
+    out = [xy[:1]]
+    for k in range(1, len(xy) - 1):
+        a, b = d[k - 1], d[k]
+        theta = float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
+        if theta <= sharp:
+            out.append(xy[k:k + 1])
+            continue
+        cut = min(radius * np.tan(theta / 2), length[k - 1] / 2, length[k] / 2)  # from the vertex to the arc's ends
+        r = cut / np.tan(theta / 2)
+        side = np.sign(a[0] * b[1] - a[1] * b[0])  # +1: a left turn
+        start = xy[k] - cut * a
+        centre = start + side * r * np.array([-a[1], a[0]])
+        phi0 = np.arctan2(*(start - centre)[::-1])
+        phi = phi0 + side * np.linspace(0.0, theta, max(2, int(np.ceil(theta / sharp))) + 1)
+        out.append(centre + r * np.column_stack([np.cos(phi), np.sin(phi)]))
+    out.append(xy[-1:])
+    pts = np.concatenate(out)
+    return pts[np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])]
 
 
 def turns(xy: np.ndarray) -> np.ndarray:

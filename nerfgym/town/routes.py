@@ -47,7 +47,7 @@ def default_route(net: RoadNetwork, start: str | None = None) -> str | list[str]
               for a, r in roads.items()}
         middle = np.mean(list(xy.values()), axis=0)
         start = max(roads, key=lambda a: (len(roads[a]), -float(np.linalg.norm(xy[a] - middle))))
-    return _walk(roads, start)
+    return _walk(net, roads, start)
 
 
 Road = tuple[str, np.ndarray, np.ndarray, float]
@@ -69,14 +69,16 @@ def _roads(net: RoadNetwork) -> dict[str, list[Road]]:
     return roads
 
 
-def _walk(roads: dict[str, list[Road]], start: str) -> list[str]:
-    """From ``start`` along its longest road, then straight on where it can, never through one twice."""
+def _walk(net: RoadNetwork, roads: dict[str, list[Road]], start: str) -> list[str]:
+    """From ``start`` along its longest road, then straight on where it can (where a connector turns that way),
+    never through one twice."""
     if start not in roads:
         raise ConfigError(f"route: no road leaves intersection {start!r} in this road network")
     b, _, arriving, _ = max(roads[start], key=lambda r: r[3])
     nodes, seen = [start, b], {start, b}
     while True:
-        ahead = [r for r in roads.get(nodes[-1], []) if r[0] not in seen]
+        turns = net.graph.get(f"{nodes[-2]}>{nodes[-1]}:i", {})
+        ahead = [r for r in roads.get(nodes[-1], []) if r[0] not in seen and f"{nodes[-1]}>{r[0]}:o" in turns]
         if not ahead:
             return nodes
         b, _, arriving, _ = max(ahead, key=lambda r: float(r[1] @ arriving))  # the straightest on
@@ -98,7 +100,7 @@ def tours(net: RoadNetwork, length: float, shortest: float = 0.0, seed: int = 0)
             break
         if starts[k] in passed:
             continue
-        nodes = _walk(roads, starts[k])
+        nodes = _walk(net, roads, starts[k])
         route = Route.build(net, list(nodes)) if len(nodes) > 1 else None
         if route is not None and route.length >= shortest:
             kept.append(route)
@@ -120,7 +122,8 @@ def lanes_through(net: RoadNetwork, nodes: list[str]) -> list[LaneIndex]:
         if lanes:
             lanes.append((lanes[-1][1], road[0], 0))
             if road[0] not in net.graph.get(lanes[-1][0], {}):
-                raise ConfigError(f"route: cannot turn from {nodes[k - 1]!r} through {a!r} to {b!r} (no U-turns)")
+                raise ConfigError(f"route: cannot turn from {nodes[k - 1]!r} through {a!r} to {b!r} (no connector "
+                                  "turns that way: no U-turns, nor turns back as sharp)")
         lanes.append(road)
     return lanes
 
