@@ -190,7 +190,7 @@ def offset_lane(xy: np.ndarray, d: float) -> np.ndarray:
     out = np.asarray(max(parts, key=lambda p: p.length).coords, np.float64) if parts else np.zeros((0, 2))
     sharpest = turns(xy).max(initial=0.0) + 1e-6
     while len(out) > 2:
-        out = out[np.concatenate([[True], np.linalg.norm(np.diff(out, axis=0), axis=1) > 1e-9])]
+        out = _distinct(out)
         bad = np.flatnonzero(turns(out) > sharpest) + 1 if len(out) > 2 else np.zeros(0, int)
         if not len(bad):
             break
@@ -207,8 +207,7 @@ def round_corners(xy: np.ndarray, radius: float, sharp: float = np.radians(10.0)
     ``radius`` [m] (smaller where the two segments are too short for it: each gives at most half its length), so
     that a lane's heading never jumps (a way's corners are single nodes; a car cannot turn on the spot).
     Its ends stay where they are."""
-    xy = np.asarray(xy, np.float64)
-    xy = xy[np.concatenate([[True], np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-9])]
+    xy = _distinct(np.asarray(xy, np.float64))
     if len(xy) < 3:
         return xy
     seg = np.diff(xy, axis=0)
@@ -231,7 +230,7 @@ def round_corners(xy: np.ndarray, radius: float, sharp: float = np.radians(10.0)
         out.append(centre + r * np.column_stack([np.cos(phi), np.sin(phi)]))
     out.append(xy[-1:])
     pts = np.concatenate(out)
-    return pts[np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])]
+    return _distinct(pts)
 
 
 def turns(xy: np.ndarray) -> np.ndarray:
@@ -274,6 +273,11 @@ def _connector(p: np.ndarray, d: np.ndarray, q: np.ndarray, e: np.ndarray, width
     c1, c2 = p + h * d, q - h * e
     pts = (1 - t) ** 3 * p + 3 * (1 - t) ** 2 * t * c1 + 3 * (1 - t) * t ** 2 * c2 + t ** 3 * q
     return PolylineLane(pts, width, none)
+
+
+def _distinct(xy: np.ndarray) -> np.ndarray:
+    """The polyline xy (M, 2) without points that repeat the one before."""
+    return xy[np.concatenate([[True], np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-9])]
 
 
 def _length(xy: np.ndarray) -> float:
