@@ -104,12 +104,12 @@ def _conflicts(index, lanes, connector, length: float, width: float, spare: floa
             junction.setdefault(idx[0].split(">")[1].split(":")[0], []).append(i)
     step = length / 4
     for members in junction.values():  # every pair of samples of the junction's connectors, tested at once
-        poses, owner = [], []
+        poses, owners = [], []
         for i in members:
             s = np.linspace(0.0, lanes[i].length, max(2, int(np.ceil(lanes[i].length / step)) + 1))
             poses.append(np.column_stack(centre(lanes[i], s)))
-            owner += [i] * len(s)
-        pose, owner = np.concatenate(poses), np.array(owner)
+            owners += [i] * len(s)
+        pose, owner = np.concatenate(poses), np.array(owners)
         a, b = np.triu_indices(len(pose))
         touch = rectangles_overlap(pose[a], pose[b], length + spare, width + spare)
         conflict[owner[a[touch]], owner[b[touch]]] = True

@@ -103,8 +103,10 @@ def osm_road_network(roads: OsmRoads, corner_radius: float | None = None, lane_w
         for c, leaving in leaving_from.get(b, []):
             if c == a:
                 continue  # no U-turns
-            turn = [_connector(p, d, *leaving[min(k, len(leaving) - 1)][:2], width)
-                    for k, (_, _, p, d) in enumerate(arriving)]
+            turn = []
+            for k, (_, _, p, d) in enumerate(arriving):
+                q, e, _, _ = leaving[min(k, len(leaving) - 1)]
+                turn.append(_connector(p, d, q, e, width))
             if any(np.cos(lane.heading_at(lane.length) - lane.heading_at(0.0)) < np.cos(MAX_TURN) for lane in turn):
                 continue  # nor a turn back as sharp (a fork at an acute angle)
             for lane in turn:
