@@ -231,8 +231,7 @@ def round_corners(xy: np.ndarray, radius: float, sharp: float = np.radians(10.0)
         phi = phi0 + side * np.linspace(0.0, theta, max(2, int(np.ceil(theta / sharp))) + 1)
         out.append(centre + r * np.column_stack([np.cos(phi), np.sin(phi)]))
     out.append(xy[-1:])
-    pts = np.concatenate(out)
-    return _distinct(pts)
+    return _distinct(np.concatenate(out))
 
 
 def turns(xy: np.ndarray) -> np.ndarray:
