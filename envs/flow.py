@@ -75,33 +75,35 @@ def right_of_way(lane, s, v, v0, path, grant, present, length, connector, confli
             for j in range(m):
                 if j != i and present[e, j] and lane[e, j] == lane[e, i] and s[e, j] > s[e, i]:
                     head[i] = False
+        want, to_line = np.full(m, -1, np.int64), np.full(m, math.inf)  # each car's next stop line, once
+        for i in range(m):
+            want[i], to_line[i] = next_stop(lane[e, i], s[e, i], path[e, i], length, connector)
         asked = np.full(m, math.inf)
         for i in range(m):  # a grant lapses for a connector no longer the next to ask for, or behind another car
-            want, to_line = next_stop(lane[e, i], s[e, i], path[e, i], length, connector)
             if present[e, i] and connector[lane[e, i]] and grant[e, i] == lane[e, i]:
                 pass  # entered on its grant: it holds that connector by being on it, and may ask for the next
-            elif grant[e, i] >= 0 and (grant[e, i] != want or not head[i]):
+            elif grant[e, i] >= 0 and (grant[e, i] != want[i] or not head[i]):
                 grant[e, i] = -1
             # a car on a connector may ask too: the road piece after it can be shorter than the car (two of a
             # map's intersections a metre apart), and its stop line then lies behind the car's front
-            if present[e, i] and head[i] and want >= 0 and grant[e, i] != want and to_line < approach:
-                asked[i] = to_line
+            if present[e, i] and head[i] and want[i] >= 0 and grant[e, i] != want[i] and to_line[i] < approach:
+                asked[i] = to_line[i]
         for _ in range(m):  # the nearest to its stop line first
             i = int(np.argmin(asked))
             if asked[i] == math.inf:
                 break
             asked[i] = math.inf
-            want, free = next_stop(lane[e, i], s[e, i], path[e, i], length, connector)[0], True
+            free = True
             for j in range(m):  # held by a grant, or by a car on it
-                if j != i and present[e, j] and (grant[e, j] >= 0 and conflict[grant[e, j], want]
-                                                 or connector[lane[e, j]] and conflict[lane[e, j], want]):
+                if j != i and present[e, j] and (grant[e, j] >= 0 and conflict[grant[e, j], want[i]]
+                                                 or connector[lane[e, j]] and conflict[lane[e, j], want[i]]):
                     free = False
-            out = path[e, i, 1] if want == path[e, i, 0] else -1
+            out = path[e, i, 1] if want[i] == path[e, i, 0] else -1
             for j in range(m):  # the exit must have room for one more car
                 if out >= 0 and j != i and present[e, j] and lane[e, j] == out and s[e, j] < d0:
                     free = False
             if free:
-                grant[e, i] = want
+                grant[e, i] = want[i]
         for i in range(m):
             if not present[e, i]:
                 continue
@@ -121,9 +123,8 @@ def right_of_way(lane, s, v, v0, path, grant, present, length, connector, confli
                         break
             gap[e, i], lead_v[e, i] = best - car_length, best_v
             d, dv = best, v[e, i] - best_v
-            want, to_line = next_stop(lane[e, i], s[e, i], path[e, i], length, connector)
-            if want >= 0 and grant[e, i] != want:  # the stop line of the first connector ahead it may not enter
-                line = to_line - car_length / 2 - margin + d0
+            if want[i] >= 0 and grant[e, i] != want[i]:  # the stop line of the first connector ahead it may not enter
+                line = to_line[i] - car_length / 2 - margin + d0
                 if line < d:
                     d, dv = line, v[e, i]
             if v0[e, i] <= 0.0:  # parked
