@@ -55,3 +55,27 @@ def test_images_without_enough_exif_gps_are_refused_naming_the_flags(tmp_path, c
     err = capsys.readouterr().err
     assert "1 of 3 images have GPS in their EXIF" in err and "--gps FILE, or --known-distance" in err
     assert not (tmp_path / "aerial" / "transforms.json").exists()
+
+
+def test_an_image_shrunk_with_its_old_exif_size_is_named_as_it_would_mislead_the_focal_prior(tmp_path):
+    """A camera that writes its focal plane's resolution (Canon's, in the caliterra capture) gives structure from
+    motion its focal length in pixels of the size in the EXIF: shrunk 5x with the tags kept, the prior is 5x off."""
+    from PIL import Image
+
+    from nerfgym.ingest.gps import has_exif_gps
+
+    with Image.open(sorted(CAPTURE.iterdir())[0]) as im:
+        exif = im.getexif()
+        tags = exif.get_ifd(0x8769)
+        exif.get_ifd(0x8825)
+        tags.update({0xA002: 4 * im.width, 0xA003: 4 * im.height, 0xA20E: 16393.4, 0xA20F: 16393.4, 0xA210: 2})
+        im.save(tmp_path / "stale.jpg", exif=exif.tobytes())
+        tags.update({0xA002: im.width, 0xA003: im.height})
+        im.save(tmp_path / "kept.jpg", exif=exif.tobytes())
+    with pytest.warns(UserWarning, match=r"stale.jpg: its EXIF says 3200 x 1800 pixels but the image is 800 x 450"):
+        assert has_exif_gps(tmp_path / "stale.jpg")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert has_exif_gps(tmp_path / "kept.jpg")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,24 @@ def read_gps(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], bool]:
         if not np.isfinite(positions[row["name"]]).all():
             raise DatasetError(f"{path}: row {k + 2}: NaN or infinite position")
     return positions, geodetic
+
+
+def has_exif_gps(path: Path) -> bool:
+    """Whether ``path``'s EXIF holds a GPS latitude, read without decoding its pixels. Warns where the EXIF gives
+    the image another size than it has (shrunk by a tool that kept the tags): pycolmap would take its focal length
+    prior from the focal-plane resolution of the old size."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        exif = im.getexif()
+        tags = exif.get_ifd(0x8769)  # Exif: 0xA002/3 the image's size, 0xA20E the focal plane's pixels per unit
+        width = tags.get(0xA002)
+        if 0xA20E in tags and width and width != im.width:
+            warnings.warn(f"{path}: its EXIF says {width} x {tags.get(0xA003)} pixels but the image is {im.width} x "
+                          f"{im.height}, so structure from motion's focal length prior is {width / im.width:.3g}x "
+                          "too long; shrink images with a tool that updates those tags (tests/data/drone/reduce.py)",
+                          stacklevel=2)
+        return 2 in exif.get_ifd(0x8825)  # GPSLatitude
 
 
 def exif_gps(database: str | os.PathLike) -> dict[str, np.ndarray]:

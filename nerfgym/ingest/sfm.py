@@ -31,7 +31,7 @@ from nerfgym.errors import ConfigError, DatasetError
 from nerfgym.ingest.align import align, scene_box
 from nerfgym.ingest.colmap import extract, import_pycolmap, reconstruct
 from nerfgym.ingest.geo import LocalFrame
-from nerfgym.ingest.gps import exif_gps, gps_pairs, read_gps, to_world
+from nerfgym.ingest.gps import exif_gps, gps_pairs, has_exif_gps, read_gps, to_world
 from nerfgym.io import atomic_write_json, read_png, write_png
 from nerfgym.scale import FULL_SIZE, check_scale
 
@@ -136,8 +136,7 @@ def estimate_poses(images: str | os.PathLike, out: str | os.PathLike, gps: str |
     around ``origin``, by default their centre (``PosesReport.origin``). pycolmap logs its progress to stderr."""
     images, out = Path(images), Path(out)
     paths = list_images(images)
-    if gps is None and known_distance is None and import_pycolmap().Bitmap.read(
-            str(paths[0]), False).exif_latitude() is None:
+    if not has_exif_gps(paths[0]) and gps is None and known_distance is None:
         raise ConfigError(f"{paths[0]}: no GPS in its EXIF, so the scale needs --gps FILE, or --known-distance "
                           "IMAGE_A IMAGE_B METRES")
     csv = read_gps(gps) if gps is not None else None

@@ -1,5 +1,6 @@
-"""How brighton_beach/ was made: each original image shrunk to WIDTH pixels wide, its EXIF tags (GPS
-included) kept.
+"""How brighton_beach/ and caliterra/ were made: each original image shrunk to WIDTH pixels wide, its EXIF tags
+(GPS included) kept, those giving the image's size in pixels (the focal plane's resolution, from which structure from
+motion takes its focal length prior) made the new size's.
 
     python tests/data/drone/reduce.py ORIGINALS_FOLDER tests/data/drone/brighton_beach
 
@@ -12,17 +13,21 @@ from pathlib import Path
 from PIL import Image
 
 WIDTH, QUALITY = 800, 85
+PIXEL_X, PIXEL_Y, PLANE_X, PLANE_Y = 0xA002, 0xA003, 0xA20E, 0xA20F  # Exif tags: image size, focal plane [px/unit]
 
 
 def main(src: str, dst: str) -> None:
     out = Path(dst)
     out.mkdir(parents=True, exist_ok=True)
-    for path in sorted(Path(src).glob("*.JPG")):
+    for path in sorted(p for p in Path(src).iterdir() if p.suffix.lower() in (".jpg", ".jpeg")):
         with Image.open(path) as im:
             small = im.resize((WIDTH, round(im.height * WIDTH / im.width)), Image.Resampling.LANCZOS)
             exif = im.getexif()  # the tags, without the 50 kB thumbnail the camera embeds
-            for ifd in (0x8769, 0x8825):  # Exif (focal length), GPS: loaded so that they are written back
-                exif.get_ifd(ifd)
+            tags = exif.get_ifd(0x8769)  # Exif (focal length): loaded so that it is written back, as GPS's
+            exif.get_ifd(0x8825)
+            factor = WIDTH / im.width
+            tags.update({k: tags[k] * factor for k in (PLANE_X, PLANE_Y) if k in tags})
+            tags.update({PIXEL_X: small.width, PIXEL_Y: small.height} if PIXEL_X in tags else {})
             small.save(out / path.name, quality=QUALITY, exif=exif.tobytes())
         print(out / path.name)
 
