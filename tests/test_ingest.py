@@ -321,6 +321,28 @@ def test_align_puts_a_reconstruction_in_the_world_frame_by_gps_or_a_known_distan
     assert np.allclose(d(poses), d(c2w), atol=1e-6)
 
 
+def test_gps_altitudes_that_drift_are_set_aside_for_latitude_longitude_and_the_ground():
+    """A camera's own GPS whose altitude climbs through the flight (caliterra: 114 m in 2.5 minutes, 17 m of median
+    residual in 3-D): placed by the horizontal positions and the ground plane, with a warning; horizontal positions
+    that disagree too are still refused."""
+    from nerfgym.field.evaluate import pose_errors
+    from nerfgym.ingest.align import align
+
+    rng = np.random.default_rng(5)
+    c2w, points = _scene(rng)
+    names = [f"img{k}.png" for k in range(len(c2w))]
+    rec_c2w, rec_points = _moved(c2w, points, *_similarity(rng))
+    gps = {n: p + [*rng.normal(0, 0.01, 2), 0.5 * k] for k, (n, p) in enumerate(zip(names, c2w[:, :3, 3], strict=True))}
+    with pytest.warns(UserWarning, match=r"GPS altitudes disagree .* placed by latitude and longitude alone"):
+        poses, pts, _, median, _ = align(rec_c2w, rec_points, names, gps, None)
+    errors = pose_errors(poses, c2w)
+    assert errors["position_m"] < 0.02 and errors["rotation_deg"] < 0.3 and median < 0.03
+    assert np.abs(pts[:800, 2]).max() < 1e-6
+    shuffled = dict(zip(names, rng.permutation(list(gps.values())), strict=True))
+    with pytest.raises(DatasetError, match=r"disagree with the reconstruction: .* m horizontally\)"):
+        align(rec_c2w, rec_points, names, shuffled, None)
+
+
 def test_the_scene_box_holds_what_the_cameras_see_even_where_the_points_do_not():
     """Nadir cameras 40 m up over points all near the ground (structure from motion misses the trees): the box
     covers each image's footprint and reaches half the cameras' height; a shore below the ground is inside."""

@@ -3,10 +3,15 @@
 Two steps: the similarity that best maps the camera centres onto their GPS positions (Umeyama's least squares), or
 without GPS a known distance between two cameras, gives the scale, the heading and the position; then the plane
 through most of the reconstruction's points, facing the cameras (RANSAC), is levelled and moved to z = 0. It fixes
-the tilt more finely than GPS altitudes could. The scene box is then what the placed cameras see.
+the tilt more finely than GPS altitudes could. Where the altitudes disagree with the reconstruction but latitude and
+longitude agree (a camera's own GPS whose altitude drifts: 114 m over the 2.5-minute caliterra flight), the
+reconstruction is levelled by that plane first and placed by latitude and longitude alone. The scene box is then
+what the placed cameras see.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -15,21 +20,24 @@ from nerfgym.errors import ConfigError, DatasetError
 
 
 def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """The similarity (scale s, rotation R (3, 3), translation t (3,)) minimising sum |s R src + t - dst|^2 over
-    points (N, 3) (Umeyama 1991). Written here: scipy's Rotation.align_vectors has no scale or translation."""
+    """The similarity (scale s, rotation R (k, k), translation t (k,)) minimising sum |s R src + t - dst|^2 over
+    points (N, k) (Umeyama 1991). Written here: scipy's Rotation.align_vectors has no scale or translation."""
     mu_s, mu_d = src.mean(0), dst.mean(0)
     a, b = src - mu_s, dst - mu_d
     u, sigma, vt = np.linalg.svd(b.T @ a / len(src))
-    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    d = np.eye(src.shape[1])
+    d[-1, -1] = np.sign(np.linalg.det(u @ vt))
     rot = u @ d @ vt
     scale = float(np.trace(np.diag(sigma) @ d) / (a ** 2).sum(1).mean())
     return scale, rot, mu_d - scale * rot @ mu_s
 
 
 def gps_similarity(names: list[str], centres: np.ndarray, positions: dict[str, np.ndarray], tolerance: float,
-                   source: str = "GPS") -> tuple[float, np.ndarray, np.ndarray, float]:
+                   source: str = "GPS", points: np.ndarray | None = None,
+                   seed: int = 0) -> tuple[float, np.ndarray, np.ndarray, float]:
     """The similarity (:func:`umeyama`) from camera centres (N, 3) to their images' GPS positions, and the median
-    distance left between them [m]; refused past ``tolerance`` of the positions' spread (PosesConfig)."""
+    distance left between them [m]; refused past ``tolerance`` of the positions' spread (PosesConfig). Past it,
+    with the reconstruction's ``points`` (M, 3) given, the horizontal similarity is tried (module doc)."""
     have = [k for k, n in enumerate(names) if n in positions]
     if len(have) < 3:
         raise DatasetError(f"{source}: positions for {len(have)} of the {len(names)} registered images (by file "
@@ -38,10 +46,35 @@ def gps_similarity(names: list[str], centres: np.ndarray, positions: dict[str, n
     scale, rot, t = umeyama(centres[have], target)
     median = float(np.median(np.linalg.norm(scale * centres[have] @ rot.T + t - target, axis=1)))
     spread = _spread(target)
-    if median > tolerance * spread:
-        raise DatasetError(f"{source}: the GPS positions disagree with the reconstruction: after the best similarity "
-                           f"the median distance is {median:.3g} m, over {tolerance:.0%} of their {spread:.3g} m "
-                           "spread (another flight's file, or its names matched to the wrong images?)")
+    if median <= tolerance * spread:
+        return scale, rot, t, median
+    flat = None if points is None else _horizontal(centres[have], points, target[:, :2], seed)
+    if flat is not None and flat[3] <= tolerance * _spread(target[:, :2]):
+        warnings.warn(f"{source}: the GPS altitudes disagree with the reconstruction (a median {median:.3g} m off "
+                      f"after the best similarity, {flat[3]:.3g} m horizontally): placed by latitude and longitude "
+                      "alone, levelled by the ground", stacklevel=2)
+        return flat
+    raise DatasetError(f"{source}: the GPS positions disagree with the reconstruction: after the best similarity "
+                       f"the median distance is {median:.3g} m"
+                       + (f" ({flat[3]:.3g} m horizontally)" if flat is not None else "")
+                       + f", over {tolerance:.0%} of their {spread:.3g} m spread (another flight's file, or its "
+                       "names matched to the wrong images?)")
+
+
+def _horizontal(centres: np.ndarray, points: np.ndarray, target: np.ndarray,
+                seed: int) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """:func:`gps_similarity` by horizontal positions ``target`` (N, 2) alone: the reconstruction levelled by its
+    ground plane (up: from the points to the cameras), then the 2-D similarity; at z = 0 the cameras' mean."""
+    up = centres.mean(0) - np.median(points, axis=0)
+    n, _, _ = ground_plane(points, up / np.linalg.norm(up), 0.005 * _spread(centres), np.random.default_rng(seed))
+    level = _level(n)
+    flat = centres @ level.T
+    scale, r2, t2 = umeyama(flat[:, :2], target)
+    rot = np.eye(3)
+    rot[:2, :2] = r2
+    rot = rot @ level
+    t = np.array([*t2, -scale * flat[:, 2].mean()])
+    median = float(np.median(np.linalg.norm(scale * flat[:, :2] @ r2.T + t2 - target, axis=1)))
     return scale, rot, t, median
 
 
@@ -96,7 +129,7 @@ def align(c2w: np.ndarray, points: np.ndarray, names: list[str], positions: dict
     centres = c2w[:, :3, 3]
     gps_median = None
     if positions is not None:
-        scale, rot, t, gps_median = gps_similarity(names, centres, positions, gps_tolerance, gps)
+        scale, rot, t, gps_median = gps_similarity(names, centres, positions, gps_tolerance, gps, points, seed)
     else:
         assert known_distance is not None
         a, b, metres = known_distance
