@@ -257,6 +257,10 @@ def test_gps_pairs_match_each_image_with_its_nearest():
     assert ("img0.png", "img3.png") not in pairs  # three along: not among img0's two nearest, nor img3's
     assert sum("img9.png" in p for p in pairs) == 9  # without a position: matched with every image
     assert len(set(pairs)) == len(pairs) and all(a < b for a, b in pairs)
+    # two flight lines 1 m apart, the second flown later, its GPS altitude drifted 100 m: still neighbours
+    lines = {f"{line}{k}.png": np.array([float(k), float(line == "b"), 3.0 + 100 * (line == "b")])
+             for line in "ab" for k in range(5)}
+    assert ("a2.png", "b2.png") in gps_pairs(lines, sorted(lines), 3)
 
 
 def test_poses_needs_a_scale_and_checks_its_flags(tmp_path, capsys):

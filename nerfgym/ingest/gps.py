@@ -98,13 +98,14 @@ def to_world(positions: dict[str, np.ndarray], geodetic: bool, origin: LocalFram
 
 
 def gps_pairs(positions: dict[str, np.ndarray], names: list[str], k: int) -> list[tuple[str, str]]:
-    """Each image with the images of its k nearest GPS positions, each pair once (images without a position are
-    left out: ``reconstruct`` matches those with every image)."""
+    """Each image with the images of its k nearest GPS positions, horizontally (altitude is GPS's worst axis, and
+    drifts), each pair once (images without a position are left out: ``reconstruct`` matches those with every
+    image)."""
     from scipy.spatial import cKDTree
 
     have = [n for n in names if n in positions]
-    xyz = np.array([positions[n] for n in have])
-    _, nearest = cKDTree(xyz).query(xyz, min(k + 1, len(have)))
+    xy = np.array([positions[n][:2] for n in have])
+    _, nearest = cKDTree(xy).query(xy, min(k + 1, len(have)))
     pairs = {tuple(sorted((have[i], have[j]))) for i, row in enumerate(nearest) for j in row if i != j}
     pairs |= {tuple(sorted((a, b))) for a in names if a not in positions for b in names if b != a}
     return sorted(pairs)  # type: ignore[arg-type]
