@@ -169,21 +169,24 @@ def test_umeyama_recovers_a_similarity():
 
 
 def test_gps_that_disagrees_with_the_reconstruction_is_refused():
+    """Levelled camera centres against GPS positions horizontally; the altitudes, however wrong, play no part."""
     from nerfgym.ingest.align import gps_similarity
 
     rng = np.random.default_rng(1)
-    centres = rng.uniform(-1, 1, (40, 3))
+    flat = rng.uniform(-1, 1, (40, 3))
     names = [f"frame_{k:05d}.png" for k in range(40)]
-    s, r, t = _similarity(rng)
-    truth = s * centres @ r.T + t
-    noisy = {n: p + rng.normal(0, 0.02 * s, 3) for n, p in zip(names, truth, strict=True)}
-    got = gps_similarity(names, centres, noisy, 0.25)
-    assert got[0] == pytest.approx(s, rel=0.02) and got[3] < 0.1 * s
+    s, a = 3.0, 0.7
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    truth = s * flat[:, :2] @ rot.T + [5.0, -2.0]
+    noisy = {n: np.array([*(p + rng.normal(0, 0.02 * s, 2)), 100.0 * k])  # the altitude drifting 100 m a frame
+             for k, (n, p) in enumerate(zip(names, truth, strict=True))}
+    got = gps_similarity(names, flat, noisy, 0.25)
+    assert got[0] == pytest.approx(s, rel=0.02) and np.allclose(got[1], rot, atol=0.02) and got[3] < 0.1 * s
     shuffled = dict(zip(names, rng.permutation(list(noisy.values())), strict=True))  # matched to the wrong images
-    with pytest.raises(DatasetError, match="disagree with the reconstruction"):
-        gps_similarity(names, centres, shuffled, 0.25, "gps.csv")
+    with pytest.raises(DatasetError, match="disagree with the reconstruction.*--gps-tolerance"):
+        gps_similarity(names, flat, shuffled, 0.25, "gps.csv")
     with pytest.raises(DatasetError, match="positions for 2 of the 40"):
-        gps_similarity(names, centres, {n: noisy[n] for n in names[:2]}, 0.25)
+        gps_similarity(names, flat, {n: noisy[n] for n in names[:2]}, 0.25)
 
 
 def test_the_ground_plane_is_found_under_roofs_and_trees():
@@ -325,10 +328,9 @@ def test_align_puts_a_reconstruction_in_the_world_frame_by_gps_or_a_known_distan
     assert np.allclose(d(poses), d(c2w), atol=1e-6)
 
 
-def test_gps_altitudes_that_drift_are_set_aside_for_latitude_longitude_and_the_ground():
-    """A camera's own GPS whose altitude climbs through the flight (caliterra: 114 m in 2.5 minutes, 17 m of median
-    residual in 3-D): placed by the horizontal positions and the ground plane, with a warning; horizontal positions
-    that disagree too are still refused."""
+def test_gps_altitudes_that_drift_do_not_tilt_the_reconstruction():
+    """A camera's own GPS whose altitude climbs through the flight (caliterra: 114 m in 2.5 minutes): placed by
+    latitude and longitude and levelled by the ground, the poses are those of exact GPS."""
     from nerfgym.field.evaluate import pose_errors
     from nerfgym.ingest.align import align
 
@@ -337,14 +339,10 @@ def test_gps_altitudes_that_drift_are_set_aside_for_latitude_longitude_and_the_g
     names = [f"img{k}.png" for k in range(len(c2w))]
     rec_c2w, rec_points = _moved(c2w, points, *_similarity(rng))
     gps = {n: p + [*rng.normal(0, 0.01, 2), 0.5 * k] for k, (n, p) in enumerate(zip(names, c2w[:, :3, 3], strict=True))}
-    with pytest.warns(UserWarning, match=r"GPS altitudes disagree .* placed by latitude and longitude alone"):
-        poses, pts, _, median, _ = align(rec_c2w, rec_points, names, gps, None)
+    poses, pts, _, median, _ = align(rec_c2w, rec_points, names, gps, None)
     errors = pose_errors(poses, c2w)
     assert errors["position_m"] < 0.02 and errors["rotation_deg"] < 0.3 and median < 0.03
     assert np.abs(pts[:800, 2]).max() < 1e-6
-    shuffled = dict(zip(names, rng.permutation(list(gps.values())), strict=True))
-    with pytest.raises(DatasetError, match=r"disagree with the reconstruction: .* m horizontally\)"):
-        align(rec_c2w, rec_points, names, shuffled, None)
 
 
 def test_the_scene_box_holds_what_the_cameras_see_even_where_the_points_do_not():

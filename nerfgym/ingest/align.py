@@ -1,17 +1,15 @@
 """A reconstruction up to a similarity, placed in nerfgym's world frame (``nerfgym poses``, :mod:`.sfm`).
 
-Two steps: the similarity that best maps the camera centres onto their GPS positions (Umeyama's least squares), or
-without GPS a known distance between two cameras, gives the scale, the heading and the position; then the plane
-through most of the reconstruction's points, facing the cameras (RANSAC), is levelled and moved to z = 0. It fixes
-the tilt more finely than GPS altitudes could. Where the altitudes disagree with the reconstruction but latitude and
-longitude agree (a camera's own GPS whose altitude drifts: 114 m over the 2.5-minute caliterra flight), the
-reconstruction is levelled by that plane first and placed by latitude and longitude alone. The scene box is then
-what the placed cameras see.
+Two steps. With GPS: the reconstruction is levelled by the plane through most of its points, facing the cameras
+(RANSAC), and the similarity that best maps the camera centres onto their GPS positions horizontally (Umeyama's
+least squares) gives the scale, the heading and the position. The altitudes are not used: they are GPS's worst axis,
+and a camera's own GPS drifts (114 m over the 2.5-minute caliterra flight), while the ground plane fixes the tilt
+more finely than they could. Without GPS, a known distance between two cameras gives the scale, and the first
+camera the heading. Then the ground plane is levelled and moved to z = 0. The scene box is what the placed cameras
+see.
 """
 
 from __future__ import annotations
-
-import warnings
 
 import numpy as np
 
@@ -32,49 +30,24 @@ def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.nda
     return scale, rot, mu_d - scale * rot @ mu_s
 
 
-def gps_similarity(names: list[str], centres: np.ndarray, positions: dict[str, np.ndarray], tolerance: float,
-                   source: str = "GPS", points: np.ndarray | None = None,
-                   seed: int = 0) -> tuple[float, np.ndarray, np.ndarray, float]:
-    """The similarity (:func:`umeyama`) from camera centres (N, 3) to their images' GPS positions, and the median
-    distance left between them [m]; refused past ``tolerance`` of the positions' spread (PosesConfig). Past it,
-    with the reconstruction's ``points`` (M, 3) given, the horizontal similarity is tried (module doc)."""
+def gps_similarity(names: list[str], flat: np.ndarray, positions: dict[str, np.ndarray], tolerance: float,
+                   source: str = "GPS") -> tuple[float, np.ndarray, np.ndarray, float]:
+    """The 2-D similarity (scale, rotation (2, 2), translation (2,)) from levelled camera centres (N, 3) to their
+    images' GPS positions horizontally (module doc), and the median horizontal distance left between them [m];
+    refused past ``tolerance`` of the positions' horizontal spread (PosesConfig)."""
     have = [k for k, n in enumerate(names) if n in positions]
     if len(have) < 3:
         raise DatasetError(f"{source}: positions for {len(have)} of the {len(names)} registered images (by file "
                            "name); at least 3 needed")
-    target = np.array([positions[names[k]] for k in have])
-    scale, rot, t = umeyama(centres[have], target)
-    median = float(np.median(np.linalg.norm(scale * centres[have] @ rot.T + t - target, axis=1)))
+    target = np.array([positions[names[k]][:2] for k in have])
+    scale, rot, t = umeyama(flat[have, :2], target)
+    median = float(np.median(np.linalg.norm(scale * flat[have, :2] @ rot.T + t - target, axis=1)))
     spread = _spread(target)
-    if median <= tolerance * spread:
-        return scale, rot, t, median
-    flat = None if points is None else _horizontal(centres[have], points, target[:, :2], seed)
-    if flat is not None and flat[3] <= tolerance * _spread(target[:, :2]):
-        warnings.warn(f"{source}: the GPS altitudes disagree with the reconstruction (a median {median:.3g} m off "
-                      f"after the best similarity, {flat[3]:.3g} m horizontally): placed by latitude and longitude "
-                      "alone, levelled by the ground", stacklevel=2)
-        return flat
-    raise DatasetError(f"{source}: the GPS positions disagree with the reconstruction: after the best similarity "
-                       f"the median distance is {median:.3g} m"
-                       + (f" ({flat[3]:.3g} m horizontally)" if flat is not None else "")
-                       + f", over {tolerance:.0%} of their {spread:.3g} m spread (another flight's file, or its "
-                       "names matched to the wrong images?)")
-
-
-def _horizontal(centres: np.ndarray, points: np.ndarray, target: np.ndarray,
-                seed: int) -> tuple[float, np.ndarray, np.ndarray, float]:
-    """:func:`gps_similarity` by horizontal positions ``target`` (N, 2) alone: the reconstruction levelled by its
-    ground plane (up: from the points to the cameras), then the 2-D similarity; at z = 0 the cameras' mean."""
-    up = centres.mean(0) - np.median(points, axis=0)
-    n, _, _ = ground_plane(points, up / np.linalg.norm(up), 0.005 * _spread(centres), np.random.default_rng(seed))
-    level = _level(n)
-    flat = centres @ level.T
-    scale, r2, t2 = umeyama(flat[:, :2], target)
-    rot = np.eye(3)
-    rot[:2, :2] = r2
-    rot = rot @ level
-    t = np.array([*t2, -scale * flat[:, 2].mean()])
-    median = float(np.median(np.linalg.norm(scale * flat[:, :2] @ r2.T + t2 - target, axis=1)))
+    if median > tolerance * spread:
+        raise DatasetError(f"{source}: the GPS positions disagree with the reconstruction: after the best similarity "
+                           f"the median distance is {median:.3g} m, over {tolerance:.0%} of their {spread:.3g} m "
+                           "spread (another flight's file, or its names matched to the wrong images? If the GPS is "
+                           "that poor, --gps-tolerance raises the limit)")
     return scale, rot, t, median
 
 
@@ -107,7 +80,7 @@ def ground_plane(points: np.ndarray, up: np.ndarray, threshold: float, rng: np.r
 
 
 def _spread(xyz: np.ndarray) -> float:
-    """RMS distance [m] of points (N, 3) to their centroid."""
+    """RMS distance [m] of points (N, k) to their centroid."""
     return float(np.sqrt(((xyz - xyz.mean(0)) ** 2).sum(1).mean()))
 
 
@@ -122,14 +95,18 @@ def align(c2w: np.ndarray, points: np.ndarray, names: list[str], positions: dict
           known_distance: tuple[str, str, float] | None, gps_tolerance: float = 0.25, seed: int = 0,
           gps: str = "GPS"):
     """A reconstruction (cameras c2w (N, 4, 4) in OpenGL axes and points (M, 3), up to a similarity) in the world
-    frame: by the GPS positions, or the known distance, then the ground plane (module doc); ``gps_tolerance`` and
-    ``seed`` as in :class:`~nerfgym.ingest.sfm.PosesConfig`, ``gps`` names the positions' source. Returns the poses
-    (N, 4, 4), the points (M, 3), the scale [m per unit], the median GPS residual [m] (or None) and the share of
-    the points on the ground plane."""
+    frame: levelled by the ground plane, placed by the GPS positions or the known distance (module doc);
+    ``gps_tolerance`` and ``seed`` as in :class:`~nerfgym.ingest.sfm.PosesConfig`, ``gps`` names the positions'
+    source. Returns the poses (N, 4, 4), the points (M, 3), the scale [m per unit], the median horizontal GPS
+    residual [m] (or None) and the share of the points on the ground plane."""
     centres = c2w[:, :3, 3]
+    up = centres.mean(0) - np.median(points, axis=0)  # where the cameras are, seen from the points
+    n, d, share = ground_plane(points, up / np.linalg.norm(up), 0.005 * _spread(centres), np.random.default_rng(seed))
+    level = _level(n)  # the ground's normal onto z: the ground at z = d
+    flat = centres @ level.T
     gps_median = None
     if positions is not None:
-        scale, rot, t, gps_median = gps_similarity(names, centres, positions, gps_tolerance, gps, points, seed)
+        scale, rot, t, gps_median = gps_similarity(names, flat, positions, gps_tolerance, gps)
     else:
         assert known_distance is not None
         a, b, metres = known_distance
@@ -142,27 +119,19 @@ def align(c2w: np.ndarray, points: np.ndarray, names: list[str], positions: dict
             raise ConfigError(f"--known-distance: expected two different images and a distance > 0, got "
                               f"{known_distance}")
         scale = metres / unit
-        # up: where the cameras are, seen from the points; x along the first camera's right
-        up = centres.mean(0) - np.median(points, axis=0)
-        z = up / np.linalg.norm(up)
-        x = c2w[0, :3, 0] - (c2w[0, :3, 0] @ z) * z
+        x = (level @ c2w[0, :3, 0])[:2]  # x along the first camera's right
         x /= np.linalg.norm(x)
-        rot = np.stack([x, np.cross(z, x), z])
-        t = -scale * rot @ centres.mean(0)
-    to_world = lambda p: scale * p @ rot.T + t  # noqa: E731
-    pts, cams = to_world(points), to_world(centres)
-    rng = np.random.default_rng(seed)
-    n, d, share = ground_plane(pts, UP, 0.005 * _spread(cams), rng)
-    level = _level(n)
-    world = np.eye(4)
-    world[:3, :3] = level @ rot * scale  # applied to reconstruction points: x -> level (s R x + t) - d z
-    world[:3, 3] = level @ t - np.array([0.0, 0.0, d])
-    pts = pts @ level.T - np.array([0.0, 0.0, d])
+        rot = np.array([[x[0], x[1]], [-x[1], x[0]]])
+        t = -scale * rot @ flat[:, :2].mean(0)
+    world = np.eye(4)  # applied to reconstruction points: x -> scale (R2 level x) + (t, -scale d)
+    world[:2, :2] = rot
+    world[:3, :3] = scale * world[:3, :3] @ level
+    world[:3, 3] = [*t, -scale * d]
     poses = np.empty_like(c2w)
-    poses[:, :3, :3] = level @ rot @ c2w[:, :3, :3]
-    poses[:, :3, 3] = c2w[:, :3, 3] @ world[:3, :3].T + world[:3, 3]
+    poses[:, :3, :3] = world[:3, :3] @ c2w[:, :3, :3] / scale
+    poses[:, :3, 3] = centres @ world[:3, :3].T + world[:3, 3]
     poses[:, 3] = [0, 0, 0, 1]
-    return poses, pts, scale, gps_median, share
+    return poses, points @ world[:3, :3].T + world[:3, 3], scale, gps_median, share
 
 
 def scene_box(poses: np.ndarray, camera: Camera, points: np.ndarray, reach: float = 2.0, headroom: float = 1.2,

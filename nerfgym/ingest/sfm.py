@@ -58,9 +58,11 @@ class PosesConfig:
     a capture placed by GPS is in real metres. A road network beside the dataset gives it instead."""
     min_registered: float = 0.5
     """Smallest share of the images the reconstruction must register."""
-    gps_tolerance: float = 0.25
-    """Largest median distance between a GPS position and its aligned camera centre, over the GPS positions'
-    spread (their RMS distance to their centroid): past it the GPS and the reconstruction disagree."""
+    gps_tolerance: float = 0.5
+    """Largest median horizontal distance between a GPS position and its aligned camera centre, over the GPS
+    positions' horizontal spread (their RMS distance to their centroid): past it the GPS and the reconstruction
+    disagree. Names matched to the wrong images give 0.8 or more; a camera's own GPS can be 0.32 (caliterra, 14 m
+    off along its flight lines)."""
     max_features: int = 8192
     """SIFT features per image."""
     neighbours: int = 20
@@ -93,13 +95,13 @@ class PosesReport:
     gps: str = ""  # where the positions came from: a CSV, the images' EXIF, or a known distance
     origin: dict | None = None  # the world frame's origin (LocalFrame.to_dict) when the positions were lat/lon
     lens: dict = field(default_factory=dict)  # pycolmap's camera model and its parameters, before undistortion
-    gps_median_m: float | None = None  # median distance, GPS position to aligned camera centre
+    gps_median_m: float | None = None  # median horizontal distance, GPS position to aligned camera centre
     ground_inliers: float = 0.0  # share of the points on the ground plane
     seconds: dict[str, float] = field(default_factory=dict)
     unregistered: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
-        gps = f", GPS median residual {self.gps_median_m:.3f} m" if self.gps_median_m is not None else ""
+        gps = f", GPS median residual {self.gps_median_m:.3f} m horizontally" if self.gps_median_m is not None else ""
         return (f"registered {self.registered} of {self.images} images, mean reprojection error "
                 f"{self.reprojection_px:.2f} px, {self.points} points, placed by {self.gps}{gps}, "
                 f"{100 * self.ground_inliers:.0f}% of the points on the ground plane, lens {self.lens.get('model')} "
