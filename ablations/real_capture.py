@@ -2,11 +2,13 @@
 ``nerfgym fit`` -> ``nerfgym bake`` -> ``gym.make(scene=...)`` -> the expert's drive.
 
 By default the committed capture (tests/data/drone/brighton_beach: 18 DJI photos with GPS in their EXIF) and its
-hand-traced roads. Prints the reconstruction, the held-out aerial PSNR (over every pixel, and over the pixels a
-training view sees), the expert's drive on the scene's default route, and writes a picture of the held-out views
-(the photo | the field) and of the car's view to ``--figure``.
+hand-traced roads; ``--capture caliterra`` the other (75 photos of a construction tract). Prints the
+reconstruction, the held-out aerial PSNR (over every pixel, and over the pixels a training view sees), the expert's
+drive on the scene's default route, and writes a picture of the held-out views (the photo | the field) and of the
+car's view to ``--figure``. A stage whose output is in OUT is not run again (OUT/aerial/transforms.json,
+OUT/field/metrics.json, OUT/scene/scene.json).
 
-Run: python ablations/real_capture.py --out OUT [--images FOLDER] [--osm MAP] [--figure docs/images/real_capture.png]
+Run: python ablations/real_capture.py --out OUT [--capture caliterra] [--figure docs/images/real_capture.png]
      [--fit-args "--max-steps 2000"]
 """
 
@@ -26,8 +28,10 @@ COMMAND = "python ablations/real_capture.py"
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", required=True, help="working folder (aerial/, field/, scene/)")
-    parser.add_argument("--images", default=str(DATA / "brighton_beach"), help="the drone's images")
-    parser.add_argument("--osm", default=str(DATA / "brighton_beach_roads.osm"), help="the roads, as an OSM file")
+    parser.add_argument("--capture", default="brighton_beach", help="a committed capture: tests/data/drone/NAME/ "
+                        "and NAME_roads.osm (brighton_beach, caliterra)")
+    parser.add_argument("--images", default=None, help="the drone's images (default: the capture's)")
+    parser.add_argument("--osm", default=None, help="the roads, as an OSM file (default: the capture's)")
     parser.add_argument("--fit-args", default="", help="more nerfgym fit flags, e.g. '--max-steps 2000'")
     parser.add_argument("--figure", default=None, help="PNG of held-out views and the car's view")
     args = parser.parse_args(argv)
@@ -39,29 +43,36 @@ def main(argv: list[str] | None = None) -> int:
     from nerfgym.cli import main as cli
 
     out = Path(args.out)
+    images, osm = args.images or str(DATA / args.capture), args.osm or str(DATA / f"{args.capture}_roads.osm")
     aerial, field, scene = out / "aerial", out / "field", out / "scene"
     if not (aerial / "transforms.json").exists():
-        assert cli(["poses", args.images, "--out", str(aerial)]) == 0
+        assert cli(["poses", images, "--out", str(aerial)]) == 0
     sfm = json.loads((aerial / "transforms.json").read_text())["nerfgym"]["sfm"]
     origin = f"{sfm['origin']['lat']:.7f},{sfm['origin']['lon']:.7f}"
-    assert cli(["roads", "--osm", args.osm, "--origin", origin, "--out", str(aerial / "road_network.json")]) == 0
-    assert cli(["fit", str(aerial), "--out", str(field), "--quiet", *shlex.split(args.fit_args)]) == 0
-    assert cli(["bake", str(field), "--out", str(scene)]) == 0
-    metrics = json.loads((field / "metrics.json").read_text())["metrics"]["aerial_holdout"]
+    assert cli(["roads", "--osm", osm, "--origin", origin, "--out", str(aerial / "road_network.json")]) == 0
+    if not (field / "metrics.json").exists():
+        assert cli(["fit", str(aerial), "--out", str(field), "--quiet", *shlex.split(args.fit_args)]) == 0
+    if not (scene / "scene.json").exists():
+        assert cli(["bake", str(field), "--out", str(scene)]) == 0
+    fitted = json.loads((field / "metrics.json").read_text())
+    metrics = fitted["metrics"]["aerial_holdout"]
     env = gym.make("NerfCity-v0", scene=str(scene))
     city = env.unwrapped
     drive = deploy(None, tuple(city.route.name.split("->")), renderer="surface", scene=str(scene))
     print(f"poses: {sfm['registered']} of {sfm['images']} images, {sfm['reprojection_px']:.2f} px, GPS residual "
           f"{sfm['gps_median_m']:.2f} m")
-    print(f"fit: held-out aerial PSNR {metrics['psnr']:.2f} dB over every pixel of {metrics['views']} views, "
-          f"{metrics['psnr_seen']:.2f} dB over the {metrics['seen_share']:.0%} a training view sees")
+    m = fitted["metrics"]
+    print(f"fit: {m['steps']} steps in {m['seconds'] / 60:.1f} min" + (" (stopped by the clock)" if
+          m["stopped_by_clock"] else "") + f": held-out aerial PSNR {metrics['psnr']:.2f} dB over every pixel of "
+          f"{metrics['views']} views, {metrics['psnr_seen']:.2f} dB over the {metrics['seen_share']:.0%} a training "
+          "view sees")
     print(f"env: scale {city.scene.scale:.2f}, car {city.config.car}, route {city.route.name} "
           f"({city.route.length:.0f} m); the expert: {drive['interventions']} interventions, finished "
           f"{drive['finished']}")
     if args.figure:
         figure(field, env, Path(args.figure))
-    print(f"reproduce: {COMMAND} --out {args.out}" + (f" --fit-args {shlex.quote(args.fit_args)}"
-                                                      if args.fit_args else ""))
+    fit_args = f" --fit-args {shlex.quote(args.fit_args)}" if args.fit_args else ""
+    print(f"reproduce: {COMMAND} --out {args.out} --capture {args.capture}{fit_args}")
     return 0
 
 
