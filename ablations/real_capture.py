@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (field / "metrics.json").exists():
         assert cli(["fit", str(aerial), "--out", str(field), "--quiet", *shlex.split(args.fit_args)]) == 0
     if not (scene / "scene.json").exists():
-        assert cli(["bake", str(field), "--out", str(scene)]) == 0
+        assert cli(["bake", str(field), "--out", str(scene), "--roads", str(aerial / "road_network.json")]) == 0
     fitted = json.loads((field / "metrics.json").read_text())
     metrics = fitted["metrics"]["aerial_holdout"]
     env = gym.make("NerfCity-v0", scene=str(scene))

@@ -361,6 +361,12 @@ def test_a_fit_without_a_road_network_runs_without_the_prior_and_says_so(tiny_ae
     assert Trainer.from_run(tmp_path / "run").config.road_prior is False  # the checkpoint says so too
     with pytest.raises(ArtifactError, match="missing.json: file not found"):  # asked for and absent: an error
         Trainer(ds, tmp_path / "other", TINY_FIT, roads=tmp_path / "missing.json")
+    # a scene needs roads: the bake asks for them, and takes a map drawn after the fit
+    assert main(["bake", str(tmp_path / "run"), "--out", str(tmp_path / "scene")]) == 2
+    assert "has no road network" in capsys.readouterr().err and not (tmp_path / "scene").exists()
+    roads = tiny_aerial / "aerial" / "road_network.json"
+    assert main(["bake", str(tmp_path / "run"), "--out", str(tmp_path / "scene"), "--roads", str(roads)]) == 0
+    assert (tmp_path / "scene" / "road_network.json").read_text() == roads.read_text()
 
 
 def test_the_points_prior_casts_rays_from_a_training_view_that_saw_each_point(tiny_aerial, tmp_path):

@@ -24,6 +24,8 @@ def add_bake(sub: argparse._SubParsersAction) -> None:
                             configure=configure_bake)
     parser.add_argument("run")
     parser.add_argument("--out", required=True, help="scene folder")
+    parser.add_argument("--roads", default=None, help="road network JSON for the scene (nerfgym roads writes one), "
+                        "for a run fitted without one (default: the run's)")
     add_config_args(parser, SurfaceBakeConfig)
     parser.set_defaults(func=run_bake)
 
@@ -42,7 +44,7 @@ def run_bake(args: argparse.Namespace) -> None:
     from nerfgym.scene_folder import SURFACE_FILE, VOLUMETRIC_FILE
 
     t0 = time.perf_counter()
-    _, surface = bake_run(args.run, args.out, args.bake_config)
+    _, surface = bake_run(args.run, args.out, args.bake_config, args.roads)
     mb = {name: (Path(args.out) / name).stat().st_size / 1e6 for name in (VOLUMETRIC_FILE, SURFACE_FILE)}
     assert surface is not None
     opts = surface.config["surface"]
