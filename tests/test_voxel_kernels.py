@@ -3,6 +3,7 @@
 import numpy as np
 import torch
 
+from nerfgym.field import grid_kernels as gk
 from nerfgym.field import voxel_kernels as vk
 from nerfgym.grid import DENSITY_SCALE, DENSITY_SHIFT, box_and_background, box_interval, density, raw_density
 
@@ -135,7 +136,7 @@ def test_sparse_adam_touches_only_marked_vertices():
 
 def test_ema_update():
     grid, ema = np.ones((3, 2, 2, 4), np.float32), np.zeros((3, 2, 2, 4), np.float32)
-    vk.ema_update(grid, ema, 0.25)
+    gk.ema_update(grid, ema, 0.25)
     assert np.allclose(ema, 0.25)
 
 
@@ -146,7 +147,7 @@ def test_clear_air_empties_haze_above_surfaces_only():
     grid[:, :, 2:, 0] = 0.0  # haze above it everywhere
     grid[0, 0, 7, 0] = 5.0  # a canopy over column (0, 0): the haze under it stays
     grid[1, 1, 5, 0] = 2.0  # denser than the haze threshold: stays
-    cleared = vk.clear_air(grid, solid=4.0, haze=1.0, floor=-3.0)
+    cleared = gk.clear_air(grid, solid=4.0, haze=1.0, floor=-3.0)
     assert (grid[:, :, :2, 0] == 5.0).all() and grid[0, 0, 7, 0] == 5.0 and grid[1, 1, 5, 0] == 2.0
     assert (grid[0, 0, 2:7, 0] == 0.0).all()  # under the canopy (the vertex just above a surface stays too)
     assert (grid[0, 0, 9, 0] == -3.0)  # above it, cleared

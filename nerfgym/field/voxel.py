@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nerfgym.field import grid_kernels as gk
 from nerfgym.field import voxel_kernels as vk
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.profile import StepProfile, timed
@@ -88,7 +89,7 @@ class VoxelField:
         """
         cfg = self.config
         solid, haze = raw_density(SOLID), raw_density(cfg.haze_threshold)
-        return sum(int(vk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
+        return sum(int(gk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
 
     def fill_interiors(self) -> int:
         """Make solid (grid and EMA) what lies under each column's topmost surface where that is a roof: at
@@ -104,11 +105,11 @@ class VoxelField:
         cfg, solid = self.config, raw_density(SOLID)
         cell = (self.box[1] - self.box[0]) / (np.array(self.grid.shape[:3]) - 1)
         ground = int(round(-self.box[0, 2] / cell[2]))  # the vertex at z = 0
-        raised = vk.column_tops(self.grid, solid) >= ground + int(np.ceil(cfg.solid_interiors / cell[2]))
+        raised = gk.column_tops(self.grid, solid) >= ground + int(np.ceil(cfg.solid_interiors / cell[2]))
         areas, n = label(raised, np.ones((3, 3), bool))
         size = np.bincount(areas.ravel(), minlength=n + 1) * cell[0] * cell[1]  # [m^2] per raised area
         roofs = (size >= cfg.roof_min_area)[areas] & raised
-        return sum(int(vk.fill_interiors(g, solid, ground, roofs)) for g in (self.grid, self.ema))
+        return sum(int(gk.fill_interiors(g, solid, ground, roofs)) for g in (self.grid, self.ema))
 
     def carve_free_space(self) -> int:
         """Empty (grid and EMA) the vertices that free_space or more training rays crossed unblocked since the last
@@ -127,7 +128,7 @@ class VoxelField:
         return n
 
     def update_occupancy(self) -> None:
-        occ = vk.occupancy(self.grid, OCC_DIV, raw_density(self.config.occupancy_threshold))
+        occ = gk.occupancy(self.grid, OCC_DIV, raw_density(self.config.occupancy_threshold))
         # dilate by one cell so that surfaces can still grow into their neighbourhood
         from scipy.ndimage import binary_dilation
 
@@ -162,7 +163,7 @@ class VoxelField:
                          self.step, tv)
         if self.step % cfg.ema_every == 0:
             with timed(self.profile, "EMA"):
-                vk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**cfg.ema_every)
+                gk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**cfg.ema_every)
         with timed(self.profile, "upkeep"):
             self._upkeep(counting)
         return rgb, loss, g_o, g_d

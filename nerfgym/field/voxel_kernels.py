@@ -1,4 +1,5 @@
-"""Fused numba kernels of the voxel radiance field: ray marching, its backward pass, and Adam.
+"""Fused numba kernels of the voxel radiance field: ray marching, its backward pass, and Adam (the passes that keep
+the grid are in :mod:`nerfgym.field.grid_kernels`).
 
 The grid stores raw values at its vertices, (nx, ny, nz, 4) float32, in the convention of
 :mod:`nerfgym.grid` (density then RGB, interpolated raw, then activated). Samples are spaced ``step``
@@ -292,89 +293,3 @@ def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv):
             m[i, j, k, ch] = beta1 * m[i, j, k, ch] + (1 - beta1) * g
             v[i, j, k, ch] = beta2 * v[i, j, k, ch] + (1 - beta2) * g * g
             grid[i, j, k, ch] -= lr[ch] * (m[i, j, k, ch] / bc1) / (math.sqrt(v[i, j, k, ch] / bc2) + eps)
-
-
-@njit(parallel=True, cache=True)
-def ema_update(grid, ema, weight):
-    """ema += weight * (grid - ema), everywhere. Called every n steps with weight 1 - decay**n."""
-    nx = grid.shape[0]
-    for i in prange(nx):
-        ema[i] += weight * (grid[i] - ema[i])
-
-
-@njit(parallel=True, cache=True)
-def occupancy(grid, div, raw_threshold):
-    """(ceil((nx-1)/div), ...) bool: cells whose vertices' largest raw density exceeds ``raw_threshold``
-    (:func:`nerfgym.grid.raw_density` of a density [1/m])."""
-    nx, ny, nz = grid.shape[:3]
-    ox, oy, oz = (nx - 2) // div + 1, (ny - 2) // div + 1, (nz - 2) // div + 1
-    occ = np.zeros((ox, oy, oz), dtype=np.bool_)
-    for a in prange(ox):
-        for b in range(oy):
-            for c in range(oz):
-                best = -1e30
-                for i in range(a * div, min((a + 1) * div + 1, nx)):
-                    for j in range(b * div, min((b + 1) * div + 1, ny)):
-                        for k in range(c * div, min((c + 1) * div + 1, nz)):
-                            best = max(best, grid[i, j, k, 0])
-                occ[a, b, c] = best > raw_threshold
-    return occ
-
-
-@njit(inline="always")
-def _top(grid, i, j, solid):
-    """Index of the topmost vertex of column (i, j) whose raw density is over ``solid``; -1 if none."""
-    for k in range(grid.shape[2] - 1, -1, -1):
-        if grid[i, j, k, 0] > solid:
-            return k
-    return -1
-
-
-@njit(parallel=True, cache=True)
-def clear_air(grid, solid, haze, floor):
-    """Set raw density to ``floor`` where it is under ``haze`` above the topmost vertex over ``solid`` (raw
-    values) of its column, in place; returns how many vertices were cleared."""
-    nx, ny, nz = grid.shape[:3]
-    count = np.zeros(nx, np.int64)
-    for i in prange(nx):
-        for j in range(ny):
-            top = _top(grid, i, j, solid)
-            for k in range(top + 2, nz):
-                x = grid[i, j, k, 0]
-                if floor < x < haze:
-                    grid[i, j, k, 0] = floor
-                    count[i] += 1
-    return count.sum()
-
-
-@njit(parallel=True, cache=True)
-def column_tops(grid, solid):
-    """(nx, ny) int64: each column's topmost vertex index with raw density over ``solid``; -1 where none."""
-    nx, ny = grid.shape[:2]
-    out = np.empty((nx, ny), np.int64)
-    for i in prange(nx):
-        for j in range(ny):
-            out[i, j] = _top(grid, i, j, solid)
-    return out
-
-
-@njit(parallel=True, cache=True)
-def fill_interiors(grid, solid, ground, columns):
-    """Make solid what lies under the topmost surface of the columns ``columns`` (nx, ny) bool marks, in place:
-    the raw density of their vertices from index ``ground`` up to their topmost one over ``solid`` (a raw
-    value) rises to the column's largest. Returns how many vertices it raised."""
-    nx, ny = grid.shape[:2]
-    count = np.zeros(nx, np.int64)
-    for i in prange(nx):
-        for j in range(ny):
-            if not columns[i, j]:
-                continue
-            top = _top(grid, i, j, solid)
-            peak = grid[i, j, 0, 0]
-            for k in range(top + 1):
-                peak = max(peak, grid[i, j, k, 0])
-            for k in range(max(ground, 0), top):
-                if grid[i, j, k, 0] < peak:
-                    grid[i, j, k, 0] = peak
-                    count[i] += 1
-    return count.sum()
