@@ -1,12 +1,11 @@
 """A reconstruction up to a similarity, placed in nerfgym's world frame (``nerfgym poses``, :mod:`.sfm`).
 
-Two steps. With GPS: the reconstruction is levelled by the plane through most of its points, facing the cameras
-(RANSAC), and the similarity that best maps the camera centres onto their GPS positions horizontally (Umeyama's
-least squares) gives the scale, the heading and the position. The altitudes are not used: they are GPS's worst axis,
-and a camera's own GPS drifts (114 m over the 2.5-minute caliterra flight), while the ground plane fixes the tilt
-more finely than they could. Without GPS, a known distance between two cameras gives the scale, and the first
-camera the heading. Then the ground plane is levelled and moved to z = 0. The scene box is what the placed cameras
-see.
+Two steps. The plane through most of the reconstruction's points, facing the cameras (RANSAC), is levelled and
+moved to z = 0. Then, with GPS, the similarity that best maps the camera centres onto their GPS positions
+horizontally (Umeyama's least squares) gives the scale, the heading and the position. The altitudes are not used:
+they are GPS's worst axis, and a camera's own GPS drifts (114 m over the 2.5-minute caliterra flight), while the
+ground plane fixes the tilt more finely than they could. Without GPS, a known distance between two cameras gives
+the scale, and the first camera the heading. The scene box is what the placed cameras see.
 """
 
 from __future__ import annotations
@@ -92,7 +91,7 @@ def _level(n: np.ndarray) -> np.ndarray:
 
 
 def align(c2w: np.ndarray, points: np.ndarray, names: list[str], positions: dict[str, np.ndarray] | None,
-          known_distance: tuple[str, str, float] | None, gps_tolerance: float = 0.25, seed: int = 0,
+          known_distance: tuple[str, str, float] | None, gps_tolerance: float = 0.5, seed: int = 0,
           gps: str = "GPS"):
     """A reconstruction (cameras c2w (N, 4, 4) in OpenGL axes and points (M, 3), up to a similarity) in the world
     frame: levelled by the ground plane, placed by the GPS positions or the known distance (module doc);
