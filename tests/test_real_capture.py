@@ -79,3 +79,18 @@ def test_an_image_shrunk_with_its_old_exif_size_is_named_as_it_would_mislead_the
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert has_exif_gps(tmp_path / "kept.jpg")
+
+
+@pytest.mark.parametrize("capture", ["brighton_beach", "caliterra"])
+def test_the_committed_captures_carry_their_gps_and_a_size_their_exif_agrees_with(capture):
+    """Every committed photo has GPS in its EXIF and, where its camera writes a focal-plane resolution, the EXIF
+    size of the image as shrunk (tests/data/drone/reduce.py), so the focal prior holds."""
+    import warnings
+
+    from nerfgym.ingest.gps import has_exif_gps
+
+    photos = sorted((CAPTURE.parent / capture).iterdir())
+    assert len(photos) == {"brighton_beach": 18, "caliterra": 75}[capture]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert all(has_exif_gps(p) for p in photos)
