@@ -21,6 +21,7 @@ from nerfgym.capture import CaptureConfig, capture_town
 from nerfgym.cli import main
 from nerfgym.data import load_transforms
 from nerfgym.field.evaluate import pose_errors
+from nerfgym.ingest.align import umeyama
 from nerfgym.ingest.geo import LocalFrame
 from nerfgym.ingest.gps import user_capture
 from nerfgym.ingest.osm import town_osm
@@ -54,7 +55,11 @@ def test_a_drone_capture_and_a_map_become_a_driving_env_and_a_report(tmp_path):
     true_c2w = truth.c2w[[index[p.split("/")[-1]] for p in got.file_paths]]
     errors = pose_errors(got.c2w, true_c2w)
     assert len(got) == len(truth)
-    assert errors["position_m"] < 0.02 and errors["rotation_deg"] < 0.5
+    # placed by GPS of GPS_SIGMA per axis: the offset of the least-squares fit is GPS_SIGMA / sqrt(N) per axis, so
+    # 3.5 of those bound its length with odds of 0.2% against (the bound was 2 cm, 2 of them: 1 run in 7 fails)
+    assert errors["position_m"] < 3.5 * GPS_SIGMA / np.sqrt(len(got)) and errors["rotation_deg"] < 0.5
+    s, r, t = umeyama(got.c2w[:, :3, 3], true_c2w[:, :3, 3])  # the shape, whatever the GPS: 0.07 cm measured
+    assert np.linalg.norm(s * got.c2w[:, :3, 3] @ r.T + t - true_c2w[:, :3, 3], axis=1).mean() < 0.005
     h, w = got.images.shape[1:3]
     assert 188 <= h <= 192 and 252 <= w <= 256  # a quarter, less the pixels the lens undistortion crops
 
