@@ -54,18 +54,17 @@ def main(argv: list[str] | None = None) -> int:
         assert cli(["fit", str(aerial), "--out", str(field), "--quiet", *shlex.split(args.fit_args)]) == 0
     if not (scene / "scene.json").exists():
         assert cli(["bake", str(field), "--out", str(scene), "--roads", str(aerial / "road_network.json")]) == 0
-    fitted = json.loads((field / "metrics.json").read_text())
-    metrics = fitted["metrics"]["aerial_holdout"]
+    fit = json.loads((field / "metrics.json").read_text())["metrics"]
+    held = fit["aerial_holdout"]
     env = gym.make("NerfCity-v0", scene=str(scene))
     city = env.unwrapped
     drive = deploy(None, tuple(city.route.name.split("->")), renderer="surface", scene=str(scene))
     print(f"poses: {sfm['registered']} of {sfm['images']} images, {sfm['reprojection_px']:.2f} px, GPS residual "
           f"{sfm['gps_median_m']:.2f} m")
-    m = fitted["metrics"]
-    print(f"fit: {m['steps']} steps in {m['seconds'] / 60:.1f} min" + (" (stopped by the clock)" if
-          m["stopped_by_clock"] else "") + f": held-out aerial PSNR {metrics['psnr']:.2f} dB over every pixel of "
-          f"{metrics['views']} views, {metrics['psnr_seen']:.2f} dB over the {metrics['seen_share']:.0%} a training "
-          "view sees")
+    clock = " (stopped by the clock)" if fit["stopped_by_clock"] else ""
+    print(f"fit: {fit['steps']} steps in {fit['seconds'] / 60:.1f} min{clock}: held-out aerial PSNR "
+          f"{held['psnr']:.2f} dB over every pixel of {held['views']} views, {held['psnr_seen']:.2f} dB over the "
+          f"{held['seen_share']:.0%} a training view sees")
     print(f"env: scale {city.scene.scale:.2f}, car {city.config.car}, route {city.route.name} "
           f"({city.route.length:.0f} m); the expert: {drive['interventions']} interventions, finished "
           f"{drive['finished']}")

@@ -62,15 +62,16 @@ def test_an_image_shrunk_with_its_old_exif_size_is_named_as_it_would_mislead_the
     motion its focal length in pixels of the size in the EXIF: shrunk 5x with the tags kept, the prior is 5x off."""
     from PIL import Image
 
-    from nerfgym.ingest.gps import has_exif_gps
+    from nerfgym.ingest.gps import EXIF_IFD, GPS_IFD, PIXEL_X, PIXEL_Y, PLANE_X, PLANE_Y, has_exif_gps
 
     with Image.open(sorted(CAPTURE.iterdir())[0]) as im:
         exif = im.getexif()
-        tags = exif.get_ifd(0x8769)
-        exif.get_ifd(0x8825)
-        tags.update({0xA002: 4 * im.width, 0xA003: 4 * im.height, 0xA20E: 16393.4, 0xA20F: 16393.4, 0xA210: 2})
+        tags = exif.get_ifd(EXIF_IFD)
+        exif.get_ifd(GPS_IFD)
+        tags.update({PIXEL_X: 4 * im.width, PIXEL_Y: 4 * im.height, PLANE_X: 16393.4, PLANE_Y: 16393.4,
+                     0xA210: 2})  # 0xA210: the focal plane's unit, the inch
         im.save(tmp_path / "stale.jpg", exif=exif.tobytes())
-        tags.update({0xA002: im.width, 0xA003: im.height})
+        tags.update({PIXEL_X: im.width, PIXEL_Y: im.height})
         im.save(tmp_path / "kept.jpg", exif=exif.tobytes())
     with pytest.warns(UserWarning, match=r"stale.jpg: its EXIF says 3200 x 1800 pixels but the image is 800 x 450"):
         assert has_exif_gps(tmp_path / "stale.jpg")

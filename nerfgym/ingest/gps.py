@@ -49,6 +49,11 @@ def read_gps(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], bool]:
     return positions, geodetic
 
 
+EXIF_IFD, GPS_IFD = 0x8769, 0x8825  # the EXIF blocks: the camera's tags, the GPS tags
+PIXEL_X, PIXEL_Y, PLANE_X, PLANE_Y = 0xA002, 0xA003, 0xA20E, 0xA20F  # the image's size, the focal plane's px per unit
+GPS_LATITUDE = 2
+
+
 def has_exif_gps(path: Path) -> bool:
     """Whether ``path``'s EXIF holds a GPS latitude, read without decoding its pixels. Warns where the EXIF gives
     the image another size than it has (shrunk by a tool that kept the tags): pycolmap would take its focal length
@@ -57,14 +62,14 @@ def has_exif_gps(path: Path) -> bool:
 
     with Image.open(path) as im:
         exif = im.getexif()
-        tags = exif.get_ifd(0x8769)  # Exif: 0xA002/3 the image's size, 0xA20E the focal plane's pixels per unit
-        width = tags.get(0xA002)
-        if 0xA20E in tags and width and width != im.width:
-            warnings.warn(f"{path}: its EXIF says {width} x {tags.get(0xA003)} pixels but the image is {im.width} x "
+        tags = exif.get_ifd(EXIF_IFD)
+        width = tags.get(PIXEL_X)
+        if PLANE_X in tags and width and width != im.width:
+            warnings.warn(f"{path}: its EXIF says {width} x {tags.get(PIXEL_Y)} pixels but the image is {im.width} x "
                           f"{im.height}, so structure from motion's focal length prior is {width / im.width:.3g}x "
                           "too long; shrink images with a tool that updates those tags (tests/data/drone/reduce.py)",
                           stacklevel=2)
-        return 2 in exif.get_ifd(0x8825)  # GPSLatitude
+        return GPS_LATITUDE in exif.get_ifd(GPS_IFD)
 
 
 def exif_gps(database: str | os.PathLike) -> dict[str, np.ndarray]:

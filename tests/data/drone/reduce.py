@@ -12,8 +12,9 @@ from pathlib import Path
 
 from PIL import Image
 
+from nerfgym.ingest.gps import EXIF_IFD, GPS_IFD, PIXEL_X, PIXEL_Y, PLANE_X, PLANE_Y
+
 WIDTH, QUALITY = 800, 85
-PIXEL_X, PIXEL_Y, PLANE_X, PLANE_Y = 0xA002, 0xA003, 0xA20E, 0xA20F  # Exif tags: image size, focal plane [px/unit]
 
 
 def main(src: str, dst: str) -> None:
@@ -23,8 +24,8 @@ def main(src: str, dst: str) -> None:
         with Image.open(path) as im:
             small = im.resize((WIDTH, round(im.height * WIDTH / im.width)), Image.Resampling.LANCZOS)
             exif = im.getexif()  # the tags, without the 50 kB thumbnail the camera embeds
-            tags = exif.get_ifd(0x8769)  # Exif (focal length): loaded so that it is written back, as GPS's
-            exif.get_ifd(0x8825)
+            tags = exif.get_ifd(EXIF_IFD)  # loaded so that it is written back (the focal length), as GPS's
+            exif.get_ifd(GPS_IFD)
             factor = WIDTH / im.width
             tags.update({k: tags[k] * factor for k in (PLANE_X, PLANE_Y) if k in tags})
             tags.update({PIXEL_X: small.width, PIXEL_Y: small.height} if PIXEL_X in tags else {})
