@@ -119,10 +119,15 @@ def course_errors(path: np.ndarray, route: Route, resets: np.ndarray | None = No
     return wrap_angle(np.arctan2(step[:, 1], step[:, 0]) - route.heading[idx])[drive], lateral[drive]
 
 
-def yaw_breakdown(path: np.ndarray, route: Route, lane: float = 0.1) -> dict[str, float]:
+# [m] at scale 1 (times the route's): the in-lane band around the centre line, half the safety driver's
+IN_LANE = 0.1
+
+
+def yaw_breakdown(path: np.ndarray, route: Route, lane: float | None = None) -> dict[str, float]:
     """Course RMSE [deg] of one driven path (T, 3) [x, y, yaw] along ``route`` (:func:`course_errors`): over all
-    steps (``course_rmse_deg``), over those within ``lane`` [m] of the centre line, and the out-of-lane steps'
-    share of the steps and of the squared error."""
+    steps (``course_rmse_deg``), over those within ``lane`` [m] of the centre line (default ``IN_LANE`` times the
+    route's scale), and the out-of-lane steps' share of the steps and of the squared error."""
+    lane = IN_LANE * route.scale if lane is None else lane
     err, lateral = course_errors(path, route)
     err2 = np.degrees(err) ** 2
     inside = np.abs(lateral) <= lane

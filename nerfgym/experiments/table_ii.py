@@ -11,9 +11,10 @@ the default town) for the routes' centre lines; prints markdown tables, writes n
 - The yaw split (:func:`nerfgym.agents.deploy.yaw_breakdown`): from each driven path, the angle between the
   direction of travel (between consecutive poses) and the route's tangent at the nearest centre-line point, over
   every step (``all``: Table II's ``course_rmse_deg``, the same function of the same path),
-  over the steps within ``LANE`` of the centre line (``in lane``), and the share of steps outside it (``out``)
-  and of the squared error they carry (``out share``): the in-lane driving against the excursions the safety
-  driver ends. The expert's row is the floor a policy that imitates it can reach.
+  over the steps within ``IN_LANE`` of the centre line (``in lane``; :mod:`nerfgym.agents.deploy`, times the
+  scale), and the share of steps outside it (``out``) and of the squared error they carry (``out share``): the
+  in-lane driving against the excursions the safety driver ends. The expert's row is the floor a
+  policy that imitates it can reach.
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ from nerfgym.experiments.stages import driving_records
 from nerfgym.experiments.tables import CLAIMS, PAPER_TABLE_II, TABLE_II_METRICS, aggregate, paired_verdict, versus
 
 TRAJECTORY = {"loop": 1, "outer": 2, "zigzag": 3}  # the report's numbering of the paper's trajectories
-LANE = 0.1  # [m] at scale 1 (times the route's): the in-lane band around the centre line, half the safety driver's
 
 
 def print_table(run: Path, yaw_split: bool = False) -> None:
@@ -64,7 +64,7 @@ def print_table(run: Path, yaw_split: bool = False) -> None:
 def print_yaw_split(run: Path) -> None:
     """Print the yaw split (the module's docstring) of every driven path in ``run``'s driving stages, mean ± sample
     std over the seeds per route and method."""
-    from nerfgym.agents.deploy import yaw_breakdown
+    from nerfgym.agents.deploy import IN_LANE, yaw_breakdown
     from nerfgym.envs.scene import load_scene
     from nerfgym.experiments.driving import route_arg
     from nerfgym.scene_folder import SCENE_FILE
@@ -78,10 +78,10 @@ def print_yaw_split(run: Path) -> None:
         route = Route.build(road, route_arg(next(iter(seeds.values()))["config"]["route"]))
         for record in seeds.values():
             for method, path in record["result"]["paths"].items():
-                split = yaw_breakdown(np.asarray(path), route, LANE * route.scale)
+                split = yaw_breakdown(np.asarray(path), route)
                 rows.setdefault(tag, {}).setdefault(method, []).append(split)
-    print(f"| route | method | yaw RMSE, all [deg] | in lane (within {LANE} m) [deg] | steps out of lane "
-          "| their share of the squared error |")
+    print(f"| route | method | yaw RMSE, all [deg] | in lane (within {IN_LANE * route.scale:g} m) [deg] "
+          "| steps out of lane | their share of the squared error |")
     print("|---|---|---|---|---|---|")
     for tag, methods in rows.items():
         for method, splits in methods.items():
