@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from nerfgym.io import atomic_write_bytes
+from nerfgym.workers import process_pool
 
 # 3: scenes carry the surface bake (surface.npz); 4: every stage's seed derives from the protocol's two
 # (nerfgym.experiments.seeds). Stages cached by an older version are recomputed.
@@ -48,17 +49,16 @@ class Stages:
     def run_many(self, jobs: list[tuple[str, dict, Callable[[], dict]]], rerun: bool = False,
                  workers: int | None = None) -> dict[str, dict]:
         """Each job's (name, key, fn) result, as :meth:`run`; those not cached run in ``workers`` processes (default:
-        one per core, at most one per job), each with one torch and one numba thread, so that the numbers do
-        not depend on how many run at once. Returns name -> result."""
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        one per core, at most one per job) of :func:`nerfgym.workers.process_pool`: one torch and one numba
+        thread each, so that the numbers do not depend on how many run at once, and each ends with this process.
+        Returns name -> result."""
+        from concurrent.futures import as_completed
 
         results = {name: self._cached(name, key, rerun) for name, key, _ in jobs}
         todo = [(name, key, fn) for name, key, fn in jobs if results[name] is None]
         if todo:
             n = max(1, min(len(todo), workers or os.cpu_count() or 1))
-            with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"),
-                                     initializer=one_thread) as pool:
+            with process_pool(n) as pool:
                 for name, _, _ in todo:
                     self.log(f"{name}: running ({n} at a time, in the order listed)")
                 futures = {pool.submit(_timed, fn): (name, key) for name, key, fn in todo}
@@ -115,16 +115,6 @@ def driving_records(out: Path) -> dict[str, dict[int, dict]]:
         if match:
             runs.setdefault(match[1], {})[int(match[2])] = record
     return runs
-
-
-def one_thread() -> None:
-    """A stage worker's set-up (a process pool's initializer): one torch and one numba thread, whatever the
-    machine."""
-    import numba
-    import torch
-
-    torch.set_num_threads(1)
-    numba.set_num_threads(1)
 
 
 def _timed(fn: Callable[[], dict]) -> tuple[dict, float]:
