@@ -1,9 +1,11 @@
 """Is a ``nerfgym reproduce`` run at scale K the run at scale 1, K times larger? Table II and Table I cell by cell.
 
-Reads two runs' results.json (the same protocol and seeds; RUN_K made with ``--scale K``, and ``--car racecar@K``
-for the same car). Lengths (``*_m``) of RUN_K are divided by K; angles, counts and steps are compared as they are.
-A cell holds when its two means differ by no more than the two runs' seed spreads (standard deviations) added;
-the fields' held-out aerial and street PSNR are compared too (within 0.3 dB).
+Reads two run folders (the same protocol; RUN_K made with ``--scale K``, and ``--car racecar@K`` for the same car):
+Table I from their results.json, Table II from every driving stage both hold (``OUT/stages/driving_*_seedS.json``,
+so that seeds added with ``nerfgym reproduce --only driving --seed S`` count), over the seeds they share. Lengths
+(``*_m``) of RUN_K are divided by K; angles, counts and steps are compared as they are. A cell holds when its two
+means differ by no more than the two runs' seed spreads (standard deviations) added; the fields' held-out aerial and
+street PSNR are compared too (within 0.3 dB).
 
     python benchmarks/compare_scales.py RUN_1 RUN_K
 """
@@ -19,8 +21,24 @@ METRICS = ("interventions", "position_rmse_m", "course_rmse_deg", "body_yaw_rmse
 
 
 def load(run: str) -> dict:
-    path = Path(run)
-    return json.loads((path / "results.json" if path.is_dir() else path).read_text())
+    return json.loads((Path(run) / "results.json").read_text())
+
+
+def table_ii(run: str, seeds: set[int]) -> dict:
+    """Table II (trajectory number -> method -> cell with ``std``) over the driving stages of ``seeds``."""
+    from nerfgym.experiments.records import driving_tables
+    from nerfgym.experiments.table_ii import TRAJECTORY
+    from nerfgym.experiments.tables import aggregate
+
+    runs = driving_tables(Path(run))
+    return {str(TRAJECTORY[route]): aggregate([by_seed[s] for s in sorted(seeds)]) for route, by_seed in runs.items()}
+
+
+def driving_seeds(run: str) -> set[int]:
+    """The seeds every driving stage of ``run`` ran for."""
+    from nerfgym.experiments.records import driving_tables
+
+    return set.intersection(*(set(by_seed) for by_seed in driving_tables(Path(run)).values()))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,7 +48,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     one, big = load(args.run_1), load(args.run_k)
     k = big["protocol"].get("scale", 1.0) / one["protocol"].get("scale", 1.0)
-    print(f"{args.run_k} at {k:g} times the scale of {args.run_1}; seeds {one['seeds']} and {big['seeds']}")
+    seeds = driving_seeds(args.run_1) & driving_seeds(args.run_k)
+    one["table_ii"], big["table_ii"] = table_ii(args.run_1, seeds), table_ii(args.run_k, seeds)
+    print(f"{args.run_k} at {k:g} times the scale of {args.run_1}; Table I over seeds {one['seeds']} and "
+          f"{big['seeds']}, Table II over seeds {sorted(seeds)}")
     held = total = 0
     for table in ("table_ii", "table_i"):
         for key, row in one[table].items():

@@ -155,8 +155,9 @@ class VoxelField:
                           self.occ, OCC_DIV,
                           self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark,
                           ray_grads, rgb, depth, loss, g_o, g_d, free)
-        with timed(self.profile, "optimiser"):
+        with timed(self.profile, "gather"):
             touched = vk.take_marked(self.mark)
+        with timed(self.profile, "optimiser"):
             lr = np.full(4, self.lr * lr_scale)
             tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
             vk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
