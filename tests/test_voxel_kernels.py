@@ -4,6 +4,7 @@ import numpy as np
 import torch
 
 from nerfgym.field import grid_kernels as gk
+from nerfgym.field import sparse_kernels as sk
 from nerfgym.field import voxel_kernels as vk
 from nerfgym.grid import DENSITY_SCALE, DENSITY_SHIFT, box_and_background, box_interval, density, raw_density
 
@@ -75,7 +76,8 @@ def test_numba_gradients_match_torch_autograd():
     out = [np.zeros((12, 3)), np.zeros(12), np.zeros(12), np.zeros((12, 3)), np.zeros((12, 3))]
     priors = np.array([0.01, 0.5, 0.05])  # sparsity, line of sight, its margin [m]
     vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, priors, grid, occ, 1, LO, HI, STEP,
-                  *SKY, grads, mark, True, *out, np.zeros((2, 0, 0, 0), np.uint16))
+                  *SKY, grads, mark, np.zeros(sk.brick_shape(grid.shape), np.uint8), True, *out,
+                  np.zeros((2, 0, 0, 0), np.uint16))
     rgb, depth, loss, g_o, g_d = out
 
     tg = torch.tensor(grid, dtype=torch.float64, requires_grad=True)
@@ -116,16 +118,18 @@ def test_sparse_adam_touches_only_marked_vertices():
     rng = np.random.default_rng(2)
     grid = rng.normal(0, 1, (5, 4, 3, 4)).astype(np.float32)
     before = grid.copy()
-    mark = np.zeros(grid.shape[:3], np.uint8)
-    mark[1, 2, 0] = mark[4, 3, 2] = 1
-    touched = vk.take_marked(mark)
-    assert touched.tolist() == [(1 * 4 + 2) * 3 + 0, (4 * 4 + 3) * 3 + 2] and not mark.any()
+    mark, bricks = np.zeros(grid.shape[:3], np.uint8), np.zeros(sk.brick_shape(grid.shape), np.uint8)
+    for v in ((1, 2, 0), (4, 3, 2)):
+        mark[v] = bricks[tuple(np.array(v) >> sk.BRICK_SHIFT)] = 1
+    touched, touched_bricks = sk.take_marked(mark, bricks)
+    assert touched.tolist() == [(1 * 4 + 2) * 3 + 0, (4 * 4 + 3) * 3 + 2] and not mark.any() and not bricks.any()
+    assert touched_bricks.tolist() == [0, 1]  # bricks (0, 0, 0) and (1, 0, 0) of a 2 x 1 x 1
     grads = np.zeros((2, *grid.shape), np.float32)
     grads[0, 1, 2, 0] = 1.0
     grads[1, 1, 2, 0] = 2.0
     grads[1, 4, 3, 2] = -1.0
     m, v = np.zeros_like(grid), np.zeros_like(grid)
-    vk.adam_step(grid, m, v, grads, touched, np.full(4, 0.1), 0.9, 0.99, 1e-8, 1, np.zeros(4))
+    sk.adam_step(grid, m, v, grads, touched, np.full(4, 0.1), 0.9, 0.99, 1e-8, 1, np.zeros(4))
     assert np.allclose(grid[1, 2, 0] - before[1, 2, 0], -0.1, atol=1e-6)  # Adam's first step: lr * sign
     assert np.allclose(grid[4, 3, 2] - before[4, 3, 2], 0.1, atol=1e-6)
     untouched = np.ones(grid.shape[:3], bool)
@@ -134,10 +138,67 @@ def test_sparse_adam_touches_only_marked_vertices():
     assert not grads.any()  # the buffers are cleared for the next step
 
 
-def test_ema_update():
-    grid, ema = np.ones((3, 2, 2, 4), np.float32), np.zeros((3, 2, 2, 4), np.float32)
-    gk.ema_update(grid, ema, 0.25)
-    assert np.allclose(ema, 0.25)
+def test_the_gather_finds_every_vertex_the_backward_pass_touched():
+    """The kernel's marks, gathered brick by brick, are exactly the vertices whose gradient it wrote."""
+    rng = np.random.default_rng(5)
+    grid = rng.normal(0, 1.0, (11, 9, 6, 4)).astype(np.float32)
+    origins, dirs = _rays(rng, 30)
+    grads = np.zeros((2, *grid.shape), np.float32)
+    mark, bricks = np.zeros(grid.shape[:3], np.uint8), np.zeros(sk.brick_shape(grid.shape), np.uint8)
+    out = [np.zeros((30, 3)), np.zeros(30), np.zeros(30), np.zeros((30, 3)), np.zeros((30, 3))]
+    vk.train_rays(origins, dirs, rng.uniform(0, 1, 30), rng.uniform(0, 1, (30, 3)), np.zeros(30), np.ones(30),
+                  np.zeros(30), np.zeros(3), grid, np.ones((3, 3, 2), np.bool_), 4, LO, HI, STEP, *SKY, grads, mark,
+                  bricks, False, *out, np.zeros((2, 0, 0, 0), np.uint16))
+    expected = np.flatnonzero(mark)
+    written = np.flatnonzero(np.abs(grads).sum((0, 4)))
+    touched, touched_bricks = sk.take_marked(mark, bricks)
+    assert len(touched) == len(expected) > 50 and np.array_equal(np.sort(touched), expected)
+    assert set(written) <= set(touched)  # a touched vertex may get a zero gradient; none is missed
+    by, bz = sk.brick_shape(grid.shape)[1:]
+    i, j, k = np.unravel_index(touched, grid.shape[:3])
+    assert set(touched_bricks) == set(((i >> 2) * by + (j >> 2)) * bz + (k >> 2))
+
+
+def test_the_lazy_moving_average_is_the_dense_one():
+    """Touching random bricks between updates and catching each up before its change, then everything, gives the
+    average that updating every vertex at every update gives."""
+    rng = np.random.default_rng(3)
+    shape = (10, 7, 9)
+    grid = rng.normal(0, 1, (*shape, 4)).astype(np.float32)
+    lazy, dense = grid.copy(), grid.copy()
+    ema_k = np.zeros(sk.brick_shape(shape), np.int64)
+    keep, count = 0.85, 0
+    for step in range(1, 60):
+        bricks = np.flatnonzero(rng.uniform(size=ema_k.size) < 0.3)
+        sk.ema_catch_up(grid, lazy, ema_k, bricks, count, keep)
+        for x, y, z in zip(*np.unravel_index(bricks, ema_k.shape), strict=True):  # the step changes them
+            part = grid[4 * x:4 * x + 4, 4 * y:4 * y + 4, 4 * z:4 * z + 4]
+            part += rng.normal(0, 0.1, part.shape).astype(np.float32)
+        if step % 4 == 0:
+            count += 1
+            dense += (1 - keep) * (grid - dense)
+    sk.ema_catch_up(grid, lazy, ema_k, np.arange(ema_k.size), count, keep)
+    assert (ema_k == count).all() and np.abs(lazy - dense).max() < 1e-5
+    assert np.abs(dense - grid).max() > 0.05  # the average lags the grid: the test can tell them apart
+
+
+def test_occupancy_follows_the_changed_bricks():
+    rng = np.random.default_rng(4)
+    grid = rng.normal(-2, 1, (13, 10, 7, 4)).astype(np.float32)
+    occ = np.zeros(((13 - 2) // 4 + 1, (10 - 2) // 4 + 1, (7 - 2) // 4 + 1), np.bool_)
+    everything = np.ones(sk.brick_shape(grid.shape), np.bool_)
+    sk.occupancy(grid, occ, everything, 4, 0.0)
+    dense = np.array([[[grid[4 * a:4 * a + 5, 4 * b:4 * b + 5, 4 * c:4 * c + 5, 0].max() > 0 for c in
+                        range(occ.shape[2])] for b in range(occ.shape[1])] for a in range(occ.shape[0])])
+    assert np.array_equal(occ, dense) and 0 < occ.sum() < occ.size
+    grid[8, 4, 4, 0] = 5.0  # in brick (2, 1, 1): cells 1 and 2 along x, 0 and 1 along y and z hold it
+    grid[0, 0, 0, 0] = 5.0  # in no changed brick: its cell is left as it was
+    changed = np.zeros_like(everything)
+    changed[2, 1, 1] = True
+    before = occ.copy()
+    sk.occupancy(grid, occ, changed, 4, 0.0)
+    assert occ[1:3, 0:2, 0:2].all() and occ[0, 0, 0] == before[0, 0, 0]
+    assert np.array_equal(np.delete(occ, [1, 2], 0), np.delete(before, [1, 2], 0))
 
 
 def test_clear_air_empties_haze_above_surfaces_only():
@@ -187,8 +248,8 @@ def test_free_space_counts_the_air_rays_cross_and_not_the_surface_they_end_on():
     free = np.zeros((2, *n), np.uint16)
     out = [np.zeros((200, 3)), np.zeros(200), np.zeros(200), np.zeros((0, 3)), np.zeros((0, 3))]
     vk.train_rays(origins, dirs, rng.uniform(0, 1, 200), np.full((200, 3), 0.5), np.zeros(200), np.ones(200),
-                  np.zeros(200), np.zeros(3), grid, occ, 1, LO, HI, STEP, *SKY, grads, np.zeros(n, np.uint8), False,
-                  *out, free)
+                  np.zeros(200), np.zeros(3), grid, occ, 1, LO, HI, STEP, *SKY, grads, np.zeros(n, np.uint8),
+                  np.zeros(sk.brick_shape(n), np.uint8), False, *out, free)
     counts = free.sum(0)
     assert counts[:, :, 4:].sum() > 1000  # the haze the rays crossed on their way down
     assert counts[:, :, :2].sum() == 0  # not the floor they ended on

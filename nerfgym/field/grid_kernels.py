@@ -1,40 +1,13 @@
-"""Numba kernels that keep the voxel radiance field's grid (:mod:`nerfgym.field.voxel`) between steps: the weights'
-moving average, the occupancy grid, and the column passes (the air cleared above the topmost surface, the interiors
-under roofs filled). The grid is (nx, ny, nz, 4) float32 raw values, density first (:mod:`nerfgym.grid`). Written
-here for the reason :mod:`nerfgym.field.voxel_kernels` gives.
+"""Numba kernels that pass over the voxel radiance field's whole grid (:mod:`nerfgym.field.voxel`) every 64 steps of
+its finest stage: the column passes (the air cleared above the topmost surface, the interiors under roofs filled).
+The grid is (nx, ny, nz, 4) float32 raw values, density first (:mod:`nerfgym.grid`). Written here for
+the reason :mod:`nerfgym.field.voxel_kernels` gives.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
-
-
-@njit(parallel=True, cache=True)
-def ema_update(grid, ema, weight):
-    """ema += weight * (grid - ema), everywhere. Called every n steps with weight 1 - decay**n."""
-    nx = grid.shape[0]
-    for i in prange(nx):
-        ema[i] += weight * (grid[i] - ema[i])
-
-
-@njit(parallel=True, cache=True)
-def occupancy(grid, div, raw_threshold):
-    """(ceil((nx-1)/div), ...) bool: cells whose vertices' largest raw density exceeds ``raw_threshold``
-    (:func:`nerfgym.grid.raw_density` of a density [1/m])."""
-    nx, ny, nz = grid.shape[:3]
-    ox, oy, oz = (nx - 2) // div + 1, (ny - 2) // div + 1, (nz - 2) // div + 1
-    occ = np.zeros((ox, oy, oz), dtype=np.bool_)
-    for a in prange(ox):
-        for b in range(oy):
-            for c in range(oz):
-                best = -1e30
-                for i in range(a * div, min((a + 1) * div + 1, nx)):
-                    for j in range(b * div, min((b + 1) * div + 1, ny)):
-                        for k in range(c * div, min((c + 1) * div + 1, nz)):
-                            best = max(best, grid[i, j, k, 0])
-                occ[a, b, c] = best > raw_threshold
-    return occ
 
 
 @njit(inline="always")

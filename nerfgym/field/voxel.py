@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from nerfgym.field import grid_kernels as gk
+from nerfgym.field import sparse_kernels as sk
 from nerfgym.field import voxel_kernels as vk
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.profile import StepProfile, timed
@@ -12,7 +13,7 @@ from nerfgym.grid import SOLID, grid_shape, raw_density
 from nerfgym.scale import at_scale
 
 LR = 0.1  # Adam's learning rate at step 0 unless FieldConfig.lr says otherwise
-OCC_DIV = 4  # voxels per occupancy cell along each axis
+OCC_DIV = 1 << sk.BRICK_SHIFT  # voxels per occupancy cell along each axis: a brick's
 CLEAR_EVERY = 64  # steps between clearings of the air, in the finest stage
 
 
@@ -44,15 +45,36 @@ class VoxelField:
             grid = np.zeros((*shape, 4), np.float32)
             grid[..., 0] = self.config.initial_density
         self.grid = np.ascontiguousarray(grid, np.float32)
-        self.ema = self.grid.copy()
+        self._ema = self.grid.copy()  # the moving average, lazy per brick (sparse_kernels): read it as self.ema
+        self.ema_k = np.zeros(sk.brick_shape(shape), np.int64)  # the average's updates each brick holds
+        self.ema_count = 0  # the updates the dense average would have made
         self.m = np.zeros_like(self.grid)
         self.v = np.zeros_like(self.grid)
         self.grads = np.zeros((self.config.threads, *self.grid.shape), np.float32)
         self.mark = np.zeros(shape, np.uint8)
-        self.occ = np.ones(tuple((n - 2) // OCC_DIV + 1 for n in shape), np.bool_)  # all occupied at first
+        self.bricks = np.zeros(sk.brick_shape(shape), np.uint8)  # the bricks of the marked vertices
+        self.changed = np.ones(sk.brick_shape(shape), np.bool_)  # the bricks changed since the occupancy's update
+        self.occ_raw = np.ones(tuple((n - 2) // OCC_DIV + 1 for n in shape), np.bool_)  # all occupied at first
+        self.occ = self.occ_raw.copy()  # dilated
         self._no_free = np.zeros((self.config.threads, 0, 0, 0), np.uint16)
         final = self.config.free_space > 0 and shape == self._shape(self.config.resolution)
         self.free = np.zeros((self.config.threads, *shape), np.uint16) if final else self._no_free
+
+    @property
+    def ema(self) -> np.ndarray:
+        """The weights' exponential moving average (nx, ny, nz, 4), up to date (evaluation and the bake read it)."""
+        sk.ema_catch_up(self.grid, self._ema, self.ema_k, np.arange(self.ema_k.size), self.ema_count, self._keep)
+        return self._ema
+
+    @ema.setter
+    def ema(self, value: np.ndarray) -> None:
+        self._ema = np.ascontiguousarray(value, np.float32)
+        self.ema_k[:] = self.ema_count
+
+    @property
+    def _keep(self) -> float:
+        """What one update of the moving average keeps of it."""
+        return self.config.ema_decay ** self.config.ema_every
 
     @property
     def voxel_size(self) -> float:
@@ -89,6 +111,7 @@ class VoxelField:
         """
         cfg = self.config
         solid, haze = raw_density(SOLID), raw_density(cfg.haze_threshold)
+        self.changed[:] = True
         return sum(int(gk.clear_air(g, solid, haze, cfg.initial_density)) for g in (self.grid, self.ema))
 
     def fill_interiors(self) -> int:
@@ -109,6 +132,7 @@ class VoxelField:
         areas, n = label(raised, np.ones((3, 3), bool))
         size = np.bincount(areas.ravel(), minlength=n + 1) * cell[0] * cell[1]  # [m^2] per raised area
         roofs = (size >= cfg.roof_min_area)[areas] & raised
+        self.changed[:] = True
         return sum(int(gk.fill_interiors(g, solid, ground, roofs)) for g in (self.grid, self.ema))
 
     def carve_free_space(self) -> int:
@@ -121,6 +145,7 @@ class VoxelField:
         carve = self.free.sum(0, dtype=np.int64) >= self.config.free_space
         self.free[:] = 0
         floor = np.float32(self.config.initial_density)
+        self.changed[:] = True
         n = 0
         for g in (self.grid, self.ema):
             n += int((g[..., 0][carve] > floor).sum())
@@ -128,11 +153,13 @@ class VoxelField:
         return n
 
     def update_occupancy(self) -> None:
-        occ = gk.occupancy(self.grid, OCC_DIV, raw_density(self.config.occupancy_threshold))
-        # dilate by one cell so that surfaces can still grow into their neighbourhood
+        """The occupancy grid, recomputed where the bricks changed since its last update, then dilated by one cell so
+        that surfaces can still grow into their neighbourhood."""
         from scipy.ndimage import binary_dilation
 
-        self.occ = binary_dilation(occ, iterations=1)
+        sk.occupancy(self.grid, self.occ_raw, self.changed, OCC_DIV, raw_density(self.config.occupancy_threshold))
+        self.changed[:] = False
+        self.occ = binary_dilation(self.occ_raw, iterations=1)
 
     # -- the interface the trainer uses ----------------------------------------------------------------
     def train_step(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, lr_scale, ray_grads):
@@ -154,17 +181,19 @@ class VoxelField:
             vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, priors, self.grid,
                           self.occ, OCC_DIV,
                           self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark,
-                          ray_grads, rgb, depth, loss, g_o, g_d, free)
+                          self.bricks, ray_grads, rgb, depth, loss, g_o, g_d, free)
         with timed(self.profile, "gather"):
-            touched = vk.take_marked(self.mark)
+            touched, bricks = sk.take_marked(self.mark, self.bricks)
+            self.changed.reshape(-1)[bricks] = True
+        with timed(self.profile, "EMA"):  # the average of the bricks this step changes, before it does
+            sk.ema_catch_up(self.grid, self._ema, self.ema_k, bricks, self.ema_count, self._keep)
         with timed(self.profile, "optimiser"):
             lr = np.full(4, self.lr * lr_scale)
             tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
-            vk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
+            sk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
                          self.step, tv)
         if self.step % cfg.ema_every == 0:
-            with timed(self.profile, "EMA"):
-                gk.ema_update(self.grid, self.ema, 1.0 - cfg.ema_decay**cfg.ema_every)
+            self.ema_count += 1  # an update of the average, made where it is next read (sparse_kernels)
         with timed(self.profile, "upkeep"):
             self._upkeep(counting)
         return rgb, loss, g_o, g_d
@@ -190,9 +219,9 @@ class VoxelField:
         rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
         vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, np.zeros(3), self.ema, self.occ,
-                      OCC_DIV, self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark, True,
-                      rgb, depth, loss, g_o, g_d, self._no_free)
-        touched = vk.take_marked(self.mark)
+                      OCC_DIV, self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark,
+                      self.bricks, True, rgb, depth, loss, g_o, g_d, self._no_free)
+        touched, _ = sk.take_marked(self.mark, self.bricks)
         self.grads.reshape(self.grads.shape[0], -1, 4)[:, touched] = 0.0
         return g_o, g_d
 
@@ -212,11 +241,14 @@ class VoxelField:
 
     def state(self) -> dict[str, np.ndarray]:
         """Everything needed to resume training, as arrays."""
-        return {"grid": self.grid, "ema": self.ema, "m": self.m, "v": self.v,
-                "occ": self.occ, "meta": np.array([self.step, self.stage])}
+        # the average as it is kept (lazy), so that a resumed fit goes on exactly as one never stopped
+        return {"grid": self.grid, "ema": self._ema, "ema_k": self.ema_k, "m": self.m, "v": self.v,
+                "occ": self.occ, "meta": np.array([self.step, self.stage, self.ema_count])}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
-        self.step, self.stage = (int(x) for x in state["meta"])
+        meta = [int(x) for x in state["meta"]]
+        self.step, self.stage = meta[:2]
         self._allocate(state["grid"].shape[:3], state["grid"])
-        for name in ("ema", "m", "v", "occ"):
-            setattr(self, name, np.ascontiguousarray(state[name]))
+        self._ema, self.m, self.v, self.occ = (np.ascontiguousarray(state[k]) for k in ("ema", "m", "v", "occ"))
+        if "ema_k" in state:  # else a checkpoint from before the lazy average: its average is up to date
+            self.ema_count, self.ema_k = meta[2], np.ascontiguousarray(state["ema_k"])

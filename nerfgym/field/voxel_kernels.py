@@ -1,5 +1,6 @@
-"""Fused numba kernels of the voxel radiance field: ray marching, its backward pass, and Adam (the passes that keep
-the grid are in :mod:`nerfgym.field.grid_kernels`).
+"""Fused numba kernels of the voxel radiance field: ray marching and its backward pass (the sparse optimiser and the
+bookkeeping that follows the touched vertices are in :mod:`nerfgym.field.sparse_kernels`, the dense passes that keep
+the grid in :mod:`nerfgym.field.grid_kernels`).
 
 The grid stores raw values at its vertices, (nx, ny, nz, 4) float32, in the convention of
 :mod:`nerfgym.grid` (density then RGB, interpolated raw, then activated). Samples are spaced ``step``
@@ -21,6 +22,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from nerfgym.field.sparse_kernels import BRICK_SHIFT
 from nerfgym.grid import DENSITY_SCALE, DENSITY_SHIFT, background, box_interval
 
 T_MIN = 1e-4
@@ -48,7 +50,7 @@ def _cell(p, lo, scale, res, a):
 
 @njit(cache=True)
 def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, horizon, ground, rgb,
-           train, target_rgb, target_depth, w_rgb, w_depth, priors, g_grid, mark, g_o, g_d, free):
+           train, target_rgb, target_depth, w_rgb, w_depth, priors, g_grid, mark, bricks, g_o, g_d, free):
     """One ray: forward, and with ``train`` the loss and a second pass that accumulates gradients.
 
     ``priors`` = (sparsity, free, margin). The loss adds ``sparsity * log(1 + 2 sigma^2)`` per visited sample
@@ -159,6 +161,7 @@ def _march(o, d, grid, occ, occ_div, lo, hi, scale, res, step, jitter, zenith, h
             for ch in range(4):
                 g_grid[i + di, j + dj, m + dm, ch] += w * g_raw[ch]
             mark[i + di, j + dj, m + dm] = 1
+            bricks[(i + di) >> BRICK_SHIFT, (j + dj) >> BRICK_SHIFT, (m + dm) >> BRICK_SHIFT] = 1
             if pose:  # d(trilinear weight)/dp, for the pose refinement's ray gradients
                 gv = 0.0
                 for ch in range(4):
@@ -189,7 +192,7 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
         rgb = np.empty(3)
         dep, acc, _ = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
                              zenith, horizon, ground, rgb, False, no_target, 0.0, 0.0, 0.0, no_priors, dummy_g,
-                             dummy_m, none, none, no_free)
+                             dummy_m, dummy_m, none, none, no_free)
         out_rgb[r] = rgb
         out_depth[r] = dep
         out_acc[r] = acc
@@ -197,14 +200,15 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
 
 @njit(parallel=True, cache=True)
 def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, priors, grid, occ, occ_div, lo,
-               hi, step, zenith, horizon, ground, grads, mark, ray_grads, out_rgb, out_depth, out_loss, out_go, out_gd,
-               free):
+               hi, step, zenith, horizon, ground, grads, mark, bricks, ray_grads, out_rgb, out_depth, out_loss, out_go,
+               out_gd, free):
     """Forward, loss and backward for a batch of rays.
 
     Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2 + the priors (``priors`` = (sparsity, free,
     margin), see :func:`_march`), D the expected ray distance [m].
     Gradients go to ``grads[chunk]`` (the rays split evenly into ``grads.shape[0]`` chunks, each
-    run by one thread) and ``mark`` flags the touched vertices. With ``ray_grads``, dL/d(origin)
+    run by one thread); ``mark`` flags the touched vertices and ``bricks`` their bricks
+    (:func:`nerfgym.field.sparse_kernels.take_marked` gathers them). With ``ray_grads``, dL/d(origin)
     and dL/d(direction) land in out_go, out_gd (R, 3). With ``free`` (chunks, nx, ny, nz) uint16 (else
     (chunks, 0, 0, 0)), each chunk counts its rays' free-space crossings (:func:`_march`).
     """
@@ -219,77 +223,10 @@ def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, 
             gd = np.zeros(3 if ray_grads else 0)
             dep, _, loss = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
                                   zenith, horizon, ground, rgb, True, target_rgb[r], target_depth[r], w_rgb[r],
-                                  w_depth[r], priors, grads[c], mark, go, gd, free[c])
+                                  w_depth[r], priors, grads[c], mark, bricks, go, gd, free[c])
             out_rgb[r] = rgb
             out_depth[r] = dep
             out_loss[r] = loss
             if ray_grads:
                 out_go[r] = go
                 out_gd[r] = gd
-
-
-@njit(parallel=True, cache=True)
-def take_marked(mark):
-    """Flat indices (sorted) of the non-zero entries of ``mark`` (nx, ny, nz), which are reset to 0."""
-    nx, ny, nz = mark.shape
-    counts = np.zeros(nx, np.int64)
-    for i in prange(nx):
-        c = 0
-        for j in range(ny):
-            for k in range(nz):
-                c += mark[i, j, k] != 0
-        counts[i] = c
-    starts = np.zeros(nx + 1, np.int64)
-    starts[1:] = np.cumsum(counts)
-    out = np.empty(starts[nx], np.int64)
-    for i in prange(nx):
-        q = starts[i]
-        for j in range(ny):
-            for k in range(nz):
-                if mark[i, j, k]:
-                    out[q] = (i * ny + j) * nz + k
-                    mark[i, j, k] = 0
-                    q += 1
-    return out
-
-
-@njit(parallel=True, cache=True)
-def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv):
-    """Lazy Adam on the touched vertices (flat indices), plus total variation. lr, tv: (4,) per channel."""
-    nx, ny, nz = grid.shape[:3]
-    g_all = np.empty((touched.shape[0], 4), dtype=np.float32)
-    for q in prange(touched.shape[0]):  # gradients first, from a snapshot (TV reads neighbours)
-        f = touched[q]
-        i, j, k = f // (ny * nz), (f // nz) % ny, f % nz
-        for ch in range(4):
-            g = 0.0
-            for c in range(grads.shape[0]):
-                g += grads[c, i, j, k, ch]
-                grads[c, i, j, k, ch] = 0.0
-            if tv[ch] > 0:
-                x = grid[i, j, k, ch]
-                lap = 0.0
-                if i > 0:
-                    lap += x - grid[i - 1, j, k, ch]
-                if i < nx - 1:
-                    lap += x - grid[i + 1, j, k, ch]
-                if j > 0:
-                    lap += x - grid[i, j - 1, k, ch]
-                if j < ny - 1:
-                    lap += x - grid[i, j + 1, k, ch]
-                if k > 0:
-                    lap += x - grid[i, j, k - 1, ch]
-                if k < nz - 1:
-                    lap += x - grid[i, j, k + 1, ch]
-                g += tv[ch] * 2.0 * lap
-            g_all[q, ch] = g
-    bc1 = 1.0 - beta1**step
-    bc2 = 1.0 - beta2**step
-    for q in prange(touched.shape[0]):
-        f = touched[q]
-        i, j, k = f // (ny * nz), (f // nz) % ny, f % nz
-        for ch in range(4):
-            g = g_all[q, ch]
-            m[i, j, k, ch] = beta1 * m[i, j, k, ch] + (1 - beta1) * g
-            v[i, j, k, ch] = beta2 * v[i, j, k, ch] + (1 - beta2) * g * g
-            grid[i, j, k, ch] -= lr[ch] * (m[i, j, k, ch] / bc1) / (math.sqrt(v[i, j, k, ch] / bc2) + eps)

@@ -1,0 +1,159 @@
+"""Numba kernels of the voxel field's step that follow the vertices a step touched, not the grid's size: the gather
+of the touched vertices, the lazy Adam on them, the weights' moving average brought up to date where it is read,
+and the occupancy of the cells whose vertices changed. Written here for the reason
+:mod:`nerfgym.field.voxel_kernels` gives.
+
+The grid (nx, ny, nz, 4) is cut into bricks of 4 x 4 x 4 vertices (``BRICK_SHIFT``): the backward pass marks each
+vertex it touches and its brick (:func:`brick_shape` bricks), so that finding the touched vertices scans the marked
+bricks only, and the moving average and the occupancy grid are kept per brick.
+
+The moving average is exact and lazy. Every ``ema_every`` steps the dense average would do ema += w (grid - ema)
+everywhere. A brick's grid only changes when a step touches it, so between two touches each of those updates saw the
+same grid, and n of them at once are ema = grid + (ema - grid) (1 - w)^n: :func:`ema_catch_up` applies that to a
+brick before a step changes it, and to every brick before the average is read. ``ema_k`` (per brick) counts the
+updates a brick's average holds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+BRICK_SHIFT = 2  # a brick is 2**BRICK_SHIFT vertices along each axis
+
+
+def brick_shape(shape: tuple[int, ...]) -> tuple[int, int, int]:
+    """Bricks along each axis of a grid of ``shape`` (nx, ny, nz[, ...]) vertices."""
+    return tuple(((n - 1) >> BRICK_SHIFT) + 1 for n in shape[:3])  # type: ignore[return-value]
+
+
+@njit(parallel=True, cache=True)
+def take_marked(mark, bricks):
+    """(flat indices of the marked vertices, brick by brick; flat indices of the marked bricks): the non-zero entries
+    of ``mark`` (nx, ny, nz) inside the non-zero bricks of ``bricks`` (:func:`brick_shape`). Both are reset to 0."""
+    nx, ny, nz = mark.shape
+    bx, by, bz = bricks.shape
+    counts, brick_counts = np.zeros(bx, np.int64), np.zeros(bx, np.int64)
+    for a in prange(bx):
+        c, cb = 0, 0
+        for b in range(by):
+            for e in range(bz):
+                if bricks[a, b, e]:
+                    cb += 1
+                    for i in range(a << BRICK_SHIFT, min((a + 1) << BRICK_SHIFT, nx)):
+                        for j in range(b << BRICK_SHIFT, min((b + 1) << BRICK_SHIFT, ny)):
+                            for k in range(e << BRICK_SHIFT, min((e + 1) << BRICK_SHIFT, nz)):
+                                c += mark[i, j, k] != 0
+        counts[a], brick_counts[a] = c, cb
+    starts, brick_starts = np.zeros(bx + 1, np.int64), np.zeros(bx + 1, np.int64)
+    starts[1:], brick_starts[1:] = np.cumsum(counts), np.cumsum(brick_counts)
+    out, out_bricks = np.empty(starts[bx], np.int64), np.empty(brick_starts[bx], np.int64)
+    for a in prange(bx):
+        q, qb = starts[a], brick_starts[a]
+        for b in range(by):
+            for e in range(bz):
+                if not bricks[a, b, e]:
+                    continue
+                bricks[a, b, e] = 0
+                out_bricks[qb] = (a * by + b) * bz + e
+                qb += 1
+                for i in range(a << BRICK_SHIFT, min((a + 1) << BRICK_SHIFT, nx)):
+                    for j in range(b << BRICK_SHIFT, min((b + 1) << BRICK_SHIFT, ny)):
+                        for k in range(e << BRICK_SHIFT, min((e + 1) << BRICK_SHIFT, nz)):
+                            if mark[i, j, k]:
+                                out[q] = (i * ny + j) * nz + k
+                                mark[i, j, k] = 0
+                                q += 1
+    return out, out_bricks
+
+
+@njit(parallel=True, cache=True)
+def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv):
+    """Lazy Adam on the touched vertices (flat indices), plus total variation. lr, tv: (4,) per channel. The
+    gradient buffers (chunks, nx, ny, nz, 4) are summed and cleared there."""
+    nx, ny, nz = grid.shape[:3]
+    g_all = np.empty((touched.shape[0], 4), dtype=np.float32)
+    for q in prange(touched.shape[0]):  # gradients first, from a snapshot (TV reads neighbours)
+        f = touched[q]
+        i, j, k = f // (ny * nz), (f // nz) % ny, f % nz
+        for ch in range(4):
+            g = 0.0
+            for c in range(grads.shape[0]):
+                g += grads[c, i, j, k, ch]
+                grads[c, i, j, k, ch] = 0.0
+            if tv[ch] > 0:
+                x = grid[i, j, k, ch]
+                lap = 0.0
+                if i > 0:
+                    lap += x - grid[i - 1, j, k, ch]
+                if i < nx - 1:
+                    lap += x - grid[i + 1, j, k, ch]
+                if j > 0:
+                    lap += x - grid[i, j - 1, k, ch]
+                if j < ny - 1:
+                    lap += x - grid[i, j + 1, k, ch]
+                if k > 0:
+                    lap += x - grid[i, j, k - 1, ch]
+                if k < nz - 1:
+                    lap += x - grid[i, j, k + 1, ch]
+                g += tv[ch] * 2.0 * lap
+            g_all[q, ch] = g
+    bc1 = 1.0 - beta1**step
+    bc2 = 1.0 - beta2**step
+    for q in prange(touched.shape[0]):
+        f = touched[q]
+        i, j, k = f // (ny * nz), (f // nz) % ny, f % nz
+        for ch in range(4):
+            g = g_all[q, ch]
+            m[i, j, k, ch] = beta1 * m[i, j, k, ch] + (1 - beta1) * g
+            v[i, j, k, ch] = beta2 * v[i, j, k, ch] + (1 - beta2) * g * g
+            grid[i, j, k, ch] -= lr[ch] * (m[i, j, k, ch] / bc1) / (math.sqrt(v[i, j, k, ch] / bc2) + eps)
+
+
+@njit(parallel=True, cache=True)
+def ema_catch_up(grid, ema, ema_k, bricks, count, keep):
+    """Bring the moving average of the bricks ``bricks`` (flat indices) up to ``count`` updates, each of which keeps
+    ``keep`` (1 - w) of the average: ema = grid + (ema - grid) keep^n for the n updates a brick misses."""
+    nx, ny, nz = grid.shape[:3]
+    _, by, bz = ema_k.shape
+    for q in prange(bricks.shape[0]):
+        f = bricks[q]
+        a, b, e = f // (by * bz), (f // bz) % by, f % bz
+        n = count - ema_k[a, b, e]
+        if n <= 0:
+            continue
+        ema_k[a, b, e] = count
+        factor = np.float32(keep**n)
+        for i in range(a << BRICK_SHIFT, min((a + 1) << BRICK_SHIFT, nx)):
+            for j in range(b << BRICK_SHIFT, min((b + 1) << BRICK_SHIFT, ny)):
+                for k in range(e << BRICK_SHIFT, min((e + 1) << BRICK_SHIFT, nz)):
+                    for ch in range(4):
+                        g = grid[i, j, k, ch]
+                        ema[i, j, k, ch] = g + (ema[i, j, k, ch] - g) * factor
+
+
+@njit(parallel=True, cache=True)
+def occupancy(grid, occ, changed, div, raw_threshold):
+    """Update ``occ`` (ceil((nx-1)/div), ...) bool in place where the bricks ``changed`` (:func:`brick_shape` bool)
+    hold one of a cell's vertices: a cell is occupied when its vertices' largest raw density exceeds
+    ``raw_threshold`` (:func:`nerfgym.grid.raw_density` of a density [1/m]). ``changed`` all true: every cell."""
+    nx, ny, nz = grid.shape[:3]
+    ox, oy, oz = occ.shape
+    for a in prange(ox):
+        i0, i1 = a * div, min((a + 1) * div + 1, nx)
+        for b in range(oy):
+            j0, j1 = b * div, min((b + 1) * div + 1, ny)
+            for c in range(oz):
+                k0, k1 = c * div, min((c + 1) * div + 1, nz)
+                if not changed[i0 >> BRICK_SHIFT:((i1 - 1) >> BRICK_SHIFT) + 1,
+                               j0 >> BRICK_SHIFT:((j1 - 1) >> BRICK_SHIFT) + 1,
+                               k0 >> BRICK_SHIFT:((k1 - 1) >> BRICK_SHIFT) + 1].any():
+                    continue
+                best = -1e30
+                for i in range(i0, i1):
+                    for j in range(j0, j1):
+                        for k in range(k0, k1):
+                            best = max(best, grid[i, j, k, 0])
+                occ[a, b, c] = best > raw_threshold
