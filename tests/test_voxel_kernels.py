@@ -152,11 +152,11 @@ def test_the_gather_finds_every_vertex_the_backward_pass_touched():
     expected = np.flatnonzero(mark)
     written = np.flatnonzero(np.abs(grads).sum((0, 4)))
     touched, touched_bricks = sk.take_marked(mark, bricks)
-    assert len(touched) == len(expected) > 50 and np.array_equal(np.sort(touched), expected)
+    assert len(touched) == len(expected) > 50 and np.array_equal(touched, expected)  # in memory order
     assert set(written) <= set(touched)  # a touched vertex may get a zero gradient; none is missed
     by, bz = sk.brick_shape(grid.shape)[1:]
     i, j, k = np.unravel_index(touched, grid.shape[:3])
-    assert set(touched_bricks) == set(((i >> 2) * by + (j >> 2)) * bz + (k >> 2))
+    assert np.array_equal(touched_bricks, np.unique(((i >> 2) * by + (j >> 2)) * bz + (k >> 2)))
 
 
 def test_the_lazy_moving_average_is_the_dense_one():

@@ -5,7 +5,8 @@ and the occupancy of the cells whose vertices changed. Written here for the reas
 
 The grid (nx, ny, nz, 4) is cut into bricks of 4 x 4 x 4 vertices (``BRICK_SHIFT``): the backward pass marks each
 vertex it touches and its brick (:func:`brick_shape` bricks), so that finding the touched vertices scans the marked
-bricks only, and the moving average and the occupancy grid are kept per brick.
+bricks only (and lists them in memory order, as a scan of the whole grid would), and the moving average and the
+occupancy grid are kept per brick.
 
 The moving average is exact and lazy. Every ``ema_every`` steps the dense average would do ema += w (grid - ema)
 everywhere. A brick's grid only changes when a step touches it, so between two touches each of those updates saw the
@@ -21,7 +22,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-BRICK_SHIFT = 2  # a brick is 2**BRICK_SHIFT vertices along each axis
+# a brick is 2**BRICK_SHIFT vertices along each axis. voxel_kernels inlines it into numba's on-disk cache, which
+# watches its own file only: after changing it, delete the *.nbi / *.nbc files in nerfgym/field/__pycache__.
+BRICK_SHIFT = 2
 
 
 def brick_shape(shape: tuple[int, ...]) -> tuple[int, int, int]:
@@ -31,16 +34,19 @@ def brick_shape(shape: tuple[int, ...]) -> tuple[int, int, int]:
 
 @njit(parallel=True, cache=True)
 def take_marked(mark, bricks):
-    """(flat indices of the marked vertices, brick by brick; flat indices of the marked bricks): the non-zero entries
-    of ``mark`` (nx, ny, nz) inside the non-zero bricks of ``bricks`` (:func:`brick_shape`). Both are reset to 0."""
+    """(flat indices of the marked vertices, sorted; flat indices of the marked bricks, sorted): the non-zero entries
+    of ``mark`` (nx, ny, nz) inside the non-zero bricks of ``bricks`` (:func:`brick_shape`), found by scanning those
+    bricks only. Both are reset to 0. Sorted, so that the optimiser walks the grid in memory order."""
     nx, ny, nz = mark.shape
     bx, by, bz = bricks.shape
+    rows = np.zeros((bx, by), np.bool_)  # some brick of the row (a, b, :) is marked
     counts, brick_counts = np.zeros(bx, np.int64), np.zeros(bx, np.int64)
     for a in prange(bx):
         c, cb = 0, 0
         for b in range(by):
             for e in range(bz):
                 if bricks[a, b, e]:
+                    rows[a, b] = True
                     cb += 1
                     for i in range(a << BRICK_SHIFT, min((a + 1) << BRICK_SHIFT, nx)):
                         for j in range(b << BRICK_SHIFT, min((b + 1) << BRICK_SHIFT, ny)):
@@ -51,21 +57,26 @@ def take_marked(mark, bricks):
     starts[1:], brick_starts[1:] = np.cumsum(counts), np.cumsum(brick_counts)
     out, out_bricks = np.empty(starts[bx], np.int64), np.empty(brick_starts[bx], np.int64)
     for a in prange(bx):
-        q, qb = starts[a], brick_starts[a]
+        q = starts[a]
+        for i in range(a << BRICK_SHIFT, min((a + 1) << BRICK_SHIFT, nx)):  # in memory order: i, j, then k
+            for b in range(by):
+                if not rows[a, b]:
+                    continue
+                for j in range(b << BRICK_SHIFT, min((b + 1) << BRICK_SHIFT, ny)):
+                    for e in range(bz):
+                        if bricks[a, b, e]:
+                            for k in range(e << BRICK_SHIFT, min((e + 1) << BRICK_SHIFT, nz)):
+                                if mark[i, j, k]:
+                                    out[q] = (i * ny + j) * nz + k
+                                    mark[i, j, k] = 0
+                                    q += 1
+        qb = brick_starts[a]
         for b in range(by):
             for e in range(bz):
-                if not bricks[a, b, e]:
-                    continue
-                bricks[a, b, e] = 0
-                out_bricks[qb] = (a * by + b) * bz + e
-                qb += 1
-                for i in range(a << BRICK_SHIFT, min((a + 1) << BRICK_SHIFT, nx)):
-                    for j in range(b << BRICK_SHIFT, min((b + 1) << BRICK_SHIFT, ny)):
-                        for k in range(e << BRICK_SHIFT, min((e + 1) << BRICK_SHIFT, nz)):
-                            if mark[i, j, k]:
-                                out[q] = (i * ny + j) * nz + k
-                                mark[i, j, k] = 0
-                                q += 1
+                if bricks[a, b, e]:
+                    bricks[a, b, e] = 0
+                    out_bricks[qb] = (a * by + b) * bz + e
+                    qb += 1
     return out, out_bricks
 
 
@@ -134,6 +145,17 @@ def ema_catch_up(grid, ema, ema_k, bricks, count, keep):
                         ema[i, j, k, ch] = g + (ema[i, j, k, ch] - g) * factor
 
 
+@njit(inline="always")
+def _any_brick(flags, i0, i1, j0, j1, k0, k1):
+    """Whether a brick holding one of the vertices [i0, i1) x [j0, j1) x [k0, k1) is flagged."""
+    for a in range(i0 >> BRICK_SHIFT, ((i1 - 1) >> BRICK_SHIFT) + 1):
+        for b in range(j0 >> BRICK_SHIFT, ((j1 - 1) >> BRICK_SHIFT) + 1):
+            for c in range(k0 >> BRICK_SHIFT, ((k1 - 1) >> BRICK_SHIFT) + 1):
+                if flags[a, b, c]:
+                    return True
+    return False
+
+
 @njit(parallel=True, cache=True)
 def occupancy(grid, occ, changed, div, raw_threshold):
     """Update ``occ`` (ceil((nx-1)/div), ...) bool in place where the bricks ``changed`` (:func:`brick_shape` bool)
@@ -147,9 +169,7 @@ def occupancy(grid, occ, changed, div, raw_threshold):
             j0, j1 = b * div, min((b + 1) * div + 1, ny)
             for c in range(oz):
                 k0, k1 = c * div, min((c + 1) * div + 1, nz)
-                if not changed[i0 >> BRICK_SHIFT:((i1 - 1) >> BRICK_SHIFT) + 1,
-                               j0 >> BRICK_SHIFT:((j1 - 1) >> BRICK_SHIFT) + 1,
-                               k0 >> BRICK_SHIFT:((k1 - 1) >> BRICK_SHIFT) + 1].any():
+                if not _any_brick(changed, i0, i1, j0, j1, k0, k1):
                     continue
                 best = -1e30
                 for i in range(i0, i1):
