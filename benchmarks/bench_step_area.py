@@ -1,8 +1,8 @@
-"""Does a voxel fit's step cost grow with the grid? The same batch of rays on a grid of the default town's size and
-on one of ``--grid 6``'s, in one run.
+"""Does a voxel fit's step cost grow with the grid? The same batch of rays on the finest grid of two towns' fits
+(``--grids``, default the default town's, ``--grid 3``, and ``--grid 6``'s), in one run.
 
-Both grids have the default cell size (512 and 932 vertices along the side, 52 high: the finest grids of
-``nerfgym fit`` on the default town and on ``nerfgym town --grid 6``) and the same scene: a ground slab with boxes
+Both grids have the default cell size (512, 652, 932 or 1492 vertices along the side for ``nerfgym town --grid`` 3,
+4, 6 or 10, 52 high) and the same scene: a ground slab with boxes
 on it, coloured at random, the occupancy grid on. Each step casts ``--rays`` aerial rays at random points of the
 ground, as a fit's batch does, so that both grids see the same rays per step and touch about the same vertices.
 After ``--warmup`` steps, ``--blocks`` blocks of ``--steps`` steps are timed per part
@@ -10,7 +10,8 @@ After ``--warmup`` steps, ``--blocks`` blocks of ``--steps`` steps are timed per
 machine's speed varies). The figure is the ratio of the large grid's step to the small one's: 1.0 when a step's cost
 follows the rays alone.
 
-Run: python benchmarks/bench_step_area.py [--steps 16] [--blocks 4] [--warmup 32] [--rays 4096]
+Run: python benchmarks/bench_step_area.py [--steps 16] [--blocks 4] [--warmup 32] [--rays 4096] [--grids 3 6]
+(``--grids 3 10`` holds about 13 GB)
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from nerfgym.grid import raw_density
 
 COMMAND = "python benchmarks/bench_step_area.py"
 PARTS = ("kernel", "gather", "EMA", "optimiser", "upkeep")
-SIDES = {"--grid 3 (512 x 512 x 52)": 512, "--grid 6 (932 x 932 x 52)": 932}
+SIDES = {3: 512, 4: 652, 6: 932, 10: 1492}  # nerfgym town --grid G: its finest grid's vertices along a side
 CELL = 0.0215  # [m] the default town's finest cell: its 11 m box over 512 vertices
 
 
@@ -82,9 +83,11 @@ def main() -> None:
     parser.add_argument("--blocks", type=int, default=4, help="timed blocks per grid, the two grids in turn")
     parser.add_argument("--warmup", type=int, default=32)
     parser.add_argument("--rays", type=int, default=4096)
+    parser.add_argument("--grids", type=int, nargs=2, default=[3, 6], choices=sorted(SIDES),
+                        help="the two towns (nerfgym town --grid G) whose finest grids are compared")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
-    fields = {name: make_field(side, rng) for name, side in SIDES.items()}
+    fields = {f"--grid {g} ({SIDES[g]} x {SIDES[g]} x 52)": make_field(SIDES[g], rng) for g in args.grids}
     for field in fields.values():
         block(field, args.warmup, args.rays, rng)
     times: dict[str, list[dict[str, float]]] = {name: [] for name in fields}
@@ -97,9 +100,11 @@ def main() -> None:
     for name, ms in best.items():
         print(f"| {name} | " + " | ".join(f"{ms[p]:.1f}" for p in PARTS) + f" | {ms['step']:.1f} |")
     small, large = (ms["step"] for ms in best.values())
-    print(f"step cost, --grid 6 / --grid 3: {large / small:.2f}x (area {(932 - 1) ** 2 / (512 - 1) ** 2:.2f}x); "
+    (a, b), area = args.grids, (SIDES[args.grids[1]] - 1) ** 2 / (SIDES[args.grids[0]] - 1) ** 2
+    print(f"step cost, --grid {b} / --grid {a}: {large / small:.2f}x (area {area:.2f}x); "
           f"each figure the fastest of {args.blocks} blocks of {args.steps} steps")
-    print(f"reproduce: {COMMAND} --steps {args.steps} --blocks {args.blocks} --warmup {args.warmup} --rays {args.rays}")
+    print(f"reproduce: {COMMAND} --steps {args.steps} --blocks {args.blocks} --warmup {args.warmup} --rays {args.rays} "
+          f"--grids {a} {b}")
 
 
 if __name__ == "__main__":
