@@ -183,22 +183,29 @@ def test_the_lazy_moving_average_is_the_dense_one():
 
 
 def test_occupancy_follows_the_changed_bricks():
+    """The occupancy and its dilation, updated where bricks changed, are the dense passes' (scipy's dilation)."""
+    from scipy.ndimage import binary_dilation
+
     rng = np.random.default_rng(4)
-    grid = rng.normal(-2, 1, (13, 10, 7, 4)).astype(np.float32)
-    occ = np.zeros(((13 - 2) // 4 + 1, (10 - 2) // 4 + 1, (7 - 2) // 4 + 1), np.bool_)
+    grid = rng.normal(-2.5, 1, (13, 10, 7, 4)).astype(np.float32)
+    shape = ((13 - 2) // 4 + 1, (10 - 2) // 4 + 1, (7 - 2) // 4 + 1)
+    raw, occ = np.ones(shape, np.bool_), np.ones(shape, np.bool_)
     everything = np.ones(sk.brick_shape(grid.shape), np.bool_)
-    sk.occupancy(grid, occ, everything, 4, 0.0)
+    sk.occupancy(grid, raw, occ, everything, 4, 0.0)
     dense = np.array([[[grid[4 * a:4 * a + 5, 4 * b:4 * b + 5, 4 * c:4 * c + 5, 0].max() > 0 for c in
-                        range(occ.shape[2])] for b in range(occ.shape[1])] for a in range(occ.shape[0])])
-    assert np.array_equal(occ, dense) and 0 < occ.sum() < occ.size
+                        range(shape[2])] for b in range(shape[1])] for a in range(shape[0])])
+    assert np.array_equal(raw, dense) and 0 < raw.sum() < raw.size
+    assert np.array_equal(occ, binary_dilation(dense)) and occ.sum() > raw.sum()
+    grid[..., 0] = -5.0  # empty everywhere, every cell updated
+    sk.occupancy(grid, raw, occ, everything, 4, 0.0)
+    assert not raw.any() and not occ.any()
     grid[8, 4, 4, 0] = 5.0  # in brick (2, 1, 1): cells 1 and 2 along x, 0 and 1 along y and z hold it
-    grid[0, 0, 0, 0] = 5.0  # in no changed brick: its cell is left as it was
+    grid[0, 9, 6, 0] = 5.0  # in no changed brick: its cell is left as it was
     changed = np.zeros_like(everything)
     changed[2, 1, 1] = True
-    before = occ.copy()
-    sk.occupancy(grid, occ, changed, 4, 0.0)
-    assert occ[1:3, 0:2, 0:2].all() and occ[0, 0, 0] == before[0, 0, 0]
-    assert np.array_equal(np.delete(occ, [1, 2], 0), np.delete(before, [1, 2], 0))
+    sk.occupancy(grid, raw, occ, changed, 4, 0.0)
+    assert raw[1:3, 0:2, 0:2].all() and raw.sum() == 8
+    assert np.array_equal(occ, binary_dilation(raw))  # the dilation follows, into the neighbours too
 
 
 def test_clear_air_empties_haze_above_surfaces_only():

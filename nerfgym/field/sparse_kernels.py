@@ -1,6 +1,6 @@
 """Numba kernels of the voxel field's step that follow the vertices a step touched, not the grid's size: the gather
 of the touched vertices, the lazy Adam on them, the weights' moving average brought up to date where it is read,
-and the occupancy of the cells whose vertices changed. Written here for the reason
+and the occupancy (and its dilation) of the cells whose vertices changed. Written here for the reason
 :mod:`nerfgym.field.voxel_kernels` gives.
 
 The grid (nx, ny, nz, 4) is cut into bricks of 4 x 4 x 4 vertices (``BRICK_SHIFT``): the backward pass marks each
@@ -157,12 +157,15 @@ def _any_brick(flags, i0, i1, j0, j1, k0, k1):
 
 
 @njit(parallel=True, cache=True)
-def occupancy(grid, occ, changed, div, raw_threshold):
-    """Update ``occ`` (ceil((nx-1)/div), ...) bool in place where the bricks ``changed`` (:func:`brick_shape` bool)
-    hold one of a cell's vertices: a cell is occupied when its vertices' largest raw density exceeds
-    ``raw_threshold`` (:func:`nerfgym.grid.raw_density` of a density [1/m]). ``changed`` all true: every cell."""
+def occupancy(grid, occ_raw, occ, changed, div, raw_threshold):
+    """Update the occupancy grid in place where the bricks ``changed`` (:func:`brick_shape` bool) hold one of a cell's
+    vertices: ``occ_raw`` (ceil((nx-1)/div), ...) bool, a cell occupied when its vertices' largest raw density
+    exceeds ``raw_threshold`` (:func:`nerfgym.grid.raw_density` of a density [1/m]); and ``occ``, that dilated by one
+    cell along each axis (``scipy.ndimage.binary_dilation``'s default), in those cells and their neighbours.
+    ``changed`` all true: every cell."""
     nx, ny, nz = grid.shape[:3]
-    ox, oy, oz = occ.shape
+    ox, oy, oz = occ_raw.shape
+    redo = np.zeros((ox, oy, oz), np.bool_)
     for a in prange(ox):
         i0, i1 = a * div, min((a + 1) * div + 1, nx)
         for b in range(oy):
@@ -171,9 +174,21 @@ def occupancy(grid, occ, changed, div, raw_threshold):
                 k0, k1 = c * div, min((c + 1) * div + 1, nz)
                 if not _any_brick(changed, i0, i1, j0, j1, k0, k1):
                     continue
+                redo[a, b, c] = True
                 best = -1e30
                 for i in range(i0, i1):
                     for j in range(j0, j1):
                         for k in range(k0, k1):
                             best = max(best, grid[i, j, k, 0])
-                occ[a, b, c] = best > raw_threshold
+                occ_raw[a, b, c] = best > raw_threshold
+    for a in prange(ox):
+        for b in range(oy):
+            for c in range(oz):
+                if not (redo[a, b, c] or (a > 0 and redo[a - 1, b, c]) or (a < ox - 1 and redo[a + 1, b, c])
+                        or (b > 0 and redo[a, b - 1, c]) or (b < oy - 1 and redo[a, b + 1, c])
+                        or (c > 0 and redo[a, b, c - 1]) or (c < oz - 1 and redo[a, b, c + 1])):
+                    continue
+                occ[a, b, c] = (occ_raw[a, b, c] or (a > 0 and occ_raw[a - 1, b, c])
+                                or (a < ox - 1 and occ_raw[a + 1, b, c]) or (b > 0 and occ_raw[a, b - 1, c])
+                                or (b < oy - 1 and occ_raw[a, b + 1, c]) or (c > 0 and occ_raw[a, b, c - 1])
+                                or (c < oz - 1 and occ_raw[a, b, c + 1]))

@@ -153,13 +153,11 @@ class VoxelField:
         return n
 
     def update_occupancy(self) -> None:
-        """The occupancy grid, recomputed where the bricks changed since its last update, then dilated by one cell so
+        """The occupancy grid, recomputed where the bricks changed since its last update, and dilated by one cell so
         that surfaces can still grow into their neighbourhood."""
-        from scipy.ndimage import binary_dilation
-
-        sk.occupancy(self.grid, self.occ_raw, self.changed, OCC_DIV, raw_density(self.config.occupancy_threshold))
+        sk.occupancy(self.grid, self.occ_raw, self.occ, self.changed, OCC_DIV,
+                     raw_density(self.config.occupancy_threshold))
         self.changed[:] = False
-        self.occ = binary_dilation(self.occ_raw, iterations=1)
 
     # -- the interface the trainer uses ----------------------------------------------------------------
     def train_step(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, lr_scale, ray_grads):
