@@ -24,21 +24,13 @@ def load(run: str) -> dict:
     return json.loads((Path(run) / "results.json").read_text())
 
 
-def table_ii(run: str, seeds: set[int]) -> dict:
-    """Table II (trajectory number -> method -> cell with ``std``) over the driving stages of ``seeds``."""
-    from nerfgym.experiments.records import driving_tables
+def table_ii(runs: dict[str, dict[int, dict]], seeds: set[int]) -> dict:
+    """Table II (trajectory number -> method -> cell with ``std``) over ``seeds`` of a run's driving stages
+    (:func:`nerfgym.experiments.records.driving_tables`)."""
     from nerfgym.experiments.table_ii import TRAJECTORY
     from nerfgym.experiments.tables import aggregate
 
-    runs = driving_tables(Path(run))
     return {str(TRAJECTORY[route]): aggregate([by_seed[s] for s in sorted(seeds)]) for route, by_seed in runs.items()}
-
-
-def driving_seeds(run: str) -> set[int]:
-    """The seeds every driving stage of ``run`` ran for."""
-    from nerfgym.experiments.records import driving_tables
-
-    return set.intersection(*(set(by_seed) for by_seed in driving_tables(Path(run)).values()))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,8 +40,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     one, big = load(args.run_1), load(args.run_k)
     k = big["protocol"].get("scale", 1.0) / one["protocol"].get("scale", 1.0)
-    seeds = driving_seeds(args.run_1) & driving_seeds(args.run_k)
-    one["table_ii"], big["table_ii"] = table_ii(args.run_1, seeds), table_ii(args.run_k, seeds)
+    from nerfgym.experiments.records import driving_tables
+
+    drives = [driving_tables(Path(run)) for run in (args.run_1, args.run_k)]  # route -> seed -> table
+    seeds = set.intersection(*(set(by_seed) for runs in drives for by_seed in runs.values()))
+    one["table_ii"], big["table_ii"] = (table_ii(runs, seeds) for runs in drives)
     print(f"{args.run_k} at {k:g} times the scale of {args.run_1}; Table I over seeds {one['seeds']} and "
           f"{big['seeds']}, Table II over seeds {sorted(seeds)}")
     held = total = 0
