@@ -47,6 +47,7 @@ class VoxelField:
         self.grid = np.ascontiguousarray(grid, np.float32)
         self._ema = self.grid.copy()  # the moving average, lazy per brick (sparse_kernels): read it as self.ema
         self.ema_k = np.zeros(sk.brick_shape(shape), np.int64)  # the average's updates each brick holds
+        self._every_brick = np.arange(self.ema_k.size)  # what a read of the average catches up
         self.ema_count = 0  # the updates the dense average would have made
         self.m = np.zeros_like(self.grid)
         self.v = np.zeros_like(self.grid)
@@ -63,7 +64,7 @@ class VoxelField:
     @property
     def ema(self) -> np.ndarray:
         """The weights' exponential moving average (nx, ny, nz, 4), up to date (evaluation and the bake read it)."""
-        sk.ema_catch_up(self.grid, self._ema, self.ema_k, np.arange(self.ema_k.size), self.ema_count, self._keep)
+        sk.ema_catch_up(self.grid, self._ema, self.ema_k, self._every_brick, self.ema_count, self._keep)
         return self._ema
 
     @ema.setter
