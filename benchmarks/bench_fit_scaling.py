@@ -66,8 +66,9 @@ def street_psnr(scene: Path, ground: Path) -> float:
     return float(np.mean([psnr(a / 255.0, b / 255.0) for a, b in zip(rgb, ds.images[pick], strict=True)]))
 
 
-def one_grid(grid: int, out: Path, steps: int) -> dict:
-    """Town, fit and bake of ``--grid grid`` at the default town's density, cell size and per-pixel budget."""
+def plan(grid: int, steps: int) -> dict:
+    """``--grid grid``'s town and fit at the default town's flight density, cell size and per-pixel budget (``steps``
+    for ``--grid 3``): its box area, lawnmower and orbit, images, fit steps, upsampling steps and resolution."""
     def area(g: int) -> float:
         b = build_town(TownConfig(grid=g)).bounds
         return float((b[2] - b[0]) * (b[3] - b[1]))
@@ -78,18 +79,33 @@ def one_grid(grid: int, out: Path, steps: int) -> dict:
     images = lawnmower**2 + orbit
     scale = images / (cap.lawnmower**2 + cap.orbit)  # rays per training pixel held: steps grow with the images
     fit_steps = round(steps * scale)
-    upsample = [str(round(s * fit_steps / fit.max_steps)) for s in fit.upsample_steps]
+    return {"area_m2": box_area, "lawnmower": lawnmower, "orbit": orbit, "images": images, "steps": fit_steps,
+            "upsample": [round(s * fit_steps / fit.max_steps) for s in fit.upsample_steps],
+            "resolution": round(fit.resolution * side)}
+
+
+def town_args(grid: int, p: dict, out: Path) -> list[str]:
+    """``nerfgym town``'s arguments for the plan ``p`` of ``--grid grid``."""
+    return ["town", "--grid", str(grid), "--scenario", "1", "--lawnmower", str(p["lawnmower"]), "--orbit",
+            str(p["orbit"]), "--out", str(out)]
+
+
+def fit_args(p: dict, aerial: Path, out: Path) -> list[str]:
+    """``nerfgym fit``'s arguments for the plan ``p`` (no held-out curve: one evaluation at the end)."""
+    return ["fit", str(aerial), "--out", str(out), "--quiet", "--max-steps", str(p["steps"]), "--max-minutes", "600",
+            "--resolution", str(p["resolution"]), "--upsample-steps", *map(str, p["upsample"]), "--eval-every",
+            str(10**9)]
+
+
+def one_grid(grid: int, out: Path, steps: int) -> dict:
+    """Town, fit and bake of ``--grid grid`` at the default town's density, cell size and per-pixel budget."""
+    p = plan(grid, steps)
     folder = out / f"grid{grid}"
     folder.mkdir(parents=True, exist_ok=True)
-    row: dict = {"grid": grid, "area_m2": box_area, "images": images, "steps": fit_steps,
-                 "resolution": round(fit.resolution * side)}
-    row["town_s"], row["town_gb"] = run_stage(
-        ["town", "--grid", str(grid), "--scenario", "1", "--lawnmower", str(lawnmower), "--orbit", str(orbit),
-         "--out", str(folder / "town")], folder / "town.log")
-    row["fit_s"], row["fit_gb"] = run_stage(
-        ["fit", str(folder / "town" / "aerial"), "--out", str(folder / "field"), "--quiet", "--max-steps",
-         str(fit_steps), "--max-minutes", "600", "--resolution", str(row["resolution"]), "--upsample-steps",
-         *upsample, "--eval-every", str(10**9)], folder / "fit.log")
+    row: dict = {"grid": grid, **{k: p[k] for k in ("area_m2", "images", "steps", "resolution")}}
+    row["town_s"], row["town_gb"] = run_stage(town_args(grid, p, folder / "town"), folder / "town.log")
+    row["fit_s"], row["fit_gb"] = run_stage(fit_args(p, folder / "town" / "aerial", folder / "field"),
+                                            folder / "fit.log")
     row["bake_s"], row["bake_gb"] = run_stage(["bake", str(folder / "field"), "--out", str(folder / "scene")],
                                               folder / "bake.log")
     metrics = json.loads((folder / "field" / "metrics.json").read_text())["metrics"]

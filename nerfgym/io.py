@@ -67,9 +67,10 @@ def write_npz_artifact(path: str | os.PathLike, header: dict, arrays: dict[str, 
 
 
 def read_npz_artifact(path: str | os.PathLike, fmt: str, version: int, what: str, arrays: bool = True,
-                      hint: str = "") -> tuple[dict, dict[str, np.ndarray]]:
+                      hint: str = "", skip: tuple[str, ...] = ()) -> tuple[dict, dict[str, np.ndarray]]:
     """(header, arrays) of a file written by :func:`write_npz_artifact`; the format and version are
-    checked before any array is read (``arrays=False`` reads none). ArtifactError names the file."""
+    checked before any array is read (``arrays=False`` reads none, ``skip`` names arrays not to read).
+    ArtifactError names the file."""
     import zipfile
 
     path = Path(path)
@@ -80,7 +81,7 @@ def read_npz_artifact(path: str | os.PathLike, fmt: str, version: int, what: str
                 got = (header.get("format"), header.get("format_version")) if isinstance(header, dict) else (None, None)
                 raise ArtifactError(f"{path}: format {got[0]!r} version {got[1]!r}, expected {fmt!r} version "
                                     f"{version}{'; ' + hint if hint else ''}")
-            data = {k: z[k] for k in z.files if k != "header"} if arrays else {}
+            data = {k: z[k] for k in z.files if k != "header" and k not in skip} if arrays else {}
     except FileNotFoundError:
         raise ArtifactError(f"{path}: {what} not found{' (' + hint + ')' if hint else ''}") from None
     except (zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError, UnicodeDecodeError) as e:

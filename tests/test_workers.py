@@ -20,9 +20,10 @@ Stages(Path(sys.argv[1]), quiet=True).run_many([(name, {}, functools.partial(tim
 """
 
 
-def kill_and_check(cmd: list[str], workers: int, wait: float) -> None:
-    """Start ``cmd``, wait (at most ``wait`` s) until it has ``workers`` child processes, SIGKILL it, and check that
-    every one of its descendants is gone within 10 s."""
+def kill_and_check(cmd: list[str], workers: int, wait: float, match: str = "multiprocessing",
+                   grace: float = 10.0) -> None:
+    """Start ``cmd``, wait (at most ``wait`` s) until it has ``workers`` descendant processes whose command line
+    holds ``match``, SIGKILL it, and check that every one of its descendants is gone within ``grace`` s."""
     parent = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + wait
@@ -32,12 +33,12 @@ def kill_and_check(cmd: list[str], workers: int, wait: float) -> None:
             assert time.monotonic() < deadline, f"{cmd} started {len(children)} of {workers} workers in {wait} s"
             time.sleep(0.5)
             children = [c for c in psutil.Process(parent.pid).children(recursive=True)
-                        if "multiprocessing" in " ".join(c.cmdline())]
+                        if match in " ".join(c.cmdline())]
         everyone = psutil.Process(parent.pid).children(recursive=True)
         time.sleep(1.0)  # the workers are set up and waiting on their tasks
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait()
-        gone, alive = psutil.wait_procs(everyone, timeout=10)
+        gone, alive = psutil.wait_procs(everyone, timeout=grace)
         assert not alive, f"{len(alive)} of {len(everyone)} children outlived their killed parent: {alive}"
     finally:
         for c in psutil.Process().children(recursive=True):

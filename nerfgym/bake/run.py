@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import replace
 from pathlib import Path
 
 from nerfgym.bake.config import SurfaceBakeConfig
@@ -72,7 +71,7 @@ def bake_run(run: str | os.PathLike, out: str | os.PathLike, surface: SurfaceBak
     if Path(fitted.dataset).exists():
         ds = load_transforms(fitted.dataset)
         train, _ = split(len(ds), fitted.config.holdout_every)
-        aerial = replace(ds, images=ds.images[train], c2w=ds.c2w[train], K=ds.K[train])
+        aerial = ds.subset(train)
     else:
         warnings.warn(f"{fitted.dataset}: the run's aerial dataset is gone; the surfaces' colours are fitted to the "
                       "field's street-level renders alone", stacklevel=2)

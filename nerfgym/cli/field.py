@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import argparse
 
-from nerfgym.cli.args import CommandParser, add_config_args, config_from_args, natural, positive_int
+from nerfgym.cli.args import (
+    CommandParser,
+    add_config_args,
+    config_from_args,
+    natural,
+    nonnegative_float,
+    positive_int,
+)
 
 
 def add_fit(sub: argparse._SubParsersAction) -> None:
@@ -27,6 +34,17 @@ def add_fit(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--seed", type=natural, default=0,
                         help="seed of ray sampling, jitter and initialisation (default: 0)")
+    tiles = parser.add_argument_group("tiles", "a town larger than one fit: fit it as overlapping tiles, each on the "
+                                      "views that see it, stitched into one field (RUN/tiles.json, RUN/tile_K/)")
+    tiles.add_argument("--tiles", type=positive_int, default=1, help="tiles to cut the scene box into (default: 1, "
+                       "one fit)")
+    tiles.add_argument("--tile-overlap", type=nonnegative_float, default=None, metavar="M",
+                       help="metres each tile is fitted beyond its core on every side (default: the scene box's "
+                            "height)")
+    tiles.add_argument("--executor", choices=("sequential", "ray"), default="sequential",
+                       help="fit the tiles one after another (default) or as Ray tasks (needs Ray: the rllib extra)")
+    tiles.add_argument("--ray-address", default=None, help="a running Ray cluster's address (default: a local "
+                       "cluster over this machine's cores); its workers must see DATASET and RUN at the same paths")
     add_config_args(parser, FieldConfig)
     parser.set_defaults(func=run_fit)
 
@@ -40,14 +58,22 @@ def configure_fit(parser: CommandParser, args: argparse.Namespace) -> None:
 
 def run_fit(args: argparse.Namespace) -> None:
     from nerfgym.field.evaluate import evaluate
+    from nerfgym.field.tiles import fit_tiles
     from nerfgym.field.trainer import Trainer
 
-    trainer = Trainer(args.dataset, args.out, args.field_config, roads=args.roads, seed=args.seed)
-    for note in trainer.notes:
-        print(f"nerfgym fit: {note}")
-    if trainer.resume():
-        print(f"resuming {args.out} at step {trainer.step} ({trainer.elapsed:.0f} s)")
-    trainer.run(progress=not args.quiet)
+    if args.tiles > 1:
+        spec = fit_tiles(args.dataset, args.out, args.field_config, args.tiles, args.tile_overlap, args.roads,
+                         args.seed, args.executor, args.ray_address, progress=not args.quiet)
+        trainer = Trainer.from_run(args.out)
+        print(f"fitted {len(spec['tiles'])} tiles ({spec['overlap']:.2f} m overlap) and stitched them: "
+              + ", ".join(f"{t['run']} {t['steps']} steps in {t['seconds']:.0f} s" for t in spec["tiles"]))
+    else:
+        trainer = Trainer(args.dataset, args.out, args.field_config, roads=args.roads, seed=args.seed)
+        for note in trainer.notes:
+            print(f"nerfgym fit: {note}")
+        if trainer.resume():
+            print(f"resuming {args.out} at step {trainer.step} ({trainer.elapsed:.0f} s)")
+        trainer.run(progress=not args.quiet)
     metrics = evaluate(args.out, trainer=trainer)
     held = metrics["aerial_holdout"]
     print(f"fit {args.out}: {trainer.step} steps in {trainer.elapsed:.0f} s at scene scale {trainer.scale:g}, "

@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +56,15 @@ class Dataset:
 
     def __len__(self) -> int:
         return len(self.images)
+
+    def subset(self, idx: np.ndarray) -> Dataset:
+        """The frames ``idx`` (indices into this dataset), in that order, with everything else kept."""
+        def take(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[idx]
+
+        return replace(self, images=self.images[idx], K=self.K[idx], c2w=self.c2w[idx], depth=take(self.depth),
+                       true_c2w=take(self.true_c2w), semantics=take(self.semantics),
+                       file_paths=[self.file_paths[i] for i in idx] if self.file_paths else [])
 
     def camera(self, i: int) -> Camera:
         """Frame ``i``'s intrinsics as a :class:`Camera`."""

@@ -86,12 +86,14 @@ def render_image(field, c2w: np.ndarray, camera: Camera) -> tuple[np.ndarray, np
     return rgb[0], depth[0], acc[0]
 
 
-def read_checkpoint(path: str | os.PathLike, arrays: bool = True) -> tuple[dict, dict[str, np.ndarray]]:
+def read_checkpoint(path: str | os.PathLike, arrays: bool = True,
+                    skip: tuple[str, ...] = ()) -> tuple[dict, dict[str, np.ndarray]]:
     """Read and validate a checkpoint: (header, arrays). Raises ArtifactError if truncated or corrupt.
 
-    With ``arrays=False`` only the header is read (the arrays of a 512-vertex grid are ~1 GB).
+    With ``arrays=False`` only the header is read (the arrays of a 512-vertex grid are ~1 GB); ``skip`` names
+    arrays not to read.
     """
-    return read_npz_artifact(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", arrays)
+    return read_npz_artifact(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", arrays, skip=skip)
 
 
 def checkpoint_scale(header: dict) -> float:

@@ -4,7 +4,8 @@ Besides what resuming needs, a checkpoint's header carries the config, the scene
 background colours, the road colour, the town config and the text of the road network and the town
 layout (``scene.json``) found beside the dataset. :func:`load_field` restores the field from that
 alone, so a run bakes and renders after its dataset has moved or gone; only fitting, and the held-out
-aerial views of :func:`nerfgym.field.evaluate.evaluate`, read the aerial images.
+aerial views of :func:`nerfgym.field.evaluate.evaluate`, read the aerial images. A tiled run folder
+(:mod:`nerfgym.field.tiles`) loads as one field, its tiles stitched.
 """
 
 from __future__ import annotations
@@ -19,7 +20,10 @@ import numpy as np
 from nerfgym.errors import ArtifactError
 from nerfgym.field.backend import CHECKPOINT, checkpoint_scale, make_backend, read_checkpoint
 from nerfgym.field.config import FieldConfig
+from nerfgym.field.tiles import TILES_FILE, read_tiles, stitch_into
 from nerfgym.scale import at_scale
+
+TRAINING_ONLY = ("field/m", "field/v")  # the voxel grid's Adam moments, which rendering and baking do not read
 
 
 @dataclass(frozen=True)
@@ -64,6 +68,14 @@ def load_field(run: str | os.PathLike) -> FittedField:
     the dataset it was fitted on, as fitting does, and ArtifactError says so if that dataset is gone.
     """
     path = Path(run) / CHECKPOINT
+    if (Path(run) / TILES_FILE).exists():  # a tiled fit: its tiles stitched into one field of the whole box
+        spec = read_tiles(run)
+        header, _ = read_checkpoint(Path(run) / spec["tiles"][0]["run"] / CHECKPOINT, arrays=False)
+        header = {**header, "box": spec["box"], "config": spec["config"], "dataset": spec["dataset"]}
+        field = make_backend(FieldConfig.from_dict(spec["config"]), np.asarray(spec["box"], np.float64),
+                             np.asarray(header["background"][2]), scale=spec["scale"])
+        header["step"] = stitch_into(field, run, spec)[0]
+        return FittedField.from_header(header, field)
     header, _ = read_checkpoint(path, arrays=False)
     if "background" not in header:
         dataset = Path(header["dataset"])
@@ -75,7 +87,7 @@ def load_field(run: str | os.PathLike) -> FittedField:
 
         trainer = Trainer.from_run(run)
         return FittedField.from_header(trainer.header(), trainer.field)
-    header, arrays = read_checkpoint(path)
+    header, arrays = read_checkpoint(path, skip=TRAINING_ONLY)
     config = FieldConfig.from_dict(header["config"])
     field = make_backend(config, np.asarray(header["box"], np.float64), np.asarray(header["background"][2]),
                          scale=checkpoint_scale(header))

@@ -43,6 +43,7 @@ from nerfgym.field.rays import (
     world_rays,
 )
 from nerfgym.field.scene import scene_box, scene_scale, split
+from nerfgym.field.tiles import TILES_FILE, TileRegion, ground_points, read_tiles, stitch_into
 from nerfgym.io import atomic_write_json, write_npz_artifact
 from nerfgym.scale import at_scale, check_scale
 from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
@@ -53,10 +54,12 @@ class Trainer:
     """Holds the dataset, the field, the pose corrections and the RNG; :meth:`run` trains."""
 
     def __init__(self, dataset: str | os.PathLike, out: str | os.PathLike, config: FieldConfig,
-                 roads: str | os.PathLike | None = None, seed: int = 0, scale: float | None = None) -> None:
+                 roads: str | os.PathLike | None = None, seed: int = 0, scale: float | None = None,
+                 tile: TileRegion | None = None) -> None:
         """``seed``: of ray sampling, jitter and initialisation (kept in the checkpoint beside the config).
         ``scale``: the scene's (:mod:`nerfgym.scale`); None: the dataset's (:func:`scene_scale`). The options of
-        ``config`` that follow the scale and were left None are resolved for it (``self.config``)."""
+        ``config`` that follow the scale and were left None are resolved for it (``self.config``). ``tile``: fit
+        that tile of the scene box alone (:mod:`nerfgym.field.tiles`), on the views and rays that see it."""
         from nerfgym.town.drivable import DrivableSurface
         from nerfgym.town.roads import load_road_network
 
@@ -75,7 +78,8 @@ class Trainer:
         self.camera = self.ds.camera(0)
         self.pose_refine = (bool(self.ds.metadata.get("pose_noise")) if config.pose_refine is None
                             else config.pose_refine)
-        self.box = scene_box(self.ds, self.scale)
+        self.tile = tile
+        self.box = scene_box(self.ds, self.scale) if tile is None else tile.box
         self.train_idx, self.held_idx = split(len(self.ds), config.holdout_every)
         self.rng = np.random.default_rng(seed)
         self.images = self.ds.images.astype(np.float32) / 255.0
@@ -95,25 +99,60 @@ class Trainer:
         self.road_colour = (estimate_road_colour(self.road, train_img, self.ds.c2w[self.train_idx], self.camera,
                                                  np.random.default_rng([seed, 1]))
                             if self.road is not None else None)
-        ground = (estimate_border_colour(self.box, config.ground_band, train_img, self.ds.c2w[self.train_idx],
-                                         self.camera, np.random.default_rng([seed, 2]))
+        ground = (estimate_border_colour(scene_box(self.ds, self.scale), config.ground_band, train_img,
+                                         self.ds.c2w[self.train_idx], self.camera, np.random.default_rng([seed, 2]))
                   if config.ground_band > 0 else None)
         if ground is None:  # no band asked for, or no view sees it: the median of every pixel
             ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
+        self.tile_rays = None if tile is None else self._keep_tile(tile)
         self.field = make_backend(config, self.box, ground, seed, self.scale)
         self.poses = PoseAdam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
         self.history: list[dict] = []
         self.profile: StepProfile | None = None  # set to time each part of a step (benchmarks/bench_field.py)
 
+    def _keep_tile(self, tile: TileRegion) -> tuple[np.ndarray, np.ndarray]:
+        """Keep the views, prior points and pixels that see ``tile``: the training pixels whose ground point falls in
+        its box and the held-out ones in its core. Returns both, as flat indices into (views, pixels) of the
+        views kept."""
+        pixels: list[list[np.ndarray]] = [[], []]
+        views: list[list[int]] = [[], []]
+        for which, idx in enumerate((self.train_idx, self.held_idx)):
+            for i in idx:
+                xy, down = ground_points(self.ds.c2w[i], self.dirs_cam)
+                keep = np.flatnonzero(down & tile.inside(xy, core=which == 1))
+                if len(keep):
+                    views[which].append(int(i))
+                    pixels[which].append(keep)
+        kept = np.array(sorted(views[0] + views[1]), np.int64)
+        remap = np.full(len(self.ds), -1, np.int64)
+        remap[kept] = np.arange(len(kept))
+        self.ds, self.images = self.ds.subset(kept), self.images[kept]
+        self.train_idx, self.held_idx = remap[views[0]], remap[views[1]]
+        if self.points is not None:
+            p = self.points
+            keep = tile.inside(p.xyz[p.point, :2]) & (remap[p.frame] >= 0)
+            self.points = replace(p, point=p.point[keep], frame=remap[p.frame[keep]]) if keep.any() else None
+        n_pix = self.camera.width * self.camera.height
+        return tuple(np.concatenate([remap[v] * n_pix + k for v, k in zip(views[w], pixels[w], strict=True)]
+                                    or [np.zeros(0, np.int64)]) for w in (0, 1))  # type: ignore[return-value]
+
     # -- checkpoints -----------------------------------------------------------------------------------
     @classmethod
     def from_run(cls, run: str | os.PathLike) -> Trainer:
         """The trainer of a run folder, restored from its checkpoint and the dataset that names (which must
         be where it was)."""
+        if (Path(run) / TILES_FILE).exists():  # a tiled fit: one trainer of the whole box, holding the tiles stitched
+            spec = read_tiles(run)
+            trainer = cls(spec["dataset"], run, FieldConfig.from_dict(spec["config"]), roads=spec["roads"],
+                          seed=spec["seed"], scale=spec["scale"])
+            trainer.step, trainer.elapsed = stitch_into(trainer.field, run, spec)
+            return trainer
         header, _ = read_checkpoint(Path(run) / CHECKPOINT, arrays=False)
+        tile = header.get("tile")
         trainer = cls(header["dataset"], run, FieldConfig.from_dict(header["config"]), roads=header.get("roads"),
-                      seed=checkpoint_seed(header), scale=checkpoint_scale(header))
+                      seed=checkpoint_seed(header), scale=checkpoint_scale(header),
+                      tile=None if tile is None else TileRegion.from_dict(tile))
         trainer.resume()
         return trainer
 
@@ -127,7 +166,8 @@ class Trainer:
                 "background": [c.tolist() for c in self.field.background],
                 "road_colour": None if self.road_colour is None else self.road_colour.tolist(),
                 "town": self.town, "road_network_json": self.road_network_json, "scene_json": self.scene_json,
-                "rng": self.rng.bit_generator.state, "history": self.history, "pose_t": self.poses.t}
+                "rng": self.rng.bit_generator.state, "history": self.history, "pose_t": self.poses.t,
+                "tile": None if self.tile is None else self.tile.to_dict()}
 
     def save(self) -> None:
         arrays = {f"field/{k}": v for k, v in self.field.state().items()}
@@ -163,9 +203,14 @@ class Trainer:
     def batch(self, images: np.ndarray | None = None, prior: bool = True):
         """A training batch: image rays (from ``images``, default the training set), then prior rays."""
         cfg, rng = self.config, self.rng
-        pool = self.train_idx if images is None else images
-        img = pool[rng.integers(0, len(pool), cfg.batch_rays)]
-        pix = rng.integers(0, self.camera.width * self.camera.height, cfg.batch_rays)
+        n_pix = self.camera.width * self.camera.height
+        if self.tile_rays is None:
+            pool = self.train_idx if images is None else images
+            img = pool[rng.integers(0, len(pool), cfg.batch_rays)]
+            pix = rng.integers(0, n_pix, cfg.batch_rays)
+        else:  # a tile's: its own pixels of its training views (of its held-out views for any other ``images``)
+            pool = self.tile_rays[0 if images is None else 1]
+            img, pix = np.divmod(pool[rng.integers(0, len(pool), cfg.batch_rays)], n_pix)
         poses = self.current_poses()
         o, d = world_rays(poses, img, self.dirs_cam[pix])
         n = len(img)
@@ -181,8 +226,9 @@ class Trainer:
             if k and self.drivable is not None:
                 po[:k], pd[:k], pdepth[:k] = street_prior_rays(points[:k], heading[:k], cfg.road_prior_street_height,
                                                                rng, self.drivable)
-            parts.append((po, pd, np.tile(self.road_colour, (n, 1)), pdepth, np.full(n, cfg.road_prior_weight),
-                          np.full(n, cfg.road_prior_depth_weight)))
+            keep = slice(None) if self.tile is None else self.tile.inside(points)  # a tile's: those in its box
+            parts.append((po[keep], pd[keep], np.tile(self.road_colour, (n, 1))[keep], pdepth[keep],
+                          np.full(n, cfg.road_prior_weight)[keep], np.full(n, cfg.road_prior_depth_weight)[keep]))
         if prior and self.points is not None:
             n = max(1, int(cfg.batch_rays * cfg.points_prior_fraction))
             pair = rng.integers(0, len(self.points.frame), n)
@@ -230,17 +276,22 @@ class Trainer:
         scores = []
         for i in self.held_idx:
             rgb, _, _ = render_image(self.field, poses[i], self.camera)
-            scores.append(psnr(rgb, self.images[i]))
-        return float(np.mean(scores))
+            mask = None  # a tile's views are scored on the pixels of its core
+            if self.tile_rays is not None:
+                mask = np.zeros(rgb.shape[:2], bool)
+                mask.reshape(-1)[self.tile_rays[1][self.tile_rays[1] // mask.size == i] % mask.size] = True
+            scores.append(psnr(rgb, self.images[i], mask))
+        return float(np.mean(scores)) if scores else float("nan")
 
-    def run(self, progress: bool = True, stop_after: int | None = None, save: bool = True) -> list[dict]:
+    def run(self, progress: bool = True, stop_after: int | None = None, save: bool = True,
+            desc: str = "fit") -> list[dict]:
         """Train until max_steps or max_minutes (or ``stop_after`` more steps); returns the history.
 
         Each history entry has the wall time ``seconds`` and ``train_seconds``, which leaves out the
         held-out evaluations themselves.
         """
         cfg = self.config
-        bar = tqdm(total=cfg.max_steps, initial=self.step, desc="fit", unit="step", disable=not progress)
+        bar = tqdm(total=cfg.max_steps, initial=self.step, desc=desc, unit="step", disable=not progress)
         last_ckpt = time.perf_counter()
         if self.profile is not None:
             self.field.profile = self.profile  # the field times its own parts

@@ -49,17 +49,27 @@ class VoxelField:
         self.ema_k = np.zeros(sk.brick_shape(shape), np.int64)  # the average's updates each brick holds
         self._every_brick = np.arange(self.ema_k.size)  # what a read of the average catches up
         self.ema_count = 0  # the updates the dense average would have made
-        self.m = np.zeros_like(self.grid)
-        self.v = np.zeros_like(self.grid)
-        self.grads = np.zeros((self.config.threads, *self.grid.shape), np.float32)
-        self.mark = np.zeros(shape, np.uint8)
-        self.bricks = np.zeros(sk.brick_shape(shape), np.uint8)  # the bricks of the marked vertices
+        # Adam's moments and the backward pass's buffers, made by the first step (a field loaded to render needs none)
+        self.m: np.ndarray | None = None
+        self.v: np.ndarray | None = None
+        self.grads: np.ndarray | None = None
         self.changed = np.ones(sk.brick_shape(shape), np.bool_)  # the bricks changed since the occupancy's update
         self.occ_raw = np.ones(tuple((n - 2) // OCC_DIV + 1 for n in shape), np.bool_)  # all occupied at first
         self.occ = self.occ_raw.copy()  # dilated
         self._no_free = np.zeros((self.config.threads, 0, 0, 0), np.uint16)
         final = self.config.free_space > 0 and shape == self._shape(self.config.resolution)
         self.free = np.zeros((self.config.threads, *shape), np.uint16) if final else self._no_free
+
+    def _training_buffers(self) -> None:
+        """Make Adam's moments (zero, unless a checkpoint gave them) and the backward pass's gradient buffers, the
+        vertices' marks and their bricks', the first time a step needs them."""
+        shape = self.grid.shape[:3]
+        if self.m is None or self.v is None:
+            self.m, self.v = np.zeros_like(self.grid), np.zeros_like(self.grid)
+        if self.grads is None:
+            self.grads = np.zeros((self.config.threads, *self.grid.shape), np.float32)
+            self.mark = np.zeros(shape, np.uint8)
+            self.bricks = np.zeros(sk.brick_shape(shape), np.uint8)  # the bricks of the marked vertices
 
     @property
     def ema(self) -> np.ndarray:
@@ -153,6 +163,17 @@ class VoxelField:
             g[..., 0][carve] = np.minimum(g[..., 0][carve], floor)
         return n
 
+    def load_grid(self, grid: np.ndarray, ema: np.ndarray) -> None:
+        """Hold ``grid`` and ``ema`` (raw, at the finest stage's shape) as the weights and their average, with Adam
+        afresh: a grid fitted elsewhere (the tiles a tiled fit stitches, :mod:`nerfgym.field.tiles`)."""
+        shape = (*self._shape(self.config.resolution), 4)
+        if grid.shape != shape or ema.shape != shape:
+            raise ValueError(f"VoxelField.load_grid: grids of {shape} expected, got {grid.shape} and {ema.shape}")
+        self.stage = self.config.coarse_stages
+        self._allocate(grid.shape[:3], grid)
+        self.ema = ema
+        self.update_occupancy()
+
     def update_occupancy(self) -> None:
         """The occupancy grid, recomputed where the bricks changed since its last update, and dilated by one cell so
         that surfaces can still grow into their neighbourhood."""
@@ -168,6 +189,7 @@ class VoxelField:
         ``ray_grads``).
         """
         self.step += 1
+        self._training_buffers()
         cfg = self.config
         n = len(origins)
         rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
@@ -214,6 +236,7 @@ class VoxelField:
 
     def ray_gradients(self, origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth):
         """dL/d(origin), dL/d(direction) (R, 3) of a batch, with the grid left unchanged."""
+        self._training_buffers()
         n = len(origins)
         rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
@@ -240,14 +263,18 @@ class VoxelField:
 
     def state(self) -> dict[str, np.ndarray]:
         """Everything needed to resume training, as arrays."""
+        fresh = np.zeros_like(self.grid)  # Adam's moments before its first step
         # the average as it is kept (lazy), so that a resumed fit goes on exactly as one never stopped
-        return {"grid": self.grid, "ema": self._ema, "ema_k": self.ema_k, "m": self.m, "v": self.v,
-                "occ": self.occ, "meta": np.array([self.step, self.stage, self.ema_count])}
+        return {"grid": self.grid, "ema": self._ema, "ema_k": self.ema_k, "m": fresh if self.m is None else self.m,
+                "v": fresh if self.v is None else self.v, "occ": self.occ,
+                "meta": np.array([self.step, self.stage, self.ema_count])}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         meta = [int(x) for x in state["meta"]]
         self.step, self.stage = meta[:2]
         self._allocate(state["grid"].shape[:3], state["grid"])
-        self._ema, self.m, self.v, self.occ = (np.ascontiguousarray(state[k]) for k in ("ema", "m", "v", "occ"))
+        self._ema, self.occ = np.ascontiguousarray(state["ema"]), np.ascontiguousarray(state["occ"])
+        if "m" in state:  # else (a field loaded to render, not to train on) Adam starts afresh if it ever steps
+            self.m, self.v = np.ascontiguousarray(state["m"]), np.ascontiguousarray(state["v"])
         if "ema_k" in state:  # else a checkpoint from before the lazy average: its average is up to date
             self.ema_count, self.ema_k = meta[2], np.ascontiguousarray(state["ema_k"])
