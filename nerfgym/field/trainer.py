@@ -82,7 +82,6 @@ class Trainer:
         self.box = scene_box(self.ds, self.scale) if tile is None else tile.box
         self.train_idx, self.held_idx = split(len(self.ds), config.holdout_every)
         self.rng = np.random.default_rng(seed)
-        self.images = self.ds.images.astype(np.float32) / 255.0
         self.dirs_cam = pixel_directions(self.camera)
         self.road = load_road_network(self.roads_path) if config.road_prior else None
         self.points = (SeenPoints.load(self.ds.path.parent / POINTS_FILE, self.train_idx)
@@ -104,7 +103,9 @@ class Trainer:
                   if config.ground_band > 0 else None)
         if ground is None:  # no band asked for, or no view sees it: the median of every pixel
             ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
+        del train_img
         self.tile_rays = None if tile is None else self._keep_tile(tile)
+        self.images = self.ds.images.astype(np.float32) / 255.0
         self.field = make_backend(config, self.box, ground, seed, self.scale)
         self.poses = PoseAdam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
@@ -127,7 +128,7 @@ class Trainer:
         kept = np.array(sorted(views[0] + views[1]), np.int64)
         remap = np.full(len(self.ds), -1, np.int64)
         remap[kept] = np.arange(len(kept))
-        self.ds, self.images = self.ds.subset(kept), self.images[kept]
+        self.ds = self.ds.subset(kept)
         self.train_idx, self.held_idx = remap[views[0]], remap[views[1]]
         if self.points is not None:
             p = self.points
