@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 from dataclasses import replace
 
@@ -137,6 +138,10 @@ def test_tiles_refuse_the_hash_grid_and_a_missing_ray(tiny_aerial, tmp_path):
         fit_tiles(tiny_aerial / "aerial", tmp_path, replace(TINY_FIT, backend="hashgrid"), 2, progress=False)
     with pytest.raises(ConfigError, match="executor must be one of"):
         fit_tiles(tiny_aerial / "aerial", tmp_path, TINY_FIT, 2, executor="dask", progress=False)
+    if importlib.util.find_spec("ray") is None:  # the default venv: said before any work
+        with pytest.raises(ConfigError, match=r"--executor ray needs Ray: pip install 'nerfgym\[rllib\]'"):
+            fit_tiles(tiny_aerial / "aerial", tmp_path, TINY_FIT, 2, executor="ray", progress=False)
+        assert not (tmp_path / "tiles.json").exists()
 
 
 def test_an_unfinished_tile_is_named(tiled, tmp_path):

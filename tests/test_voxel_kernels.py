@@ -71,12 +71,12 @@ def test_numba_gradients_match_torch_autograd():
     target_depth = rng.uniform(0.5, 1.5, 12)
     w_rgb, w_depth = rng.uniform(0.5, 1.5, 12), np.where(np.arange(12) % 3 == 0, 0.7, 0.0)
     occ = np.ones((5, 4, 3), dtype=np.bool_)
-    grads = np.zeros((2, *grid.shape), dtype=np.float32)
+    grads = np.zeros(grid.shape, dtype=np.float32)
     mark = np.zeros(grid.shape[:3], dtype=np.uint8)
     out = [np.zeros((12, 3)), np.zeros(12), np.zeros(12), np.zeros((12, 3)), np.zeros((12, 3))]
     priors = np.array([0.01, 0.5, 0.05])  # sparsity, line of sight, its margin [m]
     vk.train_rays(origins, dirs, jitter, target, target_depth, w_rgb, w_depth, priors, grid, occ, 1, LO, HI, STEP,
-                  *SKY, grads, mark, np.zeros(sk.brick_shape(grid.shape), np.uint8), True, *out,
+                  *SKY, 2, grads, mark, np.zeros(sk.brick_shape(grid.shape), np.uint8), True, *out,
                   np.zeros((2, 0, 0, 0), np.uint16))
     rgb, depth, loss, g_o, g_d = out
 
@@ -92,12 +92,40 @@ def test_numba_gradients_match_torch_autograd():
     assert np.allclose(rgb, t_rgb.detach().numpy(), atol=1e-5)
     assert np.allclose(depth, t_depth.detach().numpy(), atol=1e-5)
     assert np.allclose(loss, t_loss.detach().numpy(), atol=1e-6)
-    g = grads.sum(0)
+    g = grads
     assert np.abs(g).max() > 1e-3  # the comparison is not vacuous
     assert np.allclose(g, tg.grad.numpy(), atol=2e-5, rtol=1e-3)
     assert np.allclose(g_o, to.grad.numpy(), atol=1e-4, rtol=1e-3)
     assert np.allclose(g_d, td.grad.numpy(), atol=1e-4, rtol=1e-3)
     assert (mark > 0).sum() == (np.abs(tg.grad.numpy()).sum(-1) > 0).sum()
+
+
+def test_the_chunks_of_a_phase_touch_disjoint_vertices():
+    """ray_chunks: every ray once; within a phase no two chunks touch one vertex (so they share one gradient
+    buffer); those that cross every slab in the last phase."""
+    rng = np.random.default_rng(7)
+    grid = rng.normal(0, 1.0, (21, 17, 12, 4)).astype(np.float32)
+    origins, dirs = _rays(rng, 200)
+    origins[:10], dirs[:10] = [-0.5, 0.4, 0.3], [1.0, 0.0, 0.0]  # and ten that cross the whole box
+    res = np.array(grid.shape[:3])
+    order, starts = vk.ray_chunks(origins, dirs, LO, HI, res, 3)
+    assert sorted(order) == list(range(200)) and starts[2, -1] == 200
+    assert starts[1, 0] > 50 and starts[2, -1] - starts[2, 0] >= 10  # (these rays are steep for so small a box)
+    assert set(range(10)) <= set(order[starts[2, 0]:])  # the ten that cross every slab
+    for p in range(2):
+        touched = []
+        for c in range(3):
+            rays = order[starts[p, c]:starts[p, c + 1]]
+            mark = np.zeros(grid.shape[:3], np.uint8)
+            n = len(rays)
+            out = [np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros((0, 3)), np.zeros((0, 3))]
+            vk.train_rays(origins[rays], dirs[rays], np.full(n, 0.5), np.zeros((n, 3)), np.zeros(n), np.ones(n),
+                          np.zeros(n), np.zeros(3), grid, np.ones((20, 16, 11), np.bool_), 1, LO, HI, STEP, *SKY, 1,
+                          np.zeros_like(grid), mark, np.zeros(sk.brick_shape(grid.shape), np.uint8), False, *out,
+                          np.zeros((1, 0, 0, 0), np.uint16))
+            touched.append(mark > 0)
+        assert sum(t.sum() for t in touched) > 0
+        assert (sum(t.astype(int) for t in touched) <= 1).all()
 
 
 def test_render_matches_training_forward():
@@ -124,10 +152,9 @@ def test_sparse_adam_touches_only_marked_vertices():
     touched, touched_bricks = sk.take_marked(mark, bricks)
     assert touched.tolist() == [(1 * 4 + 2) * 3 + 0, (4 * 4 + 3) * 3 + 2] and not mark.any() and not bricks.any()
     assert touched_bricks.tolist() == [0, 1]  # bricks (0, 0, 0) and (1, 0, 0) of a 2 x 1 x 1
-    grads = np.zeros((2, *grid.shape), np.float32)
-    grads[0, 1, 2, 0] = 1.0
-    grads[1, 1, 2, 0] = 2.0
-    grads[1, 4, 3, 2] = -1.0
+    grads = np.zeros(grid.shape, np.float32)
+    grads[1, 2, 0] = 3.0
+    grads[4, 3, 2] = -1.0
     m, v = np.zeros_like(grid), np.zeros_like(grid)
     sk.adam_step(grid, m, v, grads, touched, np.full(4, 0.1), 0.9, 0.99, 1e-8, 1, np.zeros(4))
     assert np.allclose(grid[1, 2, 0] - before[1, 2, 0], -0.1, atol=1e-6)  # Adam's first step: lr * sign
@@ -135,7 +162,7 @@ def test_sparse_adam_touches_only_marked_vertices():
     untouched = np.ones(grid.shape[:3], bool)
     untouched[1, 2, 0] = untouched[4, 3, 2] = False
     assert np.array_equal(grid[untouched], before[untouched])
-    assert not grads.any()  # the buffers are cleared for the next step
+    assert not grads.any()  # the buffer is cleared for the next step
 
 
 def test_the_gather_finds_every_vertex_the_backward_pass_touched():
@@ -143,14 +170,14 @@ def test_the_gather_finds_every_vertex_the_backward_pass_touched():
     rng = np.random.default_rng(5)
     grid = rng.normal(0, 1.0, (11, 9, 6, 4)).astype(np.float32)
     origins, dirs = _rays(rng, 30)
-    grads = np.zeros((2, *grid.shape), np.float32)
+    grads = np.zeros(grid.shape, np.float32)
     mark, bricks = np.zeros(grid.shape[:3], np.uint8), np.zeros(sk.brick_shape(grid.shape), np.uint8)
     out = [np.zeros((30, 3)), np.zeros(30), np.zeros(30), np.zeros((30, 3)), np.zeros((30, 3))]
     vk.train_rays(origins, dirs, rng.uniform(0, 1, 30), rng.uniform(0, 1, (30, 3)), np.zeros(30), np.ones(30),
-                  np.zeros(30), np.zeros(3), grid, np.ones((3, 3, 2), np.bool_), 4, LO, HI, STEP, *SKY, grads, mark,
+                  np.zeros(30), np.zeros(3), grid, np.ones((3, 3, 2), np.bool_), 4, LO, HI, STEP, *SKY, 2, grads, mark,
                   bricks, False, *out, np.zeros((2, 0, 0, 0), np.uint16))
     expected = np.flatnonzero(mark)
-    written = np.flatnonzero(np.abs(grads).sum((0, 4)))
+    written = np.flatnonzero(np.abs(grads).sum(3))
     touched, touched_bricks = sk.take_marked(mark, bricks)
     assert len(touched) == len(expected) > 50 and np.array_equal(touched, expected)  # in memory order
     assert set(written) <= set(touched)  # a touched vertex may get a zero gradient; none is missed
@@ -251,11 +278,11 @@ def test_free_space_counts_the_air_rays_cross_and_not_the_surface_they_end_on():
     occ = np.ones((10, 8, 6), np.bool_)
     origins = np.column_stack([rng.uniform(0.2, 0.8, 200), rng.uniform(0.2, 0.6, 200), np.full(200, 0.9)])
     dirs = np.tile([0.0, 0.0, -1.0], (200, 1))
-    grads = np.zeros((2, *grid.shape), np.float32)
+    grads = np.zeros(grid.shape, np.float32)
     free = np.zeros((2, *n), np.uint16)
     out = [np.zeros((200, 3)), np.zeros(200), np.zeros(200), np.zeros((0, 3)), np.zeros((0, 3))]
     vk.train_rays(origins, dirs, rng.uniform(0, 1, 200), np.full((200, 3), 0.5), np.zeros(200), np.ones(200),
-                  np.zeros(200), np.zeros(3), grid, occ, 1, LO, HI, STEP, *SKY, grads, np.zeros(n, np.uint8),
+                  np.zeros(200), np.zeros(3), grid, occ, 1, LO, HI, STEP, *SKY, 2, grads, np.zeros(n, np.uint8),
                   np.zeros(sk.brick_shape(n), np.uint8), False, *out, free)
     counts = free.sum(0)
     assert counts[:, :, 4:].sum() > 1000  # the haze the rays crossed on their way down

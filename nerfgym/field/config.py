@@ -162,7 +162,8 @@ class FieldConfig:
     checkpoint_minutes: float = 2.0
     """Wall time between checkpoints [min]; one is always written at the end."""
     threads: int = 2
-    """Gradient buffers for the voxel kernels: one per thread, fixed so results do not depend on the machine
+    """Chunks of rays the voxel kernels run at once, each on its own vertices into one gradient buffer
+    (:func:`~nerfgym.field.voxel_kernels.ray_chunks`): fixed, so results do not depend on the machine's threads
     (voxel only)."""
 
     def __post_init__(self) -> None:

@@ -83,17 +83,15 @@ def take_marked(mark, bricks):
 @njit(parallel=True, cache=True)
 def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv):
     """Lazy Adam on the touched vertices (flat indices), plus total variation. lr, tv: (4,) per channel. The
-    gradient buffers (chunks, nx, ny, nz, 4) are summed and cleared there."""
+    gradient buffer (nx, ny, nz, 4) is read and cleared there."""
     nx, ny, nz = grid.shape[:3]
     g_all = np.empty((touched.shape[0], 4), dtype=np.float32)
     for q in prange(touched.shape[0]):  # gradients first, from a snapshot (TV reads neighbours)
         f = touched[q]
         i, j, k = f // (ny * nz), (f // nz) % ny, f % nz
         for ch in range(4):
-            g = 0.0
-            for c in range(grads.shape[0]):
-                g += grads[c, i, j, k, ch]
-                grads[c, i, j, k, ch] = 0.0
+            g = grads[i, j, k, ch]
+            grads[i, j, k, ch] = 0.0
             if tv[ch] > 0:
                 x = grid[i, j, k, ch]
                 lap = 0.0

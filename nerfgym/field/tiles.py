@@ -171,6 +171,7 @@ def fit_tiles(dataset: str | os.PathLike, out: str | os.PathLike, config: FieldC
                           f"{config.backend!r}, which resolves to {choose_backend(config.backend)!r}")
     if n < 1 or (overlap is not None and overlap < 0):
         raise ConfigError(f"fit_tiles: n >= 1 tiles and overlap >= 0 [m] expected, got {n} and {overlap}")
+    ray = _ray() if executor == "ray" else None  # before any work, so that a missing Ray is said at once
     ds = load_transforms(dataset)
     roads_path = Path(roads).resolve() if roads else ds.path.parent / ROADS_FILE
     scale = scene_scale(ds, roads_path)
@@ -201,23 +202,25 @@ def fit_tiles(dataset: str | os.PathLike, out: str | os.PathLike, config: FieldC
     write_artifact(path, TILES_FORMAT, TILES_VERSION, at_scale(config, scale).to_dict(), spec)
     jobs = [(spec["dataset"], str(out / t["run"]), t["config"], spec["roads"], seed, scale, t["region"],
              f"tile {t['index'] + 1}/{len(tiles)}", progress) for t in tiles]
-    if executor == "sequential":
-        done = [fit_tile(*job) for job in jobs]
-    else:
-        done = _on_ray(jobs, address)
+    done = [fit_tile(*job) for job in jobs] if ray is None else _on_ray(ray, jobs, address)
     for t, d in zip(tiles, done, strict=True):
         t.update(d)
     write_artifact(path, TILES_FORMAT, TILES_VERSION, at_scale(config, scale).to_dict(), spec)  # with the results
     return spec
 
 
-def _on_ray(jobs: list[tuple], address: str | None) -> list[dict]:
-    """Each job's :func:`fit_tile` as a Ray task of one CPU, on the cluster at ``address`` (None: a local one)."""
+def _ray():
+    """The ray module, or a ConfigError saying how to install it."""
     try:
         import ray
     except ImportError as e:
         raise ConfigError("--executor ray needs Ray: pip install 'nerfgym[rllib]' (or ray), or leave --executor "
                           "sequential") from e
+    return ray
+
+
+def _on_ray(ray, jobs: list[tuple], address: str | None) -> list[dict]:
+    """Each job's :func:`fit_tile` as a Ray task of one CPU, on the cluster at ``address`` (None: a local one)."""
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, include_dashboard=False, logging_level="warning")

@@ -61,13 +61,13 @@ class VoxelField:
         self.free = np.zeros((self.config.threads, *shape), np.uint16) if final else self._no_free
 
     def _training_buffers(self) -> None:
-        """Make Adam's moments (zero, unless a checkpoint gave them) and the backward pass's gradient buffers, the
+        """Make Adam's moments (zero, unless a checkpoint gave them) and the backward pass's gradient buffer, the
         vertices' marks and their bricks', the first time a step needs them."""
         shape = self.grid.shape[:3]
         if self.m is None or self.v is None:
             self.m, self.v = np.zeros_like(self.grid), np.zeros_like(self.grid)
         if self.grads is None:
-            self.grads = np.zeros((self.config.threads, *self.grid.shape), np.float32)
+            self.grads = np.zeros_like(self.grid)
             self.mark = np.zeros(shape, np.uint8)
             self.bricks = np.zeros(sk.brick_shape(shape), np.uint8)  # the bricks of the marked vertices
 
@@ -201,8 +201,8 @@ class VoxelField:
         with timed(self.profile, "kernel"):
             vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, priors, self.grid,
                           self.occ, OCC_DIV,
-                          self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark,
-                          self.bricks, ray_grads, rgb, depth, loss, g_o, g_d, free)
+                          self.box[0], self.box[1], self.step_size, *self.background, cfg.threads, self.grads,
+                          self.mark, self.bricks, ray_grads, rgb, depth, loss, g_o, g_d, free)
         with timed(self.profile, "gather"):
             touched, bricks = sk.take_marked(self.mark, self.bricks)
             self.changed.reshape(-1)[bricks] = True
@@ -241,10 +241,10 @@ class VoxelField:
         rgb, depth, loss = np.empty((n, 3)), np.empty(n), np.empty(n)
         g_o, g_d = np.zeros((n, 3)), np.zeros((n, 3))
         vk.train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, np.zeros(3), self.ema, self.occ,
-                      OCC_DIV, self.box[0], self.box[1], self.step_size, *self.background, self.grads, self.mark,
-                      self.bricks, True, rgb, depth, loss, g_o, g_d, self._no_free)
+                      OCC_DIV, self.box[0], self.box[1], self.step_size, *self.background, self.config.threads,
+                      self.grads, self.mark, self.bricks, True, rgb, depth, loss, g_o, g_d, self._no_free)
         touched, _ = sk.take_marked(self.mark, self.bricks)
-        self.grads.reshape(self.grads.shape[0], -1, 4)[:, touched] = 0.0
+        self.grads.reshape(-1, 4)[touched] = 0.0
         return g_o, g_d
 
     def render(self, origins: np.ndarray, dirs: np.ndarray, use_ema: bool = True):

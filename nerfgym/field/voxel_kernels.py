@@ -11,8 +11,8 @@ Lengths are in one unit throughout and densities per that unit: the field's scen
 (:mod:`nerfgym.field.units`), which is the metre at scale 1 and in the docstrings below.
 
 Why hand-written kernels: no library fuses trilinear gathers, volume rendering, its gradient and a
-sparse Adam step on the CPU. Gradients scatter into one dense buffer per chunk of rays, so the
-result does not depend on thread scheduling.
+sparse Adam step on the CPU. Gradients scatter into one dense buffer, from chunks of rays that touch disjoint
+vertices (:func:`ray_chunks`), so the result does not depend on thread scheduling.
 """
 
 from __future__ import annotations
@@ -198,35 +198,87 @@ def render_rays(origins, dirs, jitter, grid, occ, occ_div, lo, hi, step, zenith,
         out_acc[r] = acc
 
 
+@njit(cache=True)
+def ray_chunks(origins, dirs, lo, hi, res, n_chunks):
+    """Split a batch of rays so that the chunks of one phase touch disjoint vertices: (order (R,), the rays grouped;
+    starts (3, n_chunks + 1), where each phase's chunks begin in ``order``).
+
+    Phase 0 cuts the grid along x at the quantiles of the rays' mid-x into ``n_chunks`` slabs and takes each ray that
+    stays inside one slab (over the vertices its samples can reach, from where it enters to where it leaves the box);
+    phase 1 does the same along y with the rays left; phase 2 holds what is left still, as one chunk. Aerial rays
+    are short across the box, so nearly all fall in phase 0. It depends on the rays only, never on the threads.
+    """
+    n = origins.shape[0]
+    scale = (res - 1) / (hi - lo)
+    span = np.zeros((n, 4), np.int64)  # first and last vertex along x, then y, a ray's samples can touch
+    for r in range(n):
+        t0, t1 = box_interval(origins[r, 0], origins[r, 1], origins[r, 2], dirs[r, 0], dirs[r, 1], dirs[r, 2], lo, hi)
+        if t1 <= t0:
+            continue  # no sample: touches nothing
+        for a in range(2):
+            u0 = (origins[r, a] + t0 * dirs[r, a] - lo[a]) * scale[a]
+            u1 = (origins[r, a] + t1 * dirs[r, a] - lo[a]) * scale[a]
+            span[r, 2 * a] = min(max(int(math.floor(min(u0, u1))), 0), res[a] - 2)
+            span[r, 2 * a + 1] = min(max(int(math.floor(max(u0, u1))), 0), res[a] - 2) + 1
+    phase, chunk = np.full(n, 2, np.int64), np.zeros(n, np.int64)
+    for a in range(2):
+        left = np.flatnonzero(phase == 2)
+        if len(left) == 0:
+            break
+        mids = np.sort(span[left, 2 * a] + span[left, 2 * a + 1])  # twice the mid vertex
+        bounds = np.empty(n_chunks + 1, np.int64)
+        bounds[0], bounds[n_chunks] = 0, res[a]
+        for c in range(1, n_chunks):
+            bounds[c] = mids[c * len(left) // n_chunks] // 2
+        for r in left:
+            for c in range(n_chunks):
+                if bounds[c] <= span[r, 2 * a] and span[r, 2 * a + 1] < bounds[c + 1]:
+                    phase[r], chunk[r] = a, c
+                    break
+    order, starts = np.empty(n, np.int64), np.zeros((3, n_chunks + 1), np.int64)
+    q = 0
+    for p in range(3):
+        for c in range(n_chunks):
+            starts[p, c] = q
+            for r in range(n):
+                if phase[r] == p and chunk[r] == c:
+                    order[q] = r
+                    q += 1
+        starts[p, n_chunks] = q
+    return order, starts
+
+
 @njit(parallel=True, cache=True)
 def train_rays(origins, dirs, jitter, target_rgb, target_depth, w_rgb, w_depth, priors, grid, occ, occ_div, lo,
-               hi, step, zenith, horizon, ground, grads, mark, bricks, ray_grads, out_rgb, out_depth, out_loss, out_go,
-               out_gd, free):
+               hi, step, zenith, horizon, ground, n_chunks, grads, mark, bricks, ray_grads, out_rgb, out_depth,
+               out_loss, out_go, out_gd, free):
     """Forward, loss and backward for a batch of rays.
 
     Loss per ray: w_rgb * mean((C - C*)^2) + w_depth * (D - D*)^2 + the priors (``priors`` = (sparsity, free,
     margin), see :func:`_march`), D the expected ray distance [m].
-    Gradients go to ``grads[chunk]`` (the rays split evenly into ``grads.shape[0]`` chunks, each
-    run by one thread); ``mark`` flags the touched vertices and ``bricks`` their bricks
-    (:func:`nerfgym.field.sparse_kernels.take_marked` gathers them). With ``ray_grads``, dL/d(origin)
-    and dL/d(direction) land in out_go, out_gd (R, 3). With ``free`` (chunks, nx, ny, nz) uint16 (else
-    (chunks, 0, 0, 0)), each chunk counts its rays' free-space crossings (:func:`_march`).
+    Gradients go to the one buffer ``grads`` (nx, ny, nz, 4): the rays are split into ``n_chunks`` chunks per phase
+    that touch disjoint vertices (:func:`ray_chunks`), each chunk run by one thread in its rays' order, the phases one
+    after another, so that the sums do not depend on thread scheduling. ``mark`` flags the touched vertices and
+    ``bricks`` their bricks (:func:`nerfgym.field.sparse_kernels.take_marked` gathers them). With ``ray_grads``,
+    dL/d(origin) and dL/d(direction) land in out_go, out_gd (R, 3). With ``free`` (n_chunks, nx, ny, nz) uint16
+    (else (n_chunks, 0, 0, 0)), each chunk counts its rays' free-space crossings (:func:`_march`).
     """
     res = np.array(grid.shape[:3])
     scale = (res - 1) / (hi - lo)
-    n_rays = origins.shape[0]
-    n_chunks = grads.shape[0]
-    for c in prange(n_chunks):
-        for r in range(c * n_rays // n_chunks, (c + 1) * n_rays // n_chunks):
-            rgb = np.empty(3)
-            go = np.zeros(3 if ray_grads else 0)
-            gd = np.zeros(3 if ray_grads else 0)
-            dep, _, loss = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
-                                  zenith, horizon, ground, rgb, True, target_rgb[r], target_depth[r], w_rgb[r],
-                                  w_depth[r], priors, grads[c], mark, bricks, go, gd, free[c])
-            out_rgb[r] = rgb
-            out_depth[r] = dep
-            out_loss[r] = loss
-            if ray_grads:
-                out_go[r] = go
-                out_gd[r] = gd
+    order, starts = ray_chunks(origins, dirs, lo, hi, res, n_chunks)
+    for p in range(3):
+        for c in prange(n_chunks):
+            for q in range(starts[p, c], starts[p, c + 1]):
+                r = order[q]
+                rgb = np.empty(3)
+                go = np.zeros(3 if ray_grads else 0)
+                gd = np.zeros(3 if ray_grads else 0)
+                dep, _, loss = _march(origins[r], dirs[r], grid, occ, occ_div, lo, hi, scale, res, step, jitter[r],
+                                      zenith, horizon, ground, rgb, True, target_rgb[r], target_depth[r], w_rgb[r],
+                                      w_depth[r], priors, grads, mark, bricks, go, gd, free[c])
+                out_rgb[r] = rgb
+                out_depth[r] = dep
+                out_loss[r] = loss
+                if ray_grads:
+                    out_go[r] = go
+                    out_gd[r] = gd
