@@ -41,7 +41,8 @@ CONFIGS = {"town": (TownConfig, CaptureConfig), "fit": (FieldConfig,), "bake": (
 BUILDS = {"collect": ["--perturbations", "5"]}
 """What makes a subcommand build all its configs (collect builds no AugmentConfig without perturbations)."""
 
-OWN = {("fit", "--seed"): (int, 0), ("eval", "--views"): (int, 1), ("collect", "--episodes"): (int, 1),
+OWN = {("fit", "--seed"): (int, 0), ("fit", "--tiles"): (int, 1), ("fit", "--tile-overlap"): (float, 0.0),
+       ("eval", "--views"): (int, 1), ("collect", "--episodes"): (int, 1),
        ("collect", "--noise"): (float, 0.0), ("collect", "--wander"): (float, 0.0),
        ("collect", "--perturbations"): (int, 0), ("collect", "--seed"): (int, 0), ("collect", "--traffic"): (int, 0),
        ("reproduce", "--seed"): (int, 0), ("reproduce", "--seeds"): (int, 1), ("reproduce", "--workers"): (int, 1),
