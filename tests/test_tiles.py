@@ -14,7 +14,8 @@ from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.field.backend import CHECKPOINT, read_checkpoint
 from nerfgym.field.evaluate import evaluate
 from nerfgym.field.run import load_field
-from nerfgym.field.tiles import TileRegion, fit_tiles, ground_points, layout
+from nerfgym.field.tiled_fit import fit_tiles
+from nerfgym.field.tiles import TileRegion, ground_points, layout
 from nerfgym.field.trainer import Trainer
 from nerfgym.grid import grid_shape
 

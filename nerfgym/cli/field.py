@@ -58,7 +58,7 @@ def configure_fit(parser: CommandParser, args: argparse.Namespace) -> None:
 
 def run_fit(args: argparse.Namespace) -> None:
     from nerfgym.field.evaluate import evaluate
-    from nerfgym.field.tiles import fit_tiles
+    from nerfgym.field.tiled_fit import fit_tiles
     from nerfgym.field.trainer import Trainer
 
     if args.tiles > 1:

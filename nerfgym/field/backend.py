@@ -96,6 +96,17 @@ def read_checkpoint(path: str | os.PathLike, arrays: bool = True,
     return read_npz_artifact(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", arrays, skip=skip)
 
 
+TRAINING_ONLY = ("field/m", "field/v")  # the voxel grid's Adam moments, which rendering and baking do not read
+
+
+def field_from_checkpoint(header: dict, arrays: dict[str, np.ndarray]) -> SceneUnits:
+    """The field a checkpoint holds (its header with the standalone keys, its arrays), restored from them alone."""
+    field = make_backend(FieldConfig.from_dict(header["config"]), np.asarray(header["box"], np.float64),
+                         np.asarray(header["background"][2]), scale=checkpoint_scale(header))
+    field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})
+    return field
+
+
 def checkpoint_scale(header: dict) -> float:
     """The scene scale a checkpoint header holds; 1 for a checkpoint older than scales, which was fitted as one."""
     return float(header.get("scale", 1.0))

@@ -18,12 +18,17 @@ from typing import Any
 import numpy as np
 
 from nerfgym.errors import ArtifactError
-from nerfgym.field.backend import CHECKPOINT, checkpoint_scale, make_backend, read_checkpoint
+from nerfgym.field.backend import (
+    CHECKPOINT,
+    TRAINING_ONLY,
+    checkpoint_scale,
+    field_from_checkpoint,
+    make_backend,
+    read_checkpoint,
+)
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.tiles import TILES_FILE, read_tiles, stitch_into
 from nerfgym.scale import at_scale
-
-TRAINING_ONLY = ("field/m", "field/v")  # the voxel grid's Adam moments, which rendering and baking do not read
 
 
 @dataclass(frozen=True)
@@ -88,8 +93,4 @@ def load_field(run: str | os.PathLike) -> FittedField:
         trainer = Trainer.from_run(run)
         return FittedField.from_header(trainer.header(), trainer.field)
     header, arrays = read_checkpoint(path, skip=TRAINING_ONLY)
-    config = FieldConfig.from_dict(header["config"])
-    field = make_backend(config, np.asarray(header["box"], np.float64), np.asarray(header["background"][2]),
-                         scale=checkpoint_scale(header))
-    field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})
-    return FittedField.from_header(header, field)
+    return FittedField.from_header(header, field_from_checkpoint(header, arrays))

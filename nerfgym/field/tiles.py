@@ -12,13 +12,12 @@ overlap, which the stitch leaves out, so the overlap should be at least the box'
 A tiled run folder holds ``tiles.json`` (format, version, the config and seed, the layout) and a run folder per
 tile, ``tile_K/``. :func:`stitch_into` copies each tile's core (weights and average) into one field of the whole box:
 :func:`nerfgym.field.run.load_field` and :meth:`Trainer.from_run` do so for a tiled folder, so that ``nerfgym eval``,
-``render`` and ``bake`` read it as they read one fit. The tiles are fitted one after another, or as Ray tasks
-(:func:`fit_tiles`' ``executor="ray"``; Ray comes with the rllib extra).
+``render`` and ``bake`` read it as they read one fit. :mod:`nerfgym.field.tiled_fit` fits the tiles, one after
+another or as Ray tasks.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, replace
@@ -27,15 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from nerfgym.errors import ArtifactError, ConfigError
+from nerfgym.field.backend import CHECKPOINT, TRAINING_ONLY, field_from_checkpoint, read_checkpoint
 from nerfgym.field.config import FieldConfig
 from nerfgym.grid import grid_shape
-from nerfgym.io import read_artifact, write_artifact
+from nerfgym.io import read_artifact
 
 TILES_FILE = "tiles.json"
 TILES_FORMAT = "nerfgym.field_tiles"
 TILES_VERSION = 1
-EXECUTORS = ("sequential", "ray")
-RESULTS = ("steps", "seconds", "peak_rss_gb")  # what tiles.json adds to a tile's layout once it is fitted
 
 
 @dataclass(frozen=True)
@@ -131,135 +129,29 @@ def read_tiles(run: str | os.PathLike) -> dict:
     return spec
 
 
-def fit_tile(dataset: str, out: str, config: dict, roads: str | None, seed: int, scale: float, region: dict,
-             desc: str, progress: bool) -> dict:
-    """Fit (or resume, or leave as it is when finished) one tile's run folder; its steps, training seconds and the
-    process's peak RSS [GB] so far. A module-level function of plain arguments, so that a Ray task runs it as the
-    sequential loop does."""
-    import resource
-
-    from nerfgym.field.trainer import Trainer
-
-    trainer = Trainer(dataset, out, FieldConfig.from_dict(config), roads=roads, seed=seed, scale=scale,
-                      tile=TileRegion.from_dict(region))
-    trainer.resume()
-    if trainer.step < trainer.config.max_steps:
-        trainer.run(progress=progress, desc=desc)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
-    return {"steps": trainer.step, "seconds": trainer.elapsed, "peak_rss_gb": peak}
-
-
-def fit_tiles(dataset: str | os.PathLike, out: str | os.PathLike, config: FieldConfig, n: int,
-              overlap: float | None = None, roads: str | os.PathLike | None = None, seed: int = 0,
-              executor: str = "sequential", address: str | None = None, progress: bool = True) -> dict:
-    """Fit ``dataset`` as ``n`` tiles into the run folder ``out`` (the module docstring); rerun to resume.
-
-    ``overlap`` [m]: fitted beyond each core on every side (None: the scene box's height). ``executor``:
-    "sequential" (one tile after another, in this process) or "ray" (a Ray task per tile: a local cluster over this
-    machine's cores, or the running cluster at ``address``, whose workers must see ``dataset`` and ``out`` at the
-    same paths). Returns the tiles.json written."""
-    from nerfgym.data.transforms import load_transforms
-    from nerfgym.field.backend import choose_backend, pixel_directions
-    from nerfgym.field.scene import scene_box, scene_scale, split
-    from nerfgym.scale import at_scale
-    from nerfgym.scene_folder import ROADS_FILE
-
-    if executor not in EXECUTORS:
-        raise ConfigError(f"fit_tiles: executor must be one of {EXECUTORS}, got {executor!r}")
-    if choose_backend(config.backend) != "voxel":
-        raise ConfigError(f"--tiles needs the voxel backend (the tiles are stitched on its grid); got backend "
-                          f"{config.backend!r}, which resolves to {choose_backend(config.backend)!r}")
-    if n < 1 or (overlap is not None and overlap < 0):
-        raise ConfigError(f"fit_tiles: n >= 1 tiles and overlap >= 0 [m] expected, got {n} and {overlap}")
-    ray = _ray() if executor == "ray" else None  # before any work, so that a missing Ray is said at once
-    ds = load_transforms(dataset)
-    roads_path = Path(roads).resolve() if roads else ds.path.parent / ROADS_FILE
-    scale = scene_scale(ds, roads_path)
-    box = scene_box(ds, scale)
-    overlap = float(box[1, 2] - box[0, 2]) if overlap is None else float(overlap)
-    tiles = layout(box, config.resolution, n, overlap)
-    regions = [TileRegion.from_dict(t["region"]) for t in tiles]
-    rays, total, dirs = np.zeros(len(tiles)), 0, pixel_directions(ds.camera(0))
-    for i in split(len(ds), config.holdout_every)[0]:  # the training rays that meet the ground, and each tile's
-        xy, down = ground_points(ds.c2w[i], dirs)
-        total += int(np.count_nonzero(down))
-        rays += [np.count_nonzero(down & r.inside(xy)) for r in regions]
-    for t, k in zip(tiles, rays, strict=True):
-        t["share"] = float(k / max(total, 1))
-        t["config"] = at_scale(tile_config(config, t["resolution"], t["share"]), scale).to_dict()
-    spec = {"dataset": str(ds.path.resolve()), "roads": str(roads_path), "seed": seed, "scale": scale,
-            "box": box.tolist(), "overlap": overlap, "tiles": tiles}
-    out = Path(out)
-    path = out / TILES_FILE
-    if path.exists():
-        old = read_tiles(out)
-        layout_of = [{k: v for k, v in t.items() if k not in RESULTS} for t in old["tiles"]]
-        if (old["config"] != _plain(at_scale(config, scale).to_dict()) or old["seed"] != seed
-                or layout_of != _plain(tiles)):
-            raise ArtifactError(f"{path}: was written for another config, seed or layout; fit into a new --out "
-                                "folder, or pass the same options")
-    out.mkdir(parents=True, exist_ok=True)
-    write_artifact(path, TILES_FORMAT, TILES_VERSION, at_scale(config, scale).to_dict(), spec)
-    jobs = [(spec["dataset"], str(out / t["run"]), t["config"], spec["roads"], seed, scale, t["region"],
-             f"tile {t['index'] + 1}/{len(tiles)}", progress) for t in tiles]
-    done = [fit_tile(*job) for job in jobs] if ray is None else _on_ray(ray, jobs, address)
-    for t, d in zip(tiles, done, strict=True):
-        t.update(d)
-    write_artifact(path, TILES_FORMAT, TILES_VERSION, at_scale(config, scale).to_dict(), spec)  # with the results
-    return spec
-
-
-def _ray():
-    """The ray module, or a ConfigError saying how to install it."""
-    try:
-        import ray
-    except ImportError as e:
-        raise ConfigError("--executor ray needs Ray: pip install 'nerfgym[rllib]' (or ray), or leave --executor "
-                          "sequential") from e
-    return ray
-
-
-def _on_ray(ray, jobs: list[tuple], address: str | None) -> list[dict]:
-    """Each job's :func:`fit_tile` as a Ray task of one CPU, on the cluster at ``address`` (None: a local one)."""
-    started = not ray.is_initialized()
-    if started:
-        ray.init(address=address, include_dashboard=False, logging_level="warning")
-    try:
-        task = ray.remote(num_cpus=1)(fit_tile)
-        return ray.get([task.remote(*job[:-1], False) for job in jobs])
-    finally:
-        if started:
-            ray.shutdown()
-
-
 def stitch_into(field, run: str | os.PathLike, spec: dict) -> tuple[int, float]:
     """Copy each finished tile's core (its weights and their moving average) into ``field``, a voxel field of the
     whole box (:class:`~nerfgym.field.units.SceneUnits`), which ends at its finest stage holding them. Returns the
     tiles' steps and training seconds, summed. ArtifactError if a tile has not finished."""
-    from nerfgym.field.backend import CHECKPOINT, read_checkpoint
-    from nerfgym.field.run import load_field
-
     inner = field.backend
     grid = np.empty((*grid_shape(inner.box, inner.config.resolution), 4), np.float32)
     ema = np.empty_like(grid)
     steps, seconds = 0, 0.0
     for t in spec["tiles"]:
-        folder = Path(run) / t["run"]
-        if not (folder / CHECKPOINT).exists():
-            raise ArtifactError(f"{folder}: tile {t['index']} has no checkpoint; rerun nerfgym fit --tiles to fit it")
-        fitted = load_field(folder)
-        if fitted.step < t["config"]["max_steps"]:
-            raise ArtifactError(f"{folder}: tile {t['index']} stopped at step {fitted.step} of "
+        path = Path(run) / t["run"] / CHECKPOINT
+        if not path.exists():
+            raise ArtifactError(f"{path.parent}: tile {t['index']} has no checkpoint; rerun nerfgym fit --tiles to "
+                                "fit it")
+        header, arrays = read_checkpoint(path, skip=TRAINING_ONLY)
+        if header["step"] < t["config"]["max_steps"]:
+            raise ArtifactError(f"{path.parent}: tile {t['index']} stopped at step {header['step']} of "
                                 f"{t['config']['max_steps']}; rerun nerfgym fit --tiles to finish it")
+        tile = field_from_checkpoint(header, arrays).backend
         (i0, i1, j0, j1), (f0, _, g0, _) = t["core"], t["fit"]
         core = np.s_[i0 - f0:i1 - f0, j0 - g0:j1 - g0]
-        grid[i0:i1, j0:j1], ema[i0:i1, j0:j1] = fitted.field.backend.grid[core], fitted.field.backend.ema[core]
-        steps += fitted.step
-        seconds += float(read_checkpoint(folder / CHECKPOINT, arrays=False)[0]["elapsed"])
+        grid[i0:i1, j0:j1], ema[i0:i1, j0:j1] = tile.grid[core], tile.ema[core]
+        steps += header["step"]
+        seconds += float(header["elapsed"])
     inner.load_grid(grid, ema)
     return steps, seconds
 
-
-def _plain(value):
-    """``value`` as JSON gives it back (tuples as lists): what a tiles.json read compares against."""
-    return json.loads(json.dumps(value))
