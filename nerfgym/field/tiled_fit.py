@@ -98,7 +98,7 @@ def fit_tiles(dataset: str | os.PathLike, out: str | os.PathLike, config: FieldC
     write_artifact(path, TILES_FORMAT, TILES_VERSION, at_scale(config, scale).to_dict(), spec)
     jobs = [(spec["dataset"], str(out / t["run"]), t["config"], spec["roads"], seed, scale, t["region"],
              f"tile {t['index'] + 1}/{len(tiles)}", progress) for t in tiles]
-    done = [fit_tile(*job) for job in jobs] if ray is None else _on_ray(ray, jobs, address)
+    done = [fit_tile(*job) for job in jobs] if ray is None else _on_ray(ray, jobs, address, progress)
     for t, d in zip(tiles, done, strict=True):
         t.update(d)
     write_artifact(path, TILES_FORMAT, TILES_VERSION, at_scale(config, scale).to_dict(), spec)  # with the results
@@ -115,14 +115,23 @@ def _ray():
     return ray
 
 
-def _on_ray(ray, jobs: list[tuple], address: str | None) -> list[dict]:
-    """Each job's :func:`fit_tile` as a Ray task of one CPU, on the cluster at ``address`` (None: a local one)."""
+def _on_ray(ray, jobs: list[tuple], address: str | None, progress: bool) -> list[dict]:
+    """Each job's :func:`fit_tile` as a Ray task of one CPU, on the cluster at ``address`` (None: a local one), with
+    a progress bar of the tiles done (the tasks' own bars stay in their workers)."""
+    from tqdm.auto import tqdm
+
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, include_dashboard=False, logging_level="warning")
     try:
         task = ray.remote(num_cpus=1)(fit_tile)
-        return ray.get([task.remote(*job[:-1], False) for job in jobs])
+        refs = [task.remote(*job[:-1], False) for job in jobs]
+        pending = list(refs)
+        with tqdm(total=len(refs), desc="tiles on Ray", unit="tile", disable=not progress) as bar:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                bar.update(len(ready))
+        return ray.get(refs)
     finally:
         if started:
             ray.shutdown()
