@@ -23,6 +23,7 @@ from nerfgym.cli.args import (
 def add_fit(sub: argparse._SubParsersAction) -> None:
     """The ``fit`` subcommand's parser."""
     from nerfgym.field.config import FieldConfig
+    from nerfgym.field.tiles import EXECUTORS
 
     parser = sub.add_parser("fit", help="fit a radiance field to an aerial transforms.json dataset",
                             description="Fit a field to DATASET (a transforms.json or its folder) into RUN; rerun "
@@ -41,7 +42,7 @@ def add_fit(sub: argparse._SubParsersAction) -> None:
     tiles.add_argument("--tile-overlap", type=nonnegative_float, default=None, metavar="M",
                        help="metres each tile is fitted beyond its core on every side (default: the scene box's "
                             "height)")
-    tiles.add_argument("--executor", choices=("sequential", "ray"), default="sequential",
+    tiles.add_argument("--executor", choices=EXECUTORS, default="sequential",
                        help="fit the tiles one after another (default) or as Ray tasks (needs Ray: the rllib extra)")
     tiles.add_argument("--ray-address", default=None, help="a running Ray cluster's address (default: a local "
                        "cluster over this machine's cores); its workers must see DATASET and RUN at the same paths")

@@ -13,6 +13,7 @@ import numpy as np
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.tiles import (
+    EXECUTORS,
     TILES_FILE,
     TILES_FORMAT,
     TILES_VERSION,
@@ -25,7 +26,6 @@ from nerfgym.field.tiles import (
 from nerfgym.field.trainer import Trainer
 from nerfgym.io import write_artifact
 
-EXECUTORS = ("sequential", "ray")
 RESULTS = ("steps", "seconds", "peak_rss_gb")  # what tiles.json adds to a tile's layout once it is fitted
 
 

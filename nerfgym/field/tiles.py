@@ -34,6 +34,7 @@ from nerfgym.io import read_artifact
 TILES_FILE = "tiles.json"
 TILES_FORMAT = "nerfgym.field_tiles"
 TILES_VERSION = 1
+EXECUTORS = ("sequential", "ray")  # how the tiles are fitted: one after another, or as Ray tasks
 
 
 @dataclass(frozen=True)
