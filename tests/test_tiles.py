@@ -204,3 +204,14 @@ def test_nerfgym_fit_tiles_then_bake(tiny_aerial, tmp_path, capsys):
     assert (tmp_path / "scene" / "surface.npz").exists()
     with pytest.raises(SystemExit):
         main(["fit", str(tiny_aerial / "aerial"), "--out", str(run), "--tiles", "0"])
+
+
+def test_a_tile_keeps_the_prior_points_it_sees_renumbered():
+    from nerfgym.data.points import SeenPoints
+
+    xyz = np.array([[0.5, 0.5, 0.1], [5.0, 5.0, 0.1], [0.2, 0.8, 0.0]])
+    points = SeenPoints(xyz, np.zeros((3, 3)), point=np.array([0, 0, 1, 2, 2]), frame=np.array([1, 4, 4, 2, 4]))
+    inside = TileRegion(np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]), np.array([[0.0, 0.0], [1.0, 1.0]])).inside
+    kept = points.within(np.array([1, 4]), inside)  # views 1 and 4 see the tile; point 1 lies outside it
+    assert kept.point.tolist() == [0, 0, 2] and kept.frame.tolist() == [0, 1, 1]
+    assert points.within(np.array([2]), lambda xy: xy[:, 0] > 9) is None

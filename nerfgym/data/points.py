@@ -8,7 +8,8 @@ point: ``track`` holds every point's frames one after another, ``track_start`` (
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -37,6 +38,14 @@ class SeenPoints:
     rgb: np.ndarray
     point: np.ndarray
     frame: np.ndarray
+
+    def within(self, frames: np.ndarray, inside: Callable[[np.ndarray], np.ndarray]) -> SeenPoints | None:
+        """The points whose xy ``inside`` keeps (a test of points (M, 2) [m]), as the frames ``frames`` (sorted
+        indices into this set's frame numbers) saw them, renumbered as positions in ``frames``; None if none is."""
+        position = np.full(max(int(self.frame.max()), int(frames.max(initial=0))) + 1, -1, np.int64)
+        position[frames] = np.arange(len(frames))
+        keep = inside(self.xyz[self.point, :2]) & (position[self.frame] >= 0)
+        return replace(self, point=self.point[keep], frame=position[self.frame[keep]]) if keep.any() else None
 
     @classmethod
     def load(cls, path: str | os.PathLike, frames: np.ndarray) -> SeenPoints | None:

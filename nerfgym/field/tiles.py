@@ -51,6 +51,28 @@ class TileRegion:
         lo, hi = (self.core[0], self.core[1]) if core else (self.box[0, :2], self.box[1, :2])
         return np.all((xy >= lo) & (xy <= hi), axis=-1)
 
+    def rays(self, c2w: np.ndarray, train_idx: np.ndarray, held_idx: np.ndarray,
+             dirs_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """What the tile trains and is scored on, of the views c2w (N, 4, 4) whose pixels' camera-frame directions
+        are ``dirs_cam`` (P, 3): the training pixels whose ground point falls in its box and the held-out ones in
+        its core. Returns the views that have any (sorted indices into c2w), the training and held-out ones among
+        them (positions in those), and the two sets of pixels as flat indices into (views kept, pixels)."""
+        views: list[list[int]] = [[], []]
+        pixels: list[list[np.ndarray]] = [[], []]
+        for which, idx in enumerate((train_idx, held_idx)):
+            for i in idx:
+                xy, down = ground_points(c2w[i], dirs_cam)
+                keep = np.flatnonzero(down & self.inside(xy, core=which == 1))
+                if len(keep):
+                    views[which].append(int(i))
+                    pixels[which].append(keep)
+        kept = np.array(sorted(views[0] + views[1]), np.int64)
+        position = np.full(len(c2w), -1, np.int64)
+        position[kept] = np.arange(len(kept))
+        flat = tuple(np.concatenate([position[v] * len(dirs_cam) + k for v, k in zip(views[w], pixels[w], strict=True)]
+                                    or [np.zeros(0, np.int64)]) for w in (0, 1))
+        return kept, position[views[0]], position[views[1]], flat  # type: ignore[return-value]
+
     def to_dict(self) -> dict:
         return {"box": self.box.tolist(), "core": self.core.tolist()}
 

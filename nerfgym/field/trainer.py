@@ -43,7 +43,7 @@ from nerfgym.field.rays import (
     world_rays,
 )
 from nerfgym.field.scene import scene_box, scene_scale, split
-from nerfgym.field.tiles import TILES_FILE, TileRegion, ground_points, read_tiles, stitch_into
+from nerfgym.field.tiles import TILES_FILE, TileRegion, read_tiles, stitch_into
 from nerfgym.io import atomic_write_json, write_npz_artifact
 from nerfgym.scale import at_scale, check_scale
 from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
@@ -104,39 +104,18 @@ class Trainer:
         if ground is None:  # no band asked for, or no view sees it: the median of every pixel
             ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
         del train_img
-        self.tile_rays = None if tile is None else self._keep_tile(tile)
+        self.tile_rays: tuple[np.ndarray, np.ndarray] | None = None
+        if tile is not None:  # only the views, pixels and prior points that see the tile
+            kept, self.train_idx, self.held_idx, self.tile_rays = tile.rays(self.ds.c2w, self.train_idx,
+                                                                            self.held_idx, self.dirs_cam)
+            self.ds = self.ds.subset(kept)
+            self.points = None if self.points is None else self.points.within(kept, tile.inside)
         self.images = self.ds.images.astype(np.float32) / 255.0
         self.field = make_backend(config, self.box, ground, seed, self.scale)
         self.poses = PoseAdam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
         self.history: list[dict] = []
         self.profile: StepProfile | None = None  # set to time each part of a step (benchmarks/bench_field.py)
-
-    def _keep_tile(self, tile: TileRegion) -> tuple[np.ndarray, np.ndarray]:
-        """Keep the views, prior points and pixels that see ``tile``: the training pixels whose ground point falls in
-        its box and the held-out ones in its core. Returns both, as flat indices into (views, pixels) of the
-        views kept."""
-        pixels: list[list[np.ndarray]] = [[], []]
-        views: list[list[int]] = [[], []]
-        for which, idx in enumerate((self.train_idx, self.held_idx)):
-            for i in idx:
-                xy, down = ground_points(self.ds.c2w[i], self.dirs_cam)
-                keep = np.flatnonzero(down & tile.inside(xy, core=which == 1))
-                if len(keep):
-                    views[which].append(int(i))
-                    pixels[which].append(keep)
-        kept = np.array(sorted(views[0] + views[1]), np.int64)
-        remap = np.full(len(self.ds), -1, np.int64)
-        remap[kept] = np.arange(len(kept))
-        self.ds = self.ds.subset(kept)
-        self.train_idx, self.held_idx = remap[views[0]], remap[views[1]]
-        if self.points is not None:
-            p = self.points
-            keep = tile.inside(p.xyz[p.point, :2]) & (remap[p.frame] >= 0)
-            self.points = replace(p, point=p.point[keep], frame=remap[p.frame[keep]]) if keep.any() else None
-        n_pix = self.camera.width * self.camera.height
-        return tuple(np.concatenate([remap[v] * n_pix + k for v, k in zip(views[w], pixels[w], strict=True)]
-                                    or [np.zeros(0, np.int64)]) for w in (0, 1))  # type: ignore[return-value]
 
     # -- checkpoints -----------------------------------------------------------------------------------
     @classmethod

@@ -263,10 +263,9 @@ class VoxelField:
 
     def state(self) -> dict[str, np.ndarray]:
         """Everything needed to resume training, as arrays."""
-        fresh = np.zeros_like(self.grid)  # Adam's moments before its first step
+        m, v = (self.m, self.v) if self.m is not None and self.v is not None else (np.zeros_like(self.grid),) * 2
         # the average as it is kept (lazy), so that a resumed fit goes on exactly as one never stopped
-        return {"grid": self.grid, "ema": self._ema, "ema_k": self.ema_k, "m": fresh if self.m is None else self.m,
-                "v": fresh if self.v is None else self.v, "occ": self.occ,
+        return {"grid": self.grid, "ema": self._ema, "ema_k": self.ema_k, "m": m, "v": v, "occ": self.occ,
                 "meta": np.array([self.step, self.stage, self.ema_count])}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
