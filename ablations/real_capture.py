@@ -85,9 +85,9 @@ def figure(field: Path, env, path: Path) -> None:
 
     tr = Trainer.from_run(field)
     rows = []
-    for i in tr.held_idx[:2]:
-        rgb = render_image(tr.field, tr.current_poses()[i], tr.camera)[0]
-        rows.append(np.concatenate([tr.images[i], np.clip(rgb, 0, 1)], 1))
+    for i in tr.data.held_idx[:2]:
+        rgb = render_image(tr.field, tr.current_poses()[i], tr.data.camera)[0]
+        rows.append(np.concatenate([tr.data.images[i], np.clip(rgb, 0, 1)], 1))
     top = np.concatenate(rows, 0)
     obs, _ = env.reset(seed=0)
     car = cv2.resize(obs, (top.shape[1], round(obs.shape[0] * top.shape[1] / obs.shape[1])),

@@ -42,9 +42,9 @@ def _train_psnr(trainer):
     from nerfgym.field.backend import render_image
     from nerfgym.field.metrics import psnr
 
-    for i in trainer.train_idx[:4]:
-        rgb, _, _ = render_image(trainer.field, trainer.ds.c2w[i], trainer.camera)
-        yield psnr(rgb, trainer.images[i])
+    for i in trainer.data.train_idx[:4]:
+        rgb, _, _ = render_image(trainer.field, trainer.data.ds.c2w[i], trainer.data.camera)
+        yield psnr(rgb, trainer.data.images[i])
 
 
 def test_metrics_and_pictures(tiny_run, tiny_aerial):
@@ -251,8 +251,8 @@ def test_pose_refinement_moves_noisy_poses_toward_the_truth(tmp_path):
                  progress=False, export_mesh=False)
     tr = Trainer(town / "aerial", tmp_path / "run", replace(MEDIUM_FIT, pose_refine=True))
     tr.run(progress=False, save=False)
-    before = pose_errors(tr.ds.c2w[tr.train_idx], tr.ds.true_c2w[tr.train_idx])
-    after = pose_errors(tr.current_poses()[tr.train_idx], tr.ds.true_c2w[tr.train_idx])
+    before = pose_errors(tr.data.ds.c2w[tr.data.train_idx], tr.data.ds.true_c2w[tr.data.train_idx])
+    after = pose_errors(tr.current_poses()[tr.data.train_idx], tr.data.ds.true_c2w[tr.data.train_idx])
     assert after["rotation_deg"] < before["rotation_deg"] / 2
     assert after["aligned_position_m"] < before["aligned_position_m"] / 1.15
 
@@ -329,7 +329,7 @@ def test_a_profiled_fit_times_every_part_per_stage_and_fits_the_same_field(tiny_
 
 def test_the_road_prior_waits_for_its_warmup(tiny_aerial, tmp_path):
     tr = Trainer(tiny_aerial / "aerial", tmp_path / "run", replace(TINY_FIT, road_prior_warmup=60))
-    assert tr.road is not None and tr.road_colour is not None
+    assert tr.data.road is not None and tr.data.road_colour is not None
     assert len(tr.batch()[1]) == TINY_FIT.batch_rays  # image rays only
     tr.step = 60
     assert len(tr.batch()[1]) == TINY_FIT.batch_rays + int(TINY_FIT.batch_rays * TINY_FIT.road_prior_fraction)
@@ -381,7 +381,7 @@ def test_the_points_prior_casts_rays_from_a_training_view_that_saw_each_point(ti
     held = 4  # TINY_FIT holds out every 8th frame from the 5th: frame 4
     write_points(ds / POINTS_FILE, xyz, rgb, [np.array([0, 2]), np.array([held]), np.array([1, held])], {})
     tr = Trainer(ds, tmp_path / "run", TINY_FIT)
-    assert held in tr.held_idx and set(tr.points.frame) == {0, 1, 2} and 1 not in tr.points.point
+    assert held in tr.data.held_idx and set(tr.data.points.frame) == {0, 1, 2} and 1 not in tr.data.points.point
     img, o, d, _, colour, depth, w_rgb, w_depth = tr.batch()
     n = int(TINY_FIT.batch_rays * TINY_FIT.points_prior_fraction)
     road = len(o) - len(img) - n  # the road prior's rays come between
@@ -390,7 +390,7 @@ def test_the_points_prior_casts_rays_from_a_training_view_that_saw_each_point(ti
     which = np.argmin(np.linalg.norm(hit[:, None] - xyz[None], axis=-1), axis=1)
     assert road > 0 and np.allclose(hit, xyz[which], atol=1e-9) and np.allclose(np.linalg.norm(pd, axis=1), 1.0)
     assert np.allclose(pc, rgb[which] / 255.0) and (w_depth[-n:] > 0).all() and (w_rgb[-n:] == 0.3).all()
-    centres = tr.ds.c2w[:, :3, 3]
+    centres = tr.data.ds.c2w[:, :3, 3]
     assert all(np.linalg.norm(centres[[0, 1, 2]] - p, axis=1).min() < 1e-9 for p in po)
 
 

@@ -106,7 +106,7 @@ def test_a_scene_10_times_larger_fits_the_same_field(fits):
     header, _ = read_checkpoint(ten.out / CHECKPOINT, arrays=False)
     saved = FieldConfig.from_dict(header["config"])  # resolved: numbers, for the scene's scale, which is kept
     assert header["scale"] == 10.0 and saved == ten.config and saved.road_height == 25.0
-    assert np.allclose(ten.box, 10 * one.box)
+    assert np.allclose(ten.data.box, 10 * one.data.box)
 
 
 def test_its_bakes_show_the_same_streets_10_times_as_far(fits, tiny_aerial):

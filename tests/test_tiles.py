@@ -64,17 +64,17 @@ def test_a_tile_trains_on_the_rays_and_views_that_see_it(tiny_aerial):
     region = TileRegion(np.array([[box[0, 0], box[0, 1], -0.05], [3.0, box[1, 1], box[1, 2]]]),
                         np.array([[box[0, 0], box[0, 1]], [2.0, box[1, 1]]]))
     tr = Trainer(tiny_aerial / "aerial", "unused", TINY_FIT, tile=region)
-    assert len(tr.ds) < len(ds)  # views that see none of it are left out
-    n_pix = tr.camera.width * tr.camera.height
-    for pool, core in zip(tr.tile_rays, (False, True), strict=True):
+    assert len(tr.data.ds) < len(ds)  # views that see none of it are left out
+    n_pix = tr.data.camera.width * tr.data.camera.height
+    for pool, core in zip(tr.data.tile_rays, (False, True), strict=True):
         img, pix = np.divmod(pool, n_pix)
         for i in np.unique(img):
-            xy, down = ground_points(tr.ds.c2w[i], tr.dirs_cam)
+            xy, down = ground_points(tr.data.ds.c2w[i], tr.data.dirs_cam)
             mine = pix[img == i]
             assert down[mine].all() and region.inside(xy[mine], core=core).all()
             assert region.inside(xy[down], core=core).sum() == len(mine)  # and all of them
-    assert set(np.unique(tr.tile_rays[0] // n_pix)) <= set(tr.train_idx)
-    assert set(np.unique(tr.tile_rays[1] // n_pix)) <= set(tr.held_idx)
+    assert set(np.unique(tr.data.tile_rays[0] // n_pix)) <= set(tr.data.train_idx)
+    assert set(np.unique(tr.data.tile_rays[1] // n_pix)) <= set(tr.data.held_idx)
     tr.step = tr.config.road_prior_warmup
     _, o, d, _, _, depth, w_rgb, w_depth = tr.batch()
     prior = w_depth > 0

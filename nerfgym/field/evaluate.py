@@ -83,13 +83,13 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
         tr.align_holdout()
     poses = tr.current_poses()
     aerial, rows = [], []
-    for k, i in enumerate(tr.held_idx):
-        rgb, depth, _ = render_image(tr.field, poses[i], tr.camera)
-        origins, dirs = camera_rays(poses[i][None], tr.camera)
-        seen = seen_by((origins + depth[None, ..., None] * dirs)[0], poses[tr.train_idx], tr.camera)
-        aerial.append((psnr(rgb, tr.images[i]), ssim(rgb, tr.images[i]), psnr(rgb, tr.images[i], seen), seen.mean()))
+    for k, i in enumerate(tr.data.held_idx):
+        rgb, depth, _ = render_image(tr.field, poses[i], tr.data.camera)
+        origins, dirs = camera_rays(poses[i][None], tr.data.camera)
+        seen = seen_by((origins + depth[None, ..., None] * dirs)[0], poses[tr.data.train_idx], tr.data.camera)
+        aerial.append((psnr(rgb, tr.data.images[i]), ssim(rgb, tr.data.images[i]), psnr(rgb, tr.data.images[i], seen), seen.mean()))
         if k < 3:
-            rows.append((tr.images[i], rgb))
+            rows.append((tr.data.images[i], rgb))
     write_png(run / "aerial_side_by_side.png", _side_by_side(rows))
     metrics: dict = {"aerial_holdout": {"views": len(aerial), "psnr": float(np.mean([a[0] for a in aerial])),
                                         "ssim": float(np.mean([a[1] for a in aerial])),
@@ -106,12 +106,12 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
         metrics["aerial_other"] = {"dataset": str(other.path), "views": len(scores),
                                    "psnr": float(np.mean([a[0] for a in scores])),
                                    "ssim": float(np.mean([a[1] for a in scores]))}
-    if tr.ds.true_c2w is not None:
-        idx = tr.train_idx
-        metrics["poses"] = {"before": pose_errors(tr.ds.c2w[idx], tr.ds.true_c2w[idx]),
-                            "after": pose_errors(poses[idx], tr.ds.true_c2w[idx])}
+    if tr.data.ds.true_c2w is not None:
+        idx = tr.data.train_idx
+        metrics["poses"] = {"before": pose_errors(tr.data.ds.c2w[idx], tr.data.ds.true_c2w[idx]),
+                            "after": pose_errors(poses[idx], tr.data.ds.true_c2w[idx])}
 
-    ground_path = Path(ground) if ground else tr.ds.path.parent.parent / "ground"  # beside aerial/
+    ground_path = Path(ground) if ground else tr.data.ds.path.parent.parent / "ground"  # beside aerial/
     if (ground_path / "transforms.json").exists() or ground_path.suffix == ".json":
         metrics["street"] = _street(tr, ground_path, n_street, run)
     write_artifact(run / "metrics.json", METRICS_FORMAT, METRICS_VERSION, tr.config.to_dict(),

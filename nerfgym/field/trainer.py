@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from nerfgym.data.points import POINTS_FILE, SeenPoints
 from nerfgym.data.transforms import load_transforms
 from nerfgym.errors import ArtifactError
 from nerfgym.field.backend import (
@@ -26,32 +25,27 @@ from nerfgym.field.backend import (
     checkpoint_scale,
     checkpoint_seed,
     make_backend,
-    pixel_directions,
     read_checkpoint,
     render_image,
 )
 from nerfgym.field.config import FieldConfig
+from nerfgym.field.fit_data import FitData
 from nerfgym.field.metrics import psnr
 from nerfgym.field.profile import StepProfile, timed
 from nerfgym.field.rays import (
     PoseAdam,
     corrected_poses,
-    estimate_border_colour,
-    estimate_road_colour,
-    road_prior_rays,
-    street_prior_rays,
-    world_rays,
 )
-from nerfgym.field.scene import scene_box, scene_scale, split
+from nerfgym.field.scene import scene_scale
 from nerfgym.field.tiles import TILES_FILE, TileRegion, read_tiles, stitch_into
 from nerfgym.io import atomic_write_json, write_npz_artifact
 from nerfgym.scale import at_scale, check_scale
-from nerfgym.scene_folder import ROADS_FILE, SCENE_FILE
-from nerfgym.town.roads import sample_lane_points
+from nerfgym.scene_folder import ROADS_FILE
 
 
 class Trainer:
-    """Holds the dataset, the field, the pose corrections and the RNG; :meth:`run` trains."""
+    """Holds what the fit trains on (:class:`FitData`), the field, the pose corrections and the RNG; :meth:`run`
+    trains."""
 
     def __init__(self, dataset: str | os.PathLike, out: str | os.PathLike, config: FieldConfig,
                  roads: str | os.PathLike | None = None, seed: int = 0, scale: float | None = None,
@@ -60,14 +54,11 @@ class Trainer:
         ``scale``: the scene's (:mod:`nerfgym.scale`); None: the dataset's (:func:`scene_scale`). The options of
         ``config`` that follow the scale and were left None are resolved for it (``self.config``). ``tile``: fit
         that tile of the scene box alone (:mod:`nerfgym.field.tiles`), on the views and rays that see it."""
-        from nerfgym.town.drivable import DrivableSurface
-        from nerfgym.town.roads import load_road_network
-
         self.out, self.seed = Path(out), seed
         self.dataset_path = Path(dataset).resolve()
-        self.ds = load_transforms(self.dataset_path)
-        self.roads_path = Path(roads).resolve() if roads else self.ds.path.parent / ROADS_FILE
-        self.scale = (scene_scale(self.ds, self.roads_path) if scale is None
+        ds = load_transforms(self.dataset_path)
+        self.roads_path = Path(roads).resolve() if roads else ds.path.parent / ROADS_FILE
+        self.scale = (scene_scale(ds, self.roads_path) if scale is None
                       else check_scale(scale, "Trainer: scale"))
         self.notes: list[str] = []  # what the fit chose that a person should know (nerfgym fit prints them)
         if config.road_prior and roads is None and not self.roads_path.exists():
@@ -75,44 +66,14 @@ class Trainer:
             self.notes.append(f"no road network at {self.roads_path}: fitting without the road prior (--roads FILE "
                               "gives one)")
         self.config = config = at_scale(config, self.scale)
-        self.camera = self.ds.camera(0)
-        self.pose_refine = (bool(self.ds.metadata.get("pose_noise")) if config.pose_refine is None
+        self.pose_refine = (bool(ds.metadata.get("pose_noise")) if config.pose_refine is None
                             else config.pose_refine)
         self.tile = tile
-        self.box = scene_box(self.ds, self.scale) if tile is None else tile.box
-        self.train_idx, self.held_idx = split(len(self.ds), config.holdout_every)
+        self.data = FitData(ds, self.roads_path, config, seed, self.scale, tile)
         self.rng = np.random.default_rng(seed)
-        self.dirs_cam = pixel_directions(self.camera)
-        self.road = load_road_network(self.roads_path) if config.road_prior else None
-        self.points = (SeenPoints.load(self.ds.path.parent / POINTS_FILE, self.train_idx)
-                       if config.points_prior_fraction > 0 and (self.ds.path.parent / POINTS_FILE).exists() else None)
-        self.drivable = None if self.road is None or not config.road_prior_street else (  # 1 cm cells at scale 1
-            DrivableSurface.for_scale(self.road, self.scale, tuple(self.box[0, :2])))
-        # what a bake copies into the scene folder, kept in the checkpoint so that the run stands alone
-        meta = self.ds.metadata
-        self.town = meta.get("config", {}).get("town") if isinstance(meta, dict) else None
-        self.road_network_json, self.scene_json = (
-            p.read_bytes().decode() if p.exists() else None
-            for p in (self.roads_path, self.roads_path.parent / SCENE_FILE))
-        train_img = self.ds.images[self.train_idx]
-        self.road_colour = (estimate_road_colour(self.road, train_img, self.ds.c2w[self.train_idx], self.camera,
-                                                 np.random.default_rng([seed, 1]))
-                            if self.road is not None else None)
-        ground = (estimate_border_colour(scene_box(self.ds, self.scale), config.ground_band, train_img,
-                                         self.ds.c2w[self.train_idx], self.camera, np.random.default_rng([seed, 2]))
-                  if config.ground_band > 0 else None)
-        if ground is None:  # no band asked for, or no view sees it: the median of every pixel
-            ground = np.median(train_img.reshape(-1, 3), axis=0) / 255.0
-        del train_img
-        self.tile_rays: tuple[np.ndarray, np.ndarray] | None = None
-        if tile is not None:  # only the views, pixels and prior points that see the tile
-            kept, self.train_idx, self.held_idx, self.tile_rays = tile.rays(self.ds.c2w, self.train_idx,
-                                                                            self.held_idx, self.dirs_cam)
-            self.ds = self.ds.subset(kept)
-            self.points = None if self.points is None else self.points.within(kept, tile.inside)
-        self.images = self.ds.images.astype(np.float32) / 255.0
-        self.field = make_backend(config, self.box, ground, seed, self.scale)
-        self.poses = PoseAdam(np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)), np.zeros((len(self.ds), 6)))
+        self.field = make_backend(config, self.data.box, self.data.ground, seed, self.scale)
+        n = len(self.data.ds)
+        self.poses = PoseAdam(np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
         self.history: list[dict] = []
         self.profile: StepProfile | None = None  # set to time each part of a step (benchmarks/bench_field.py)
@@ -142,10 +103,11 @@ class Trainer:
                 "scale": self.scale, "seed": self.seed, "dataset": str(self.dataset_path),
                 "roads": str(self.roads_path), "step": self.step, "elapsed": self.elapsed,
                 "eval_seconds": self.eval_seconds,
-                "backend": type(self.field.backend).__name__, "box": self.box.tolist(),
+                "backend": type(self.field.backend).__name__, "box": self.data.box.tolist(),
                 "background": [c.tolist() for c in self.field.background],
-                "road_colour": None if self.road_colour is None else self.road_colour.tolist(),
-                "town": self.town, "road_network_json": self.road_network_json, "scene_json": self.scene_json,
+                "road_colour": None if self.data.road_colour is None else self.data.road_colour.tolist(),
+                "town": self.data.town, "road_network_json": self.data.road_network_json,
+                "scene_json": self.data.scene_json,
                 "rng": self.rng.bit_generator.state, "history": self.history, "pose_t": self.poses.t,
                 "tile": None if self.tile is None else self.tile.to_dict()}
 
@@ -178,47 +140,12 @@ class Trainer:
     # -- training --------------------------------------------------------------------------------------
     def current_poses(self) -> np.ndarray:
         """The dataset's poses with their corrections (the poses themselves while there are none)."""
-        return corrected_poses(self.ds.c2w, self.poses.x) if self.poses.x.any() else self.ds.c2w
+        c2w = self.data.ds.c2w
+        return corrected_poses(c2w, self.poses.x) if self.poses.x.any() else c2w
 
     def batch(self, images: np.ndarray | None = None, prior: bool = True):
-        """A training batch: image rays (from ``images``, default the training set), then prior rays."""
-        cfg, rng = self.config, self.rng
-        n_pix = self.camera.width * self.camera.height
-        if self.tile_rays is None:
-            pool = self.train_idx if images is None else images
-            img = pool[rng.integers(0, len(pool), cfg.batch_rays)]
-            pix = rng.integers(0, n_pix, cfg.batch_rays)
-        else:  # a tile's: its own pixels of its training views (of its held-out views for any other ``images``)
-            pool = self.tile_rays[0 if images is None else 1]
-            img, pix = np.divmod(pool[rng.integers(0, len(pool), cfg.batch_rays)], n_pix)
-        poses = self.current_poses()
-        o, d = world_rays(poses, img, self.dirs_cam[pix])
-        n = len(img)
-        # (origins, directions, colours, depths, colour weights, depth weights): the image rays', then the priors'
-        parts = [(o, d, self.images.reshape(len(self.ds), -1, 3)[img, pix], np.zeros(n), np.ones(n), np.zeros(n))]
-        if (prior and self.road is not None and self.road_colour is not None and cfg.road_prior_fraction > 0
-                and self.step >= cfg.road_prior_warmup):
-            n = max(1, int(cfg.batch_rays * cfg.road_prior_fraction))
-            # sample_road_points' draws, with the lanes' headings
-            points, heading = sample_lane_points(self.road, n, rng, lateral_share=1.0)
-            po, pd, pdepth = road_prior_rays(points, cfg.road_height)
-            k = int(round(n * cfg.road_prior_street))
-            if k and self.drivable is not None:
-                po[:k], pd[:k], pdepth[:k] = street_prior_rays(points[:k], heading[:k], cfg.road_prior_street_height,
-                                                               rng, self.drivable)
-            keep = slice(None) if self.tile is None else self.tile.inside(points)  # a tile's: those in its box
-            parts.append((po[keep], pd[keep], np.tile(self.road_colour, (n, 1))[keep], pdepth[keep],
-                          np.full(n, cfg.road_prior_weight)[keep], np.full(n, cfg.road_prior_depth_weight)[keep]))
-        if prior and self.points is not None:
-            n = max(1, int(cfg.batch_rays * cfg.points_prior_fraction))
-            pair = rng.integers(0, len(self.points.frame), n)
-            eye = poses[self.points.frame[pair], :3, 3]
-            ray = self.points.xyz[self.points.point[pair]] - eye
-            dist = np.linalg.norm(ray, axis=1)
-            parts.append((eye, ray / dist[:, None], self.points.rgb[self.points.point[pair]], dist,
-                          np.full(n, cfg.points_prior_weight), np.full(n, cfg.points_prior_depth_weight)))
-        o, d, rgb, depth, w_rgb, w_depth = (np.concatenate(column) for column in zip(*parts, strict=True))
-        return img, o, d, rng.uniform(0, 1, len(o)), rgb.astype(np.float64), depth, w_rgb, w_depth
+        """A training batch from the current poses (:meth:`FitData.batch`)."""
+        return self.data.batch(self.rng, self.current_poses(), self.step, images, prior)
 
     def pose_lr(self) -> np.ndarray:
         """(6,) learning rates of (rotation vector, translation)."""
@@ -235,12 +162,12 @@ class Trainer:
     def align_holdout(self, steps: int = 1000) -> None:
         """Test-time pose alignment of the held-out views against the frozen field (as BARF evaluates)."""
         for k in range(steps):
-            img, o, d, jitter, rgb, depth, w_rgb, w_depth = self.batch(self.held_idx, prior=False)
+            img, o, d, jitter, rgb, depth, w_rgb, w_depth = self.batch(self.data.held_idx, prior=False)
             g_o, g_d = self.field.ray_gradients(o, d, jitter, rgb, depth, w_rgb, w_depth)
             grad = self.pose_gradient(img, d, g_o, g_d)
-            keep = self.poses.x[self.train_idx].copy()
+            keep = self.poses.x[self.data.train_idx].copy()
             self.poses.step(grad, self.pose_lr() * (0.1 ** (k / steps)), self.config.betas)
-            self.poses.x[self.train_idx] = keep
+            self.poses.x[self.data.train_idx] = keep
 
     def _profile_step(self) -> StepProfile | None:
         """The profile, told the stage this step runs in; None when off."""
@@ -252,15 +179,9 @@ class Trainer:
         return self.profile
 
     def evaluate_holdout(self) -> float:
-        poses = self.current_poses()
-        scores = []
-        for i in self.held_idx:
-            rgb, _, _ = render_image(self.field, poses[i], self.camera)
-            mask = None  # a tile's views are scored on the pixels of its core
-            if self.tile_rays is not None:
-                mask = np.zeros(rgb.shape[:2], bool)
-                mask.reshape(-1)[self.tile_rays[1][self.tile_rays[1] // mask.size == i] % mask.size] = True
-            scores.append(psnr(rgb, self.images[i], mask))
+        poses, data = self.current_poses(), self.data
+        scores = [psnr(render_image(self.field, poses[i], data.camera)[0], data.images[i], data.scored_pixels(i))
+                  for i in data.held_idx]
         return float(np.mean(scores)) if scores else float("nan")
 
     def run(self, progress: bool = True, stop_after: int | None = None, save: bool = True,
@@ -291,7 +212,7 @@ class Trainer:
             if refine:
                 with timed(prof, "poses"):
                     self.poses.step(self.pose_gradient(img, d, g_o, g_d), self.pose_lr() * lr_scale, cfg.betas)
-                    self.poses.x[self.held_idx] = 0.0  # held-out views are aligned at evaluation, not trained on
+                    self.poses.x[self.data.held_idx] = 0.0  # held-out views are aligned at evaluation, not trained on
             self.step += 1
             steps_here += 1
             self.elapsed = time.perf_counter() - t_start
