@@ -91,25 +91,25 @@ def aerial_band(runs: dict[str, Path], cores: np.ndarray, box: np.ndarray, band:
     from nerfgym.field.tiles import ground_points
     from nerfgym.field.trainer import Trainer
 
-    tr = Trainer.from_run(runs["one fit"])
+    data = Trainer.from_run(runs["one fit"]).data
     fields = {name: load_field(run).field for name, run in runs.items()}
     near_share = []
     errors: dict[str, list] = {name: [[], []] for name in runs}  # squared errors near, away
-    for i in tr.data.held_idx:
-        xy, down = ground_points(tr.data.ds.c2w[i], tr.data.dirs_cam)
-        near = (down & (border_distance(xy, cores, box) < band)).reshape(tr.data.camera.height, tr.data.camera.width)
+    for i in data.held_idx:
+        xy, down = ground_points(data.ds.c2w[i], data.dirs_cam)
+        near = (down & (border_distance(xy, cores, box) < band)).reshape(data.camera.height, data.camera.width)
         near_share.append(near.mean())
         for name, field in fields.items():
-            err = ((render_image(field, tr.data.ds.c2w[i], tr.data.camera)[0] - tr.data.images[i]) ** 2).mean(-1)
+            err = ((render_image(field, data.ds.c2w[i], data.camera)[0] - data.images[i]) ** 2).mean(-1)
             errors[name][0].append(err[near])
             errors[name][1].append(err[~near])
     out = {name: {part: -10 * np.log10(np.concatenate(e[k]).mean()) for k, part in enumerate(("near", "away"))}
            for name, e in errors.items()}
-    best = int(tr.data.held_idx[int(np.argmax(near_share))])
-    xy, down = ground_points(tr.data.ds.c2w[best], tr.data.dirs_cam)
-    mask = (down & (border_distance(xy, cores, box) < 0.03)).reshape(tr.data.camera.height, tr.data.camera.width)
-    picture = (tr.data.images[best], {name: render_image(f, tr.data.ds.c2w[best], tr.data.camera)[0] for name, f in fields.items()},
-               mask)
+    best = int(data.held_idx[int(np.argmax(near_share))])
+    xy, down = ground_points(data.ds.c2w[best], data.dirs_cam)
+    mask = (down & (border_distance(xy, cores, box) < 0.03)).reshape(data.camera.height, data.camera.width)
+    picture = (data.images[best],
+               {name: render_image(f, data.ds.c2w[best], data.camera)[0] for name, f in fields.items()}, mask)
     return out, picture
 
 

@@ -81,15 +81,16 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
     tr = trainer or Trainer.from_run(run)
     if tr.pose_refine:
         tr.align_holdout()
-    poses = tr.current_poses()
+    poses, data = tr.current_poses(), tr.data
     aerial, rows = [], []
-    for k, i in enumerate(tr.data.held_idx):
-        rgb, depth, _ = render_image(tr.field, poses[i], tr.data.camera)
-        origins, dirs = camera_rays(poses[i][None], tr.data.camera)
-        seen = seen_by((origins + depth[None, ..., None] * dirs)[0], poses[tr.data.train_idx], tr.data.camera)
-        aerial.append((psnr(rgb, tr.data.images[i]), ssim(rgb, tr.data.images[i]), psnr(rgb, tr.data.images[i], seen), seen.mean()))
+    for k, i in enumerate(data.held_idx):
+        rgb, depth, _ = render_image(tr.field, poses[i], data.camera)
+        origins, dirs = camera_rays(poses[i][None], data.camera)
+        seen = seen_by((origins + depth[None, ..., None] * dirs)[0], poses[data.train_idx], data.camera)
+        image = data.images[i]
+        aerial.append((psnr(rgb, image), ssim(rgb, image), psnr(rgb, image, seen), seen.mean()))
         if k < 3:
-            rows.append((tr.data.images[i], rgb))
+            rows.append((image, rgb))
     write_png(run / "aerial_side_by_side.png", _side_by_side(rows))
     metrics: dict = {"aerial_holdout": {"views": len(aerial), "psnr": float(np.mean([a[0] for a in aerial])),
                                         "ssim": float(np.mean([a[1] for a in aerial])),
@@ -106,12 +107,12 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
         metrics["aerial_other"] = {"dataset": str(other.path), "views": len(scores),
                                    "psnr": float(np.mean([a[0] for a in scores])),
                                    "ssim": float(np.mean([a[1] for a in scores]))}
-    if tr.data.ds.true_c2w is not None:
-        idx = tr.data.train_idx
-        metrics["poses"] = {"before": pose_errors(tr.data.ds.c2w[idx], tr.data.ds.true_c2w[idx]),
-                            "after": pose_errors(poses[idx], tr.data.ds.true_c2w[idx])}
+    if data.ds.true_c2w is not None:
+        idx = data.train_idx
+        metrics["poses"] = {"before": pose_errors(data.ds.c2w[idx], data.ds.true_c2w[idx]),
+                            "after": pose_errors(poses[idx], data.ds.true_c2w[idx])}
 
-    ground_path = Path(ground) if ground else tr.data.ds.path.parent.parent / "ground"  # beside aerial/
+    ground_path = Path(ground) if ground else data.ds.path.parent.parent / "ground"  # beside aerial/
     if (ground_path / "transforms.json").exists() or ground_path.suffix == ".json":
         metrics["street"] = _street(tr, ground_path, n_street, run)
     write_artifact(run / "metrics.json", METRICS_FORMAT, METRICS_VERSION, tr.config.to_dict(),

@@ -235,16 +235,13 @@ def ray_chunks(origins, dirs, lo, hi, res, n_chunks):
                 if bounds[c] <= span[r, 2 * a] and span[r, 2 * a + 1] < bounds[c + 1]:
                     phase[r], chunk[r] = a, c
                     break
-    order, starts = np.empty(n, np.int64), np.zeros((3, n_chunks + 1), np.int64)
-    q = 0
+    key = phase * n_chunks + chunk
+    order = np.argsort(key, kind="mergesort")  # stable: a chunk's rays in their batch order
+    first = np.zeros(3 * n_chunks + 1, np.int64)  # where each key's rays begin in order
+    first[1:] = np.cumsum(np.bincount(key, minlength=3 * n_chunks))
+    starts = np.empty((3, n_chunks + 1), np.int64)
     for p in range(3):
-        for c in range(n_chunks):
-            starts[p, c] = q
-            for r in range(n):
-                if phase[r] == p and chunk[r] == c:
-                    order[q] = r
-                    q += 1
-        starts[p, n_chunks] = q
+        starts[p] = first[p * n_chunks:(p + 1) * n_chunks + 1]
     return order, starts
 
 
