@@ -7,8 +7,8 @@ that PSNR. The ratio of the two training times (held-out evaluations left out) i
 With ``--profile``: where the default fit's time goes instead. ``nerfgym fit``'s defaults run for ``--steps`` steps
 (default: 300 into the finest grid) with a :class:`~nerfgym.field.profile.StepProfile`, which prints the
 milliseconds per step of each part (ray sampling, the fused kernel, the gather of the vertices it touched, the
-sparse optimiser, the EMA, the grid's upkeep, the pose step, the rest of the field's step) per grid stage, each
-part's share of the step, and the milliseconds of one held-out evaluation. ``--lever NAME=VALUE[,NAME=VALUE]``
+sparse optimiser with the lazy EMA, the grid's upkeep, the pose step, the rest of the field's step) per grid stage,
+each part's share of the step, and the milliseconds of one held-out evaluation. ``--lever NAME=VALUE[,NAME=VALUE]``
 (repeatable) profiles the same fit again with those FieldConfig fields changed, one lever at a time, and prints each
 one's training time and held-out PSNR at the end against the default's, measured in the same run.
 
@@ -40,7 +40,7 @@ def time_to(trainer: Trainer, target: float | None, minutes: float) -> tuple[flo
     return trainer.elapsed - trainer.eval_seconds, best, trainer.step
 
 
-PARTS = ("sampling", "kernel", "gather", "optimiser", "EMA", "upkeep", "poses", "other")
+PARTS = ("sampling", "kernel", "gather", "optimiser", "upkeep", "poses", "other")
 
 
 def lever(text: str) -> dict:
@@ -79,7 +79,7 @@ def profile(dataset: str, out: Path, steps: int, overrides: dict) -> tuple[float
     print("|---" * (len(PARTS) + 6) + "|")
     for stage, steps_in in prof.steps.items():
         ms = {p: prof.ms_per_step(stage, p) for p in PARTS}
-        inner = sum(ms[p] for p in ("kernel", "gather", "optimiser", "EMA", "upkeep"))
+        inner = sum(ms[p] for p in ("kernel", "gather", "optimiser", "upkeep"))
         ms["other"] = prof.ms_per_step(stage, "step") - inner
         total = ms["sampling"] + prof.ms_per_step(stage, "step") + ms["poses"]
         evals = prof.calls[stage]["evaluation"]

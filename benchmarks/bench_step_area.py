@@ -27,7 +27,7 @@ from nerfgym.field.voxel import VoxelField
 from nerfgym.grid import raw_density
 
 COMMAND = "python benchmarks/bench_step_area.py"
-PARTS = ("kernel", "gather", "EMA", "optimiser", "upkeep")
+PARTS = ("kernel", "gather", "optimiser", "upkeep")  # the optimiser with the lazy EMA
 SIDES = {3: 512, 4: 652, 6: 932, 10: 1492}  # nerfgym town --grid G: its finest grid's vertices along a side
 CELL = 0.0215  # [m] the default town's finest cell: its 11 m box over 512 vertices
 

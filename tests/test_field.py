@@ -322,7 +322,7 @@ def test_a_profiled_fit_times_every_part_per_stage_and_fits_the_same_field(tiny_
     for stage in prof.steps:
         for part in ("sampling", "kernel", "optimiser", "upkeep", "step"):
             assert prof.seconds[stage][part] > 0, (stage, part)
-        inner = sum(prof.seconds[stage][p] for p in ("kernel", "optimiser", "EMA", "upkeep"))
+        inner = sum(prof.seconds[stage][p] for p in ("kernel", "gather", "optimiser", "upkeep"))
         assert inner <= prof.seconds[stage]["step"]
     assert sum(prof.calls[s]["evaluation"] for s in prof.steps) == 1  # at step 64, the last
 

@@ -156,7 +156,8 @@ def test_sparse_adam_touches_only_marked_vertices():
     grads[1, 2, 0] = 3.0
     grads[4, 3, 2] = -1.0
     m, v = np.zeros_like(grid), np.zeros_like(grid)
-    sk.adam_step(grid, m, v, grads, touched, np.full(4, 0.1), 0.9, 0.99, 1e-8, 1, np.zeros(4))
+    ema, ema_k = grid.copy(), np.zeros(grid.shape[:3], np.int32)
+    sk.adam_step(grid, m, v, grads, touched, np.full(4, 0.1), 0.9, 0.99, 1e-8, 1, np.zeros(4), ema, ema_k, 0, 0.9)
     assert np.allclose(grid[1, 2, 0] - before[1, 2, 0], -0.1, atol=1e-6)  # Adam's first step: lr * sign
     assert np.allclose(grid[4, 3, 2] - before[4, 3, 2], 0.1, atol=1e-6)
     untouched = np.ones(grid.shape[:3], bool)
@@ -187,26 +188,41 @@ def test_the_gather_finds_every_vertex_the_backward_pass_touched():
 
 
 def test_the_lazy_moving_average_is_the_dense_one():
-    """Touching random bricks between updates and catching each up before its change, then everything, gives the
-    average that updating every vertex at every update gives."""
+    """Adam's steps on random vertices, each bringing a vertex's average up to date before it changes the vertex, then
+    a read of everything, give the average that updating every vertex at every update gives."""
     rng = np.random.default_rng(3)
     shape = (10, 7, 9)
     grid = rng.normal(0, 1, (*shape, 4)).astype(np.float32)
     lazy, dense = grid.copy(), grid.copy()
-    ema_k = np.zeros(sk.brick_shape(shape), np.int64)
+    m, v, grads = np.zeros_like(grid), np.zeros_like(grid), np.zeros_like(grid)
+    ema_k = np.zeros(shape, np.int32)
     keep, count = 0.85, 0
     for step in range(1, 60):
-        bricks = np.flatnonzero(rng.uniform(size=ema_k.size) < 0.3)
-        sk.ema_catch_up(grid, lazy, ema_k, bricks, count, keep)
-        for x, y, z in zip(*np.unravel_index(bricks, ema_k.shape), strict=True):  # the step changes them
-            part = grid[4 * x:4 * x + 4, 4 * y:4 * y + 4, 4 * z:4 * z + 4]
-            part += rng.normal(0, 0.1, part.shape).astype(np.float32)
+        touched = np.flatnonzero(rng.uniform(size=grid[..., 0].size) < 0.3)
+        grads.reshape(-1, 4)[touched] = rng.normal(0, 1, (len(touched), 4))
+        sk.adam_step(grid, m, v, grads, touched, np.full(4, 0.05), 0.9, 0.99, 1e-8, step, np.zeros(4), lazy, ema_k,
+                     count, keep)
         if step % 4 == 0:
             count += 1
             dense += (1 - keep) * (grid - dense)
-    sk.ema_catch_up(grid, lazy, ema_k, np.arange(ema_k.size), count, keep)
+    assert np.abs(lazy - dense).max() > 0.05  # lagging behind until read
+    sk.ema_catch_up(grid, lazy, ema_k, count, keep)
     assert (ema_k == count).all() and np.abs(lazy - dense).max() < 1e-5
     assert np.abs(dense - grid).max() > 0.05  # the average lags the grid: the test can tell them apart
+
+
+def test_a_checkpoint_counting_the_average_per_brick_loads_per_vertex():
+    """Checkpoints before 2026-12-25 count the lazy average's updates per 4x4x4 brick: each vertex takes its brick's."""
+    from nerfgym.field.config import FieldConfig
+    from nerfgym.field.voxel import VoxelField
+
+    config = FieldConfig(resolution=40, coarse_stages=0, upsample_steps=())
+    field = VoxelField(config, np.array([[0, 0, 0], [1, 1, 0.3]]), np.zeros(3))
+    shape = field.grid.shape[:3]
+    state = dict(field.state(), ema_k=np.arange(np.prod(sk.brick_shape(shape))).reshape(sk.brick_shape(shape)))
+    field.load_state(state)
+    i, j, k = np.indices(shape)
+    assert field.ema_k.shape == shape and np.array_equal(field.ema_k, state["ema_k"][i >> 2, j >> 2, k >> 2])
 
 
 def test_occupancy_follows_the_changed_bricks():

@@ -1,19 +1,20 @@
 """Numba kernels of the voxel field's step that follow the vertices a step touched, not the grid's size: the gather
-of the touched vertices, the lazy Adam on them, the weights' moving average brought up to date where it is read,
-and the occupancy (and its dilation) of the cells whose vertices changed. Written here for the reason
+of the touched vertices, the lazy Adam on them (which brings their moving average up to date before it changes
+them), and the occupancy (and its dilation) of the cells whose vertices changed. Written here for the reason
 :mod:`nerfgym.field.voxel_kernels` gives.
 
 The grid (nx, ny, nz, 4) is cut into bricks of 4 x 4 x 4 vertices (``BRICK_SHIFT``): the backward pass marks each
 vertex it touches and its brick (:func:`brick_shape` bricks), so that finding the touched vertices scans the marked
-bricks only (and lists them in memory order, as a scan of the whole grid would), and the moving average and the
-occupancy grid are kept per brick.
+bricks only (and lists them in memory order, as a scan of the whole grid would), and the occupancy grid is kept per
+brick.
 
 The moving average is exact and lazy. Every ``ema_every`` steps the dense average would do ema += w (grid - ema)
-everywhere. A brick's grid only changes when a step touches it, so between two touches each of those updates saw the
-same grid, and n of them at once are ema = grid + (ema - grid) (1 - w)^n: :func:`ema_catch_up` applies that to a
-brick before a step changes it, and to every brick before the average is read. ``ema_k`` (per brick) counts the
-updates a brick's average holds.
+everywhere. A vertex only changes when a step touches it, so between two touches each of those updates saw the
+same value, and n of them at once are ema = grid + (ema - grid) (1 - w)^n: :func:`adam_step` applies that to a
+vertex before it changes it, and :func:`ema_catch_up` to every vertex before the average is read. ``ema_k`` (per
+vertex) counts the updates a vertex's average holds.
 """
+
 
 from __future__ import annotations
 
@@ -81,9 +82,10 @@ def take_marked(mark, bricks):
 
 
 @njit(parallel=True, cache=True)
-def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv):
+def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv, ema, ema_k, count, keep):
     """Lazy Adam on the touched vertices (flat indices), plus total variation. lr, tv: (4,) per channel. The
-    gradient buffer (nx, ny, nz, 4) is read and cleared there."""
+    gradient buffer (nx, ny, nz, 4) is read and cleared there. Each vertex's moving average ``ema`` is first brought
+    up to ``count`` updates (``ema_k``, ``keep``: :func:`ema_catch_up`), with the value the updates it missed saw."""
     nx, ny, nz = grid.shape[:3]
     g_all = np.empty((touched.shape[0], 4), dtype=np.float32)
     for q in prange(touched.shape[0]):  # gradients first, from a snapshot (TV reads neighbours)
@@ -114,6 +116,7 @@ def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv):
     for q in prange(touched.shape[0]):
         f = touched[q]
         i, j, k = f // (ny * nz), (f // nz) % ny, f % nz
+        _catch_up(grid, ema, ema_k, i, j, k, count, keep)
         for ch in range(4):
             g = g_all[q, ch]
             m[i, j, k, ch] = beta1 * m[i, j, k, ch] + (1 - beta1) * g
@@ -121,26 +124,27 @@ def adam_step(grid, m, v, grads, touched, lr, beta1, beta2, eps, step, tv):
             grid[i, j, k, ch] -= lr[ch] * (m[i, j, k, ch] / bc1) / (math.sqrt(v[i, j, k, ch] / bc2) + eps)
 
 
-@njit(parallel=True, cache=True)
-def ema_catch_up(grid, ema, ema_k, bricks, count, keep):
-    """Bring the moving average of the bricks ``bricks`` (flat indices) up to ``count`` updates, each of which keeps
-    ``keep`` (1 - w) of the average: ema = grid + (ema - grid) keep^n for the n updates a brick misses."""
-    nx, ny, nz = grid.shape[:3]
-    _, by, bz = ema_k.shape
-    for q in prange(bricks.shape[0]):
-        f = bricks[q]
-        a, b, e = f // (by * bz), (f // bz) % by, f % bz
-        n = count - ema_k[a, b, e]
-        if n <= 0:
-            continue
-        ema_k[a, b, e] = count
+@njit(inline="always")
+def _catch_up(grid, ema, ema_k, i, j, k, count, keep):
+    """The moving average of vertex (i, j, k) brought up to ``count`` updates, each of which keeps ``keep`` of it."""
+    n = count - ema_k[i, j, k]
+    if n > 0:
+        ema_k[i, j, k] = count
         factor = np.float32(keep**n)
-        for i in range(a << BRICK_SHIFT, min((a + 1) << BRICK_SHIFT, nx)):
-            for j in range(b << BRICK_SHIFT, min((b + 1) << BRICK_SHIFT, ny)):
-                for k in range(e << BRICK_SHIFT, min((e + 1) << BRICK_SHIFT, nz)):
-                    for ch in range(4):
-                        g = grid[i, j, k, ch]
-                        ema[i, j, k, ch] = g + (ema[i, j, k, ch] - g) * factor
+        for ch in range(4):
+            x = grid[i, j, k, ch]
+            ema[i, j, k, ch] = x + (ema[i, j, k, ch] - x) * factor
+
+
+@njit(parallel=True, cache=True)
+def ema_catch_up(grid, ema, ema_k, count, keep):
+    """Bring the moving average of every vertex up to ``count`` updates, each of which keeps ``keep`` (1 - w) of the
+    average: ema = grid + (ema - grid) keep^n for the n updates a vertex misses."""
+    nx, ny, nz = grid.shape[:3]
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                _catch_up(grid, ema, ema_k, i, j, k, count, keep)
 
 
 @njit(inline="always")

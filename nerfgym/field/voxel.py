@@ -45,10 +45,10 @@ class VoxelField:
             grid = np.zeros((*shape, 4), np.float32)
             grid[..., 0] = self.config.initial_density
         self.grid = np.ascontiguousarray(grid, np.float32)
-        self._ema = self.grid.copy()  # the moving average, lazy per brick (sparse_kernels): read it as self.ema
-        self.ema_k = np.zeros(sk.brick_shape(shape), np.int64)  # the average's updates each brick holds
-        self._every_brick = np.arange(self.ema_k.size)  # what a read of the average catches up
+        self._ema = self.grid.copy()  # the moving average, lazy per vertex (sparse_kernels): read it as self.ema
+        self.ema_k = np.zeros(shape, np.int32)  # the average's updates each vertex holds
         self.ema_count = 0  # the updates the dense average would have made
+        self._ema_read = -1  # the step at which the average was last brought up to date everywhere
         # Adam's moments and the backward pass's buffers, made by the first step (a field loaded to render needs none)
         self.m: np.ndarray | None = None
         self.v: np.ndarray | None = None
@@ -74,7 +74,9 @@ class VoxelField:
     @property
     def ema(self) -> np.ndarray:
         """The weights' exponential moving average (nx, ny, nz, 4), up to date (evaluation and the bake read it)."""
-        sk.ema_catch_up(self.grid, self._ema, self.ema_k, self._every_brick, self.ema_count, self._keep)
+        if self._ema_read != self.step:  # no step since changed the grid: nothing to catch up
+            sk.ema_catch_up(self.grid, self._ema, self.ema_k, self.ema_count, self._keep)
+            self._ema_read = self.step
         return self._ema
 
     @ema.setter
@@ -206,13 +208,11 @@ class VoxelField:
         with timed(self.profile, "gather"):
             touched, bricks = sk.take_marked(self.mark, self.bricks)
             self.changed.reshape(-1)[bricks] = True
-        with timed(self.profile, "EMA"):  # the average of the bricks this step changes, before it does
-            sk.ema_catch_up(self.grid, self._ema, self.ema_k, bricks, self.ema_count, self._keep)
-        with timed(self.profile, "optimiser"):
+        with timed(self.profile, "optimiser"):  # and the moving average of the vertices it changes, before it does
             lr = np.full(4, self.lr * lr_scale)
             tv = np.array([cfg.tv_density] + [cfg.tv_colour] * 3)
             sk.adam_step(self.grid, self.m, self.v, self.grads, touched, lr, cfg.betas[0], cfg.betas[1], 1e-8,
-                         self.step, tv)
+                         self.step, tv, self._ema, self.ema_k, self.ema_count, self._keep)
         if self.step % cfg.ema_every == 0:
             self.ema_count += 1  # an update of the average, made where it is next read (sparse_kernels)
         with timed(self.profile, "upkeep"):
@@ -276,4 +276,8 @@ class VoxelField:
         if "m" in state:  # else (a field loaded to render, not to train on) Adam starts afresh if it ever steps
             self.m, self.v = np.ascontiguousarray(state["m"]), np.ascontiguousarray(state["v"])
         if "ema_k" in state:  # else a checkpoint from before the lazy average: its average is up to date
-            self.ema_count, self.ema_k = meta[2], np.ascontiguousarray(state["ema_k"])
+            self.ema_count, k = meta[2], state["ema_k"]
+            if k.shape != self.grid.shape[:3]:  # counted per brick (checkpoints before 2026-12-25): its vertices'
+                for axis, n in enumerate(self.grid.shape[:3]):
+                    k = np.repeat(k, 1 << sk.BRICK_SHIFT, axis).take(range(n), axis)
+            self.ema_k = np.ascontiguousarray(k, np.int32)
