@@ -249,6 +249,16 @@ def test_occupancy_follows_the_changed_bricks():
     sk.occupancy(grid, raw, occ, changed, 4, 0.0)
     assert raw[1:3, 0:2, 0:2].all() and raw.sum() == 8
     assert np.array_equal(occ, binary_dilation(raw))  # the dilation follows, into the neighbours too
+    grid[0, 9, 6, 0] = -5.0
+    for _ in range(20):  # random changes, each flagged in its brick: the same as recomputing everything
+        changed[:] = False
+        for i, j, k in zip(*(rng.integers(0, n, 3) for n in grid.shape[:3]), strict=True):
+            grid[i, j, k, 0] = rng.normal(0, 3)
+            changed[i >> 2, j >> 2, k >> 2] = True
+        sk.occupancy(grid, raw, occ, changed, 4, 0.0)
+        again, dilated = np.ones_like(raw), np.ones_like(occ)
+        sk.occupancy(grid, again, dilated, everything, 4, 0.0)
+        assert np.array_equal(raw, again) and np.array_equal(occ, dilated)
 
 
 def test_clear_air_empties_haze_above_surfaces_only():
