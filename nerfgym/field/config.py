@@ -160,7 +160,8 @@ class FieldConfig:
     eval_every: int = 400
     """Steps between held-out evaluations (the PSNR-against-time curve)."""
     checkpoint_minutes: float = 2.0
-    """Wall time between checkpoints [min]; one is always written at the end."""
+    """Wall time between checkpoints [min], or 50 times the last one's writing if longer (a large town's checkpoint
+    takes seconds); one is always written at the end."""
     threads: int = 2
     """Chunks of rays the voxel kernels run at once, each on its own vertices into one gradient buffer
     (:func:`~nerfgym.field.voxel_kernels.ray_chunks`): fixed, so results do not depend on the machine's threads

@@ -193,7 +193,7 @@ class Trainer:
         """
         cfg = self.config
         bar = tqdm(total=cfg.max_steps, initial=self.step, desc=desc, unit="step", disable=not progress)
-        last_ckpt = time.perf_counter()
+        last_ckpt, save_seconds = time.perf_counter(), 0.0
         if self.profile is not None:
             self.field.profile = self.profile  # the field times its own parts
         t_start = time.perf_counter() - self.elapsed
@@ -227,9 +227,12 @@ class Trainer:
                 bar.set_postfix(train_psnr=f"{psnr(pred[:len(img)], rgb[:len(img)]):.1f}",
                                 holdout_psnr=f"{self.history[-1]['holdout_psnr']:.2f}")
             bar.update(1)
-            if save and time.perf_counter() - last_ckpt > cfg.checkpoint_minutes * 60:
+            # a checkpoint grows with the town: at most a fiftieth of the time goes to writing them
+            if save and time.perf_counter() - last_ckpt > max(cfg.checkpoint_minutes * 60, 50 * save_seconds):
+                begun = time.perf_counter()
                 self.save()
                 last_ckpt = time.perf_counter()
+                save_seconds = last_ckpt - begun
         bar.close()
         if self.stopped_by_clock:
             warnings.warn(f"fit {self.out}: stopped by FieldConfig.max_minutes ({cfg.max_minutes:g} min) at step "
