@@ -327,6 +327,25 @@ def test_a_profiled_fit_times_every_part_per_stage_and_fits_the_same_field(tiny_
     assert sum(prof.calls[s]["evaluation"] for s in prof.steps) == 1  # at step 64, the last
 
 
+def test_a_fit_spends_at_most_a_fiftieth_of_its_time_on_checkpoints(tiny_aerial, tmp_path):
+    """With checkpoint_minutes 0 a checkpoint would follow every step; each waits 50 times the last one's writing."""
+
+    class Timed(Trainer):
+        saves: list[tuple[float, float]] = []  # (begun, ended)
+
+        def save(self) -> None:
+            begun = time.perf_counter()
+            super().save()
+            self.saves.append((begun, time.perf_counter()))
+
+    tr = Timed(tiny_aerial / "aerial", tmp_path / "run", replace(TINY_FIT, max_steps=120, checkpoint_minutes=0.0))
+    tr.run(progress=False)
+    saves = tr.saves[:-1]  # the last is the end's, always written
+    assert 2 <= len(saves) < 60, len(saves)
+    for (b0, e0), (b1, _) in zip(saves, saves[1:], strict=False):
+        assert b1 - e0 >= 50 * (e0 - b0)
+
+
 def test_the_road_prior_waits_for_its_warmup(tiny_aerial, tmp_path):
     tr = Trainer(tiny_aerial / "aerial", tmp_path / "run", replace(TINY_FIT, road_prior_warmup=60))
     assert tr.data.road is not None and tr.data.road_colour is not None
