@@ -32,10 +32,7 @@ from nerfgym.field.config import FieldConfig
 from nerfgym.field.fit_data import FitData
 from nerfgym.field.metrics import psnr
 from nerfgym.field.profile import StepProfile, timed
-from nerfgym.field.rays import (
-    PoseAdam,
-    corrected_poses,
-)
+from nerfgym.field.rays import PoseAdam, corrected_poses
 from nerfgym.field.scene import scene_scale
 from nerfgym.field.tiles import TILES_FILE, TileRegion, read_tiles, stitch_into
 from nerfgym.io import atomic_write_json, write_npz_artifact
