@@ -12,7 +12,8 @@ and peak RSS), then compared on:
 The figure (``--plot``): a held-out aerial view across a border, reference | one fit | tiles | 4 x |tiles - one
 fit|, the tile borders drawn.
 
-Run: python benchmarks/bench_tiles.py --out runs/tiles [--grid 6] [--steps 1000] [--tiles 4] [--plot PNG]
+Run: python benchmarks/bench_tiles.py --out runs/tiles [--grid 6] [--steps 1000] [--tiles 4] [--tile-overlap M]
+     [--plot PNG]
 """
 
 from __future__ import annotations
@@ -130,6 +131,8 @@ def main() -> None:
     parser.add_argument("--grid", type=int, default=6)
     parser.add_argument("--steps", type=int, default=1000, help="--grid 3's fit steps (bench_fit_scaling's plan)")
     parser.add_argument("--tiles", type=int, default=4)
+    parser.add_argument("--tile-overlap", type=float, help="[m] nerfgym fit --tile-overlap (default: the fit's own, "
+                        "the box's height); another overlap fits into its own folder beside the same one fit")
     parser.add_argument("--views", type=int, default=100, help="ground views the surface bakes are scored on")
     parser.add_argument("--band", type=float, default=0.5, help="[m] from an inner border that counts as near it")
     parser.add_argument("--plot", type=Path, help="write the picture here (docs/images/tiles.png)")
@@ -138,11 +141,12 @@ def main() -> None:
     town = args.out / "town"
     if not (town / "aerial" / "transforms.json").exists():
         run_stage(town_args(args.grid, p, town), args.out / "town.log")
-    runs = {"one fit": args.out / "one", "tiles": args.out / "tiled"}
+    overlap = [] if args.tile_overlap is None else ["--tile-overlap", f"{args.tile_overlap:g}"]
+    runs = {"one fit": args.out / "one", "tiles": args.out / ("tiled" + (f"_{args.tile_overlap:g}" if overlap else ""))}
     rows: dict[str, dict] = {}
     record = args.out / "stages.json"
     for name, run in runs.items():
-        extra = ["--tiles", str(args.tiles)] if name == "tiles" else []
+        extra = ["--tiles", str(args.tiles), *overlap] if name == "tiles" else []
         row = rows[name] = {}
         row["fit_s"], row["fit_gb"] = stage(fit_args(p, town / "aerial", run) + extra, run.with_suffix(".fit.log"),
                                             run / "metrics.json", record)
@@ -183,8 +187,8 @@ def main() -> None:
           f"one tile {tiled['across'] - tiled['within']:+.2f} dB (one fit: {one['across'] - one['within']:+.2f})")
     if args.plot:
         plot(picture, args.plot)
-    print(f"reproduce: {COMMAND} --out {args.out} --grid {args.grid} --steps {args.steps} --tiles {args.tiles}"
-          + (f" --plot {args.plot}" if args.plot else ""))
+    print(f"reproduce: {COMMAND} --out {args.out} --grid {args.grid} --steps {args.steps} --tiles {args.tiles} "
+          + " ".join(overlap) + (f" --plot {args.plot}" if args.plot else ""))
 
 
 if __name__ == "__main__":
