@@ -36,7 +36,8 @@ class FitData:
 
         self.config, self.tile = config, tile
         self.camera = ds.camera(0)
-        self.box = scene_box(ds, scale) if tile is None else tile.box
+        whole = scene_box(ds, scale)
+        self.box = whole if tile is None else tile.box
         self.train_idx, self.held_idx = split(len(ds), config.holdout_every)
         self.dirs_cam = pixel_directions(self.camera)
         self.road = load_road_network(roads_path) if config.road_prior else None
@@ -53,7 +54,7 @@ class FitData:
         self.road_colour = (estimate_road_colour(self.road, train_img, ds.c2w[self.train_idx], self.camera,
                                                  np.random.default_rng([seed, 1]))
                             if self.road is not None else None)
-        ground = (estimate_border_colour(scene_box(ds, scale), config.ground_band, train_img, ds.c2w[self.train_idx],
+        ground = (estimate_border_colour(whole, config.ground_band, train_img, ds.c2w[self.train_idx],
                                          self.camera, np.random.default_rng([seed, 2]))
                   if config.ground_band > 0 else None)
         # no band asked for, or no view sees it: the median of every pixel

@@ -15,7 +15,6 @@ vertex before it changes it, and :func:`ema_catch_up` to every vertex before the
 vertex) counts the updates a vertex's average holds.
 """
 
-
 from __future__ import annotations
 
 import math

@@ -65,7 +65,6 @@ class Trainer:
         self.config = config = at_scale(config, self.scale)
         self.pose_refine = (bool(ds.metadata.get("pose_noise")) if config.pose_refine is None
                             else config.pose_refine)
-        self.tile = tile
         self.data = FitData(ds, self.roads_path, config, seed, self.scale, tile)
         self.rng = np.random.default_rng(seed)
         self.field = make_backend(config, self.data.box, self.data.ground, seed, self.scale)
@@ -106,7 +105,7 @@ class Trainer:
                 "town": self.data.town, "road_network_json": self.data.road_network_json,
                 "scene_json": self.data.scene_json,
                 "rng": self.rng.bit_generator.state, "history": self.history, "pose_t": self.poses.t,
-                "tile": None if self.tile is None else self.tile.to_dict()}
+                "tile": None if self.data.tile is None else self.data.tile.to_dict()}
 
     def save(self) -> None:
         arrays = {f"field/{k}": v for k, v in self.field.state().items()}
