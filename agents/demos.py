@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from nerfgym.agents.expert import Rollout, rollout
+from nerfgym.agents.expert import ExpertConfig, Rollout, rollout
 from nerfgym.errors import ArtifactError, ConfigError
 from nerfgym.io import read_npz_artifact, write_npz_artifact
 
@@ -26,14 +26,16 @@ ARRAYS = ("images", "actions", "poses", "episodes")
 
 
 def collect_demos(env, episodes: int, seed: int = 0, noise: float = 0.0, wander: float = 0.0,
-                  wander_time: float = 3.0, max_steps: int = 1000, progress: bool = False) -> dict:
+                  wander_time: float = 3.0, max_steps: int = 1000, progress: bool = False,
+                  expert: ExpertConfig = ExpertConfig()) -> dict:
     """The arrays of a demo dataset (see the module's docstring) from :func:`collect_rollouts`' drives."""
-    return demo_arrays(collect_rollouts(env, episodes, seed, noise, wander, wander_time, max_steps, progress))
+    return demo_arrays(collect_rollouts(env, episodes, seed, noise, wander, wander_time, max_steps, progress, expert))
 
 
 def collect_rollouts(env, episodes: int, seed: int = 0, noise: float = 0.0, wander: float = 0.0,
-                     wander_time: float = 3.0, max_steps: int = 1000, progress: bool = False) -> list[Rollout]:
-    """Drive ``episodes`` episodes of ``env`` (a single NerfCity env) with the expert.
+                     wander_time: float = 3.0, max_steps: int = 1000, progress: bool = False,
+                     expert: ExpertConfig = ExpertConfig()) -> list[Rollout]:
+    """Drive ``episodes`` episodes of ``env`` (a single NerfCity env) with the expert (``expert``).
 
     ``wander``: a human driver's natural wander, the standard deviation [m] of a slow lateral drift (an
     Ornstein-Uhlenbeck offset with time constant ``wander_time`` [s]) that the driver keeps correcting: the
@@ -41,10 +43,8 @@ def collect_rollouts(env, episodes: int, seed: int = 0, noise: float = 0.0, wand
     the executed steering at every step (an injected perturbation, as DART). The recorded label is always the
     expert's clean action. Episode k resets with seed + k.
     """
-    from nerfgym.agents.expert import PurePursuitExpert
-
     rng = np.random.default_rng(seed)
-    human = PurePursuitExpert(env) if wander else None
+    human = expert.make(env) if wander else None
     keep = np.exp(-env.unwrapped.config.dt / wander_time)
 
     def wobble(obs, label: np.ndarray, start: bool) -> np.ndarray:
@@ -54,7 +54,7 @@ def collect_rollouts(env, episodes: int, seed: int = 0, noise: float = 0.0, wand
             label = human.predict(obs, episode_start=np.array([start]))[0]
         return np.clip(label + rng.normal(0.0, noise, label.shape), -1, 1).astype(np.float32)
 
-    return [rollout(env, wobble, seed=seed + k, max_steps=max_steps)
+    return [rollout(env, wobble, seed=seed + k, max_steps=max_steps, expert=expert)
             for k in tqdm(range(episodes), desc="demos", unit="episode", disable=not progress)]
 
 

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 import gymnasium as gym
 import numpy as np
 
-from nerfgym.agents.expert import rollout
+from nerfgym.agents.expert import ExpertConfig, rollout
 from nerfgym.errors import ConfigError
 from nerfgym.scale import at_scale, follows_scale
 from nerfgym.town.routes import Route, wrap_angle
@@ -49,8 +49,9 @@ class SafetyDriver:
 
 
 def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver = SafetyDriver(),
-           seed: int = 0, **options) -> dict:
-    """Drive ``policy`` (anything with SB3's ``predict``; None: the pure-pursuit expert) along ``route``.
+           seed: int = 0, expert: ExpertConfig = ExpertConfig(), **options) -> dict:
+    """Drive ``policy`` (anything with SB3's ``predict``; None: the pure-pursuit expert ``expert``) along
+    ``route``.
 
     ``renderer``: "reference" (the reference town, the default) or "surface"; ``options`` go to the env.
     Returns interventions (``collisions``: those with another car), path RMSE (``position_rmse_m`` [m],
@@ -74,7 +75,7 @@ def deploy(policy, route: str, renderer: str = "reference", safety: SafetyDriver
     interventions, finished, reset = 0, False, {"seed": seed, "options": {"start": 0.0}}
     while len(infos) < safety.max_steps:
         r = rollout(env, None if policy is None else drive, **reset, max_steps=safety.max_steps - len(infos),
-                    until=strayed)
+                    until=strayed, expert=expert)
         start = start or [r.infos[0]["pose"]]
         infos += r.infos[1:]
         finished = bool(infos and infos[-1]["is_success"])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nerfgym.envs.car import bicycle_step
 from nerfgym.town.routes import Route, wrap_angle
 
 
@@ -24,6 +25,31 @@ def pure_pursuit(route: Route, s: np.ndarray, xy: np.ndarray, yaw: np.ndarray, l
     alpha = wrap_angle(np.arctan2(delta[:, 1], delta[:, 0]) - yaw)
     distance = np.maximum(np.hypot(delta[:, 0], delta[:, 1]), 1e-6)
     return np.arctan2(2.0 * wheelbase * np.sin(alpha), distance)
+
+
+def steer_toward(config, steer: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The steering angles (N,) [rad] a step later, from ``steer`` towards ``target`` (N,) at most ``steer_rate``."""
+    limit = config.steer_rate * config.dt
+    return steer + np.clip(target - steer, -limit, limit)
+
+
+def drive_ahead(config, route: Route, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, steer: np.ndarray,
+                speed: np.ndarray, s: np.ndarray,
+                actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where cars at (x, y, yaw) (N,) steering ``steer`` at ``speed`` (N,), ``s`` (N,) [m] along ``route``, will be
+    after the actions (N, K, A) each drive a step, as the env's step moves them (without the real car's errors):
+    xy (N, 2), yaw (N,) and s (N,). With K the env's latency in steps, that is where a command given now lands."""
+    for k in range(actions.shape[1]):
+        target, commanded = decode_action(config, actions[:, k])
+        steer = steer_toward(config, steer, target)
+        speed = speed if commanded is None else commanded
+        x, y, yaw = bicycle_step(x, y, yaw, speed, steer, config.dt, config.wheelbase)
+    xy = np.stack([x, y], -1)
+    if actions.shape[1]:
+        hint = np.minimum(np.searchsorted(route.s, s), len(route.s) - 1)
+        idx, _ = route.project(xy, hint, reach=float(np.max(speed)) * config.dt * actions.shape[1])
+        s = route.s[idx]
+    return xy, yaw, s
 
 
 def lookahead_at(config, lookahead: float, speed: np.ndarray | float) -> np.ndarray:

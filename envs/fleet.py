@@ -18,7 +18,7 @@ from gymnasium import spaces
 from nerfgym.cameras import offset_c2w
 from nerfgym.envs.car import bicycle_step, car_boxes, footprint
 from nerfgym.envs.config import CityConfig
-from nerfgym.envs.control import decode_action, encode_action, lookahead_at, pure_pursuit
+from nerfgym.envs.control import decode_action, encode_action, lookahead_at, pure_pursuit, steer_toward
 from nerfgym.envs.realcar import RealCar, RealCarEffects
 from nerfgym.envs.reset_options import OptionLimits, ResetOptions, check_start
 from nerfgym.envs.reward import reward
@@ -130,8 +130,7 @@ class Fleet:
         a = np.clip(a, -1.0, 1.0)  # out-of-range actions are clipped
         target, speed = decode_action(c, self.real.delay(a))
         target = self.real.steering(target)
-        limit = c.steer_rate * c.dt
-        steer = np.where(active, self.steer + np.clip(target - self.steer, -limit, limit), self.steer)
+        steer = np.where(active, steer_toward(c, self.steer, target), self.steer)
         if speed is not None:
             self.speed = np.where(active, speed, self.speed)
         driven = np.where(active, self.real.speed(self.speed), 0.0)

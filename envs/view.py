@@ -30,6 +30,7 @@ class CarState:
     steering: np.ndarray  # [rad], left positive
     distance: np.ndarray  # [m] along the route, at the nearest centre-line point
     cruise: np.ndarray  # [m/s] the speed IDM sets for the next step (with traffic; ``speed`` without)
+    pending: np.ndarray  # (N, K, A) the actions given and not yet executed, oldest first (K: the latency in steps)
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,8 @@ class CityView:
     def car_state(self) -> CarState:
         """Every car's pose, speed, steering and route position now (copies)."""
         f = self._fleet
-        return CarState(f.x.copy(), f.y.copy(), f.yaw.copy(), f.speed.copy(), f.steer.copy(), f.s.copy(), f.cruise())
+        return CarState(f.x.copy(), f.y.copy(), f.yaw.copy(), f.speed.copy(), f.steer.copy(), f.s.copy(), f.cruise(),
+                        f.real.pending.copy())
 
     def traffic_state(self) -> TrafficState | None:
         """The other cars now (copies); None without traffic."""

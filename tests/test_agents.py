@@ -8,6 +8,7 @@ import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.augment import AugmentConfig, augmentation_views, perturbed_poses, recovery_steering
 from nerfgym.agents.expert import PurePursuitExpert
 from nerfgym.envs.control import pure_pursuit
+from nerfgym.errors import ConfigError
 from nerfgym.town.routes import NAMED_ROUTES, Route
 
 
@@ -79,6 +80,42 @@ def test_the_driving_protocols_lookahead_reaches_the_expert():
     assert short["course_rmse_deg"] < default["course_rmse_deg"] - 0.3
     with pytest.raises(ConfigError, match="lookahead"):
         DrivingProtocol(lookahead=0.0)
+
+
+def test_drive_ahead_is_where_the_env_puts_the_car():
+    """With latency the command given now lands a step later: drive_ahead, from the car's state and its pending
+    command, is the pose the env's next step reaches (the ideal car otherwise), exactly."""
+    from nerfgym.envs.control import drive_ahead
+
+    env = gym.make("NerfCity-v0", route="loop", renderer="flat", latency=0.1)
+    city, rng = env.unwrapped, np.random.default_rng(0)
+    env.reset(seed=0)
+    for _ in range(30):
+        car = city.car_state()
+        assert car.pending.shape == (1, 1, 1)
+        xy, yaw, s = drive_ahead(city.config, city.route, car.x, car.y, car.yaw, car.steering, car.speed,
+                                 car.distance, car.pending)
+        env.step(rng.uniform(-0.5, 0.5, 1).astype(np.float32))  # whatever it is, it lands a step later
+        now = city.car_state()
+        np.testing.assert_allclose(xy[0], [now.x[0], now.y[0]], atol=1e-12)
+        assert yaw[0] == pytest.approx(now.yaw[0], abs=1e-12) and s[0] == pytest.approx(now.distance[0], abs=1e-9)
+
+
+def test_the_anticipating_expert_drives_the_real_car_within_two_degrees():
+    """The expert's floor (issue 41): on the loop, on the protocol's real car (0.1 s latency, trim, jitter), the
+    anticipating expert's course RMSE is at most 2.0 deg with no intervention, the old expert's 2.37 deg (it cuts
+    the corners; at the new one's half lookahead without anticipating it weaves: 9 deg)."""
+    from nerfgym.agents.deploy import deploy
+    from nerfgym.agents.expert import ExpertConfig
+    from nerfgym.envs.realcar import RealCar
+
+    car = RealCar().options()
+    new = deploy(None, "loop", seed=0, expert=ExpertConfig.anticipating(), **car)
+    old = deploy(None, "loop", seed=0, **car)
+    assert new["interventions"] == old["interventions"] == 0 and new["finished"]
+    assert new["course_rmse_deg"] <= 2.0 < old["course_rmse_deg"]
+    with pytest.raises(ConfigError, match="lookahead_ratio"):
+        ExpertConfig(lookahead_ratio=0.0)
 
 
 def test_expert_drives_a_vector_env():

@@ -94,6 +94,17 @@ def check_dagger(out: Path, stdout: str) -> None:
         assert math.isfinite(row["course_rmse_deg"])
 
 
+def check_expert_floor(out: Path, stdout: str) -> None:
+    from nerfgym.io import read_artifact
+
+    rows = read_artifact(out / "floor.json", "nerfgym.expert_floor", 1)["rows"]
+    assert [row["expert"] for row in rows] == ["old", "anticipating"]
+    assert rows == [json.loads(line) for line in stdout.splitlines() if line.startswith("{")]
+    for row in rows:
+        assert row["interventions"] == 0 and 0 < row["course_rmse_deg"] < 5 and row["position_rmse_m"] < 0.05
+    assert rows[1]["position_rmse_m"] < rows[0]["position_rmse_m"]  # it cuts the corner less
+
+
 def check_density_map(out: Path, stdout: str) -> None:
     picture = _png(out / "density.png")
     assert picture.shape == (96, 96, 3)  # (ny, nx): conftest's tiny fit is a 96-cell grid
@@ -192,6 +203,8 @@ EXAMPLES = [
                                        "--episodes", "1", "--epochs", "1"), check_dagger), id="dagger", marks=SLOW),
     pytest.param(Example("density_map.py", ("{run}", "--out", "{out}/density.png"), check_density_map),
                  id="density_map"),
+    pytest.param(Example("expert_floor.py", ("--routes", "0,0 1,0 1,1", "--seeds", "1", "--out", "{out}/floor.json"),
+                         check_expert_floor), id="expert_floor"),
     pytest.param(Example("field_vs_reference.py", ("--out", "{out}/field_vs_reference.png", "--starts", "1.0"),
                          check_field_vs_reference), id="field_vs_reference", marks=SLOW),
     pytest.param(Example("localize.py", ("--route", "0,0 1,0", "--views", "64", "--epochs", "1", "--out", "{out}"),
