@@ -30,7 +30,8 @@ from nerfgym.errors import ArtifactError, ConfigError
 MINARI_FORMAT, MINARI_VERSION = "nerfgym.minari_demos", 1
 
 
-def _minari():
+def require_minari():
+    """The minari module; ConfigError naming the extra to install without it."""
     try:
         import minari
     except ImportError:
@@ -49,7 +50,7 @@ def perturbation_id(dataset_id: str) -> str:
 def new_dataset_ids(dataset_id: str, perturbations: bool) -> list[str]:
     """The ids :func:`save_minari` will write (``dataset_id``, then the perturbation views'); ConfigError if one is
     malformed or exists already (check before collecting)."""
-    _minari()
+    require_minari()
     from minari.storage import get_dataset_path
 
     try:
@@ -119,7 +120,7 @@ def save_minari(dataset_id: str, env, rollouts: list[Rollout], config: dict,
     ``config`` is the config that produced the data, stored with the format version. A dataset is moved into
     Minari's folder only once it is whole; an id that exists already is refused (``minari delete ID``).
     """
-    minari = _minari()
+    minari = require_minari()
     from minari.namespace import NAMESPACE_METADATA_FILENAME
     from minari.storage import get_dataset_path
 
@@ -176,7 +177,7 @@ def load_minari(dataset_id: str) -> tuple[list[tuple], dict]:
     """(episodes, header) of a dataset written by :func:`save_minari`: (images, labels, poses, episode) of each
     episode, the perturbation views' appended (episode -1), or the views alone; what
     :func:`nerfgym.agents.demos.load_dataset` stacks. ArtifactError on anything amiss."""
-    minari = _minari()
+    minari = require_minari()
     ds, header = _open(minari, dataset_id)
     try:
         episodes = _episodes(ds, -1 if header.get("views_of") else None)

@@ -1,13 +1,17 @@
-"""Stable-Baselines3 pieces (needs the ``rl`` extra): the paper's network as a features extractor, and
-the batched env as an SB3 ``VecEnv``.
+"""Stable-Baselines3 pieces (needs the ``rl`` extra): the paper's network as a features extractor, the batched
+env as an SB3 ``VecEnv``, and behaviour cloning of an SB3 policy (for DAgger, :func:`sb3_trainer`).
 
 ``PPO("CnnPolicy", env, policy_kwargs={"features_extractor_class": PaperCNN})``
 """
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Callable
+
 import numpy as np
 import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
@@ -92,3 +96,31 @@ class NerfCityVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False] * len(list(self._get_indices(indices)))
 
+
+
+def clone_behaviour(policy: ActorCriticPolicy, images: np.ndarray, actions: np.ndarray, epochs: int = 10,
+                    batch_size: int = 64, lr: float = 1e-3, seed: int = 0) -> ActorCriticPolicy:
+    """Fine-tune an SB3 actor-critic ``policy`` in place by behaviour cloning on (images (N, H, W, 3) uint8,
+    actions (N, A)): the actions' negative log-likelihood under the policy's distribution (SB3's
+    ``evaluate_actions``), Adam, ``epochs`` shuffled passes. The same seed gives the same policy."""
+    rng = np.random.default_rng(seed)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=lr)
+    target = torch.as_tensor(np.asarray(actions, np.float32), device=policy.device)
+    policy.set_training_mode(True)
+    for _ in range(epochs):
+        for batch in np.array_split(rng.permutation(len(images)), max(1, len(images) // batch_size)):
+            obs, _ = policy.obs_to_tensor(images[batch])  # channel-first and on the policy's device, as SB3 does
+            _, log_prob, _ = policy.evaluate_actions(obs, target[batch])
+            loss = -log_prob.mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    policy.set_training_mode(False)
+    return policy
+
+
+def sb3_trainer(policy: ActorCriticPolicy, **options) -> Callable[[np.ndarray, np.ndarray], ActorCriticPolicy]:
+    """DAgger's ``train`` for an SB3 policy: each call fine-tunes a copy of ``policy`` (as given: fresh, or
+    pretrained by PPO) on the aggregated data with :func:`clone_behaviour` (``options``: its epochs, batch size,
+    learning rate, seed)."""
+    return lambda images, actions: clone_behaviour(copy.deepcopy(policy), images, actions, **options)

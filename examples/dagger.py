@@ -1,58 +1,132 @@
-"""DAgger in the baked field, judged in the reference town after every iteration.
+"""DAgger in the baked field, judged in the reference town after every iteration, over seeds.
 
-Starts from behaviour cloning on a few expert demos of one route, then iterates: drive with the
-policy (mixed with the expert, beta = 0.5 ** iteration), label every frame with the expert,
-aggregate, retrain. Prints one row per iteration: data size, the policy's share of the driving,
-and the policy's drive in the reference town with a safety driver (interventions, path RMSE), as
-the driving experiment deploys (:func:`nerfgym.experiments.deploy_row`).
+Per seed: behaviour cloning on a few expert demos of one route in the field, then DAgger iterations: drive with
+the policy (mixed with the expert, beta ** iteration), the real car's imperfections on (``RealCar``: latency,
+trim, jitter, camera), label every frame with the expert, aggregate, retrain. After each iteration the policy
+drives the route in the reference town on the same real car with a safety driver, as Table II deploys
+(:func:`nerfgym.experiments.deploy_row`). Prints one JSON row per seed and iteration, then the mean and standard
+deviation over seeds; ``--plot`` draws interventions and course RMSE against the iteration with the expert's
+floor (the expert itself on that car); ``--out`` writes the rows (JSON).
 
-Run: python examples/dagger.py --route loop --iterations 3 [--demos runs/demos.npz | --demos nerfcity/loop-expert-v0]
+Run: python examples/dagger.py --route loop --iterations 4 --seeds 3 --plot docs/images/dagger.png
+[--demos runs/demos.npz | --demos nerfcity/loop-expert-v0] [--minari-id nerfcity/loop-v0] [--policy sb3]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 
 import nerfgym  # noqa: F401  (registers NerfCity-v0)
-from nerfgym.agents.bc import BCConfig
-from nerfgym.agents.dagger import dagger
+from nerfgym.agents.bc_config import BCConfig
+from nerfgym.agents.dagger import bc_trainer, dagger
 from nerfgym.agents.demos import check_dataset_env, collect_demos, load_dataset
+from nerfgym.agents.expert import ExpertConfig
+from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments import deploy_row
 from nerfgym.experiments.driving import route_arg
+from nerfgym.io import write_artifact
+from nerfgym.plots import pyplot, save_figure
+
+EXPERTS = {"anticipating": ExpertConfig.anticipating(), "old": ExpertConfig()}
+METRICS = ("interventions", "course_rmse_deg", "position_rmse_m")
+
+
+def trainer(kind: str, env, epochs: int, seed: int):
+    """DAgger's ``train``: the paper's network by BC, or an SB3 PPO policy (the paper's CNN) fine-tuned by BC."""
+    if kind == "bc":
+        return bc_trainer(BCConfig(epochs=epochs, seed=seed))
+    from stable_baselines3 import PPO
+
+    from nerfgym.agents.sb3 import PaperCNN, sb3_trainer
+
+    base = PPO("CnnPolicy", env, seed=seed, device="cpu", policy_kwargs={"features_extractor_class": PaperCNN}).policy
+    return sb3_trainer(base, epochs=epochs, seed=seed)
+
+
+def plot(rows: list[dict], floor: dict, path: Path) -> None:
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    iterations = sorted({r["iteration"] for r in rows})
+    for ax, key, label in zip(axes, METRICS, ("interventions", "course RMSE [deg]"), strict=False):
+        values = np.array([[r[key] for r in rows if r["iteration"] == i] for i in iterations], np.float64)
+        for seed_curve in values.T:
+            ax.plot(iterations, seed_curve, color="tab:blue", alpha=0.25, lw=1)
+        ax.errorbar(iterations, values.mean(1), values.std(1), color="tab:blue", marker="o", capsize=3,
+                    label=f"DAgger, mean +- std over {values.shape[1]} seeds")
+        ax.axhline(floor[key], color="k", ls="--", lw=1, label="the expert on the same car")
+        ax.set_xlabel("DAgger iteration (0: behaviour cloning)")
+        ax.set_ylabel(label)
+        ax.set_xticks(iterations)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("DAgger in the field, deployed on the real car in the reference town")
+    save_figure(fig, path)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--route", default="loop",
                         help='a named route, or intersections separated by spaces ("0,0 1,0")')
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--episodes", type=int, default=2, help="policy rollouts per iteration")
     parser.add_argument("--epochs", type=int, default=20)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, default=1, help="runs with seeds 0 .. N-1")
+    parser.add_argument("--expert", choices=sorted(EXPERTS), default="anticipating",
+                        help="the expert that drives the demos and labels every frame (ExpertConfig)")
+    parser.add_argument("--policy", choices=("bc", "sb3"), default="bc",
+                        help="the paper's network by BC, or an SB3 PPO policy fine-tuned by BC (the rl extra)")
+    parser.add_argument("--ideal-car", action="store_true", help="no real car's imperfections, in the field or town")
     parser.add_argument("--demos", default=None,
                         help="start from this dataset: an .npz or a Minari id from nerfgym collect (default: drive "
-                             "--expert-episodes expert episodes now)")
+                             "--expert-episodes expert episodes now, per seed)")
     parser.add_argument("--expert-episodes", type=int, default=3, help="expert episodes to start from, without --demos")
+    parser.add_argument("--minari-id", help="write each iteration's drives as Minari datasets NAME-dagger{i}-vN "
+                                            "(seed 0 only; the minari extra)")
+    parser.add_argument("--plot", type=Path, help="write the curve here (PNG)")
+    parser.add_argument("--out", type=Path, help="write the rows here (JSON)")
     args = parser.parse_args()
 
-    env = gym.make("NerfCity-v0", route=route_arg(args.route), start=0.0)
-    if args.demos is None:
-        demos = collect_demos(env, args.expert_episodes, seed=args.seed, noise=0.1)
-    else:
-        demos, header = load_dataset(args.demos)
-        check_dataset_env(demos, header, env, args.demos)
+    options = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    expert = EXPERTS[args.expert]
+    car = RealCar.ideal() if args.ideal_car else RealCar()
+    env = gym.make("NerfCity-v0", route=route_arg(args.route), start=0.0, **car.options())
+    floor_run = deploy_row(None, args.route, "reference", None, 0, car, expert=expert)
+    floor = {k: floor_run[k] for k in METRICS}
+    print(json.dumps({"expert_floor": floor}), flush=True)
+    rows = []
+    for seed in range(args.seeds):
+        if args.demos is None:
+            demos = collect_demos(env, args.expert_episodes, seed=seed, noise=0.1, expert=expert)
+        else:
+            demos, header = load_dataset(args.demos)
+            check_dataset_env(demos, header, env, args.demos)
 
-    def in_reference_town(policy) -> dict:
-        r = deploy_row(policy, args.route, "reference", None, args.seed)
-        return {k: round(r[k], 4) for k in ("interventions", "position_rmse_m", "course_rmse_deg")}
+        def in_reference_town(policy, seed=seed) -> dict:
+            r = deploy_row(policy, args.route, "reference", None, seed, car)
+            return {k: round(r[k], 4) for k in METRICS}
 
-    _, table = dagger(env, demos["images"], demos["actions"], iterations=args.iterations, episodes=args.episodes,
-                      bc=BCConfig(epochs=args.epochs, seed=args.seed), seed=args.seed, evaluate=in_reference_town)
-    for row in table:
-        print(json.dumps(row))
+        _, table = dagger(env, demos["images"], demos["actions"], trainer(args.policy, env, args.epochs, seed),
+                          iterations=args.iterations, episodes=args.episodes, seed=seed, expert=expert,
+                          evaluate=in_reference_town, minari_id=args.minari_id if seed == 0 else None,
+                          config={"start": args.demos or f"{args.expert_episodes} expert episodes", **options})
+        for row in table:
+            rows.append({"seed": seed, **row})
+            print(json.dumps(rows[-1]), flush=True)
+    for it in range(args.iterations + 1):
+        values = {k: np.array([r[k] for r in rows if r["iteration"] == it], np.float64) for k in METRICS}
+        print(json.dumps({"iteration": it, **{k: [round(v.mean(), 4), round(v.std(), 4)] for k, v in values.items()}}))
+    if args.plot:
+        plot(rows, floor, args.plot)
+    if args.out:
+        write_artifact(args.out, "nerfgym.dagger_curve", 1, options, {"rows": rows, "expert_floor": floor})
+    print(f"reproduce: python examples/dagger.py --route '{args.route}' --iterations {args.iterations} "
+          f"--episodes {args.episodes} --epochs {args.epochs} --seeds {args.seeds} --expert {args.expert} "
+          f"--policy {args.policy}" + (" --ideal-car" if args.ideal_car else "")
+          + (f" --plot {args.plot}" if args.plot else ""))
 
 
 if __name__ == "__main__":

@@ -308,12 +308,53 @@ def test_bad_dataset_files_name_the_problem(tmp_path):
 
 def test_dagger_aggregates_expert_labels(views):
     from nerfgym.agents.bc import BCConfig
-    from nerfgym.agents.dagger import dagger
+    from nerfgym.agents.dagger import bc_trainer, dagger
 
     env = gym.make("NerfCity-v0", renderer="flat", start=0.0)
     calls = []
-    policy, table = dagger(env, views["images"][:100], views["actions"][:100], iterations=2, episodes=1,
-                           bc=BCConfig(epochs=1), max_steps=40, evaluate=lambda p: calls.append(p) or {"ok": 1})
+    policy, table = dagger(env, views["images"][:100], views["actions"][:100], bc_trainer(BCConfig(epochs=1)),
+                           iterations=2, episodes=1, max_steps=40, evaluate=lambda p: calls.append(p) or {"ok": 1})
     assert [row["iteration"] for row in table] == [0, 1, 2] and len(calls) == 3
     assert table[1]["samples"] > 100 and table[2]["samples"] > table[1]["samples"]
     assert 0 < table[2]["policy_share"] <= 1 and table[2]["policy_share"] >= table[1]["policy_share"] - 0.3
+
+
+def test_dagger_fine_tunes_an_sb3_policy_and_writes_each_iteration_as_minari(views, tmp_path, monkeypatch):
+    """Any policy with SB3's predict: an SB3 actor-critic policy fine-tuned by behaviour cloning learns the
+    labels (its error on the aggregate falls well below the untrained policy's), and each iteration's drives are
+    a Minari dataset whose labels are the expert's, as load_dataset reads them."""
+    pytest.importorskip("minari")
+    from stable_baselines3 import PPO
+
+    from nerfgym.agents.dagger import dagger, dagger_dataset_id
+    from nerfgym.agents.demos import load_dataset
+    from nerfgym.agents.sb3 import PaperCNN, sb3_trainer
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    env = gym.make("NerfCity-v0", renderer="flat", start=0.0)
+    base = PPO("CnnPolicy", env, seed=0, device="cpu", policy_kwargs={"features_extractor_class": PaperCNN}).policy
+    images, actions = views["images"][:200], views["actions"][:200]
+    trained = []
+
+    def train(x, y):
+        trained.append((x, y))
+        return sb3_trainer(base, epochs=8, seed=0)(x, y)
+
+    policy, table = dagger(env, images, actions, train, iterations=2, episodes=1, max_steps=30,
+                           minari_id="test/dagger-v0", config={"start": "300 perturbation views"})
+    assert [row["samples"] for row in table] == [len(x) for x, _ in trained] and table[2]["samples"] > 200
+
+    x, y = trained[-1]
+
+    def error(p) -> float:
+        return float(np.abs(p.predict(x, deterministic=True)[0] - y).mean())
+
+    assert error(policy) < 0.6 * error(base)
+    for it in (1, 2):
+        data, header = load_dataset(dagger_dataset_id("test/dagger-v0", it))
+        assert header["config"]["dagger"]["iteration"] == it and header["config"]["start"] == "300 perturbation views"
+        n = table[it]["samples"] - 200
+        np.testing.assert_array_equal(data["images"], trained[it][0][200:200 + n])
+        np.testing.assert_array_equal(data["actions"], trained[it][1][200:200 + n])
+    with pytest.raises(ConfigError, match="exists already"):
+        dagger(env, images, actions, train, iterations=1, minari_id="test/dagger-v0")

@@ -85,13 +85,19 @@ def check_build_town(out: Path, stdout: str) -> None:
 
 
 def check_dagger(out: Path, stdout: str) -> None:
-    table = [json.loads(line) for line in stdout.splitlines() if line.startswith("{")]
-    assert [row["iteration"] for row in table] == [0, 1], stdout
-    assert table[1]["samples"] > table[0]["samples"] > 0  # the policy's drive was aggregated
-    assert 0 <= table[1]["policy_share"] <= 1
+    from nerfgym.io import read_artifact
+
+    saved = read_artifact(out / "dagger.json", "nerfgym.dagger_curve", 1)
+    table = [json.loads(line) for line in stdout.splitlines() if line.startswith('{"seed"')]
+    assert table == saved["rows"] and [(r["seed"], r["iteration"]) for r in table] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    for first, second in (table[:2], table[2:]):
+        assert second["samples"] > first["samples"] > 0  # the policy's drive was aggregated
+        assert 0 <= second["policy_share"] <= 1
     for row in table:
         assert row["interventions"] >= 0 and math.isfinite(row["position_rmse_m"])
         assert math.isfinite(row["course_rmse_deg"])
+    assert saved["expert_floor"]["interventions"] == 0
+    assert _png(out / "dagger.png").shape[2] == 3
 
 
 def check_expert_floor(out: Path, stdout: str) -> None:
@@ -200,7 +206,8 @@ EXAMPLES = [
                  id="behaviour_cloning", marks=SLOW),
     pytest.param(Example("build_town.py", ("--out", "{out}"), check_build_town), id="build_town", marks=SLOW),
     pytest.param(Example("dagger.py", ("--route", "0,0 1,0", "--expert-episodes", "1", "--iterations", "1",
-                                       "--episodes", "1", "--epochs", "1"), check_dagger), id="dagger", marks=SLOW),
+                                       "--episodes", "1", "--epochs", "1", "--seeds", "2", "--plot", "{out}/dagger.png",
+                                       "--out", "{out}/dagger.json"), check_dagger), id="dagger", marks=SLOW),
     pytest.param(Example("density_map.py", ("{run}", "--out", "{out}/density.png"), check_density_map),
                  id="density_map"),
     pytest.param(Example("expert_floor.py", ("--routes", "0,0 1,0 1,1", "--seeds", "1", "--out", "{out}/floor.json"),
