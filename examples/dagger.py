@@ -29,8 +29,8 @@ from nerfgym.agents.expert import ExpertConfig
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments import deploy_row
 from nerfgym.experiments.driving import route_arg
+from nerfgym.experiments.figures import dagger_figure
 from nerfgym.io import write_artifact
-from nerfgym.plots import pyplot, save_figure
 
 EXPERTS = {"anticipating": ExpertConfig.anticipating(), "old": ExpertConfig()}
 METRICS = ("interventions", "course_rmse_deg", "position_rmse_m")
@@ -46,25 +46,6 @@ def trainer(kind: str, env, epochs: int, seed: int):
 
     base = PPO("CnnPolicy", env, seed=seed, device="cpu", policy_kwargs={"features_extractor_class": PaperCNN}).policy
     return sb3_trainer(base, epochs=epochs, seed=seed)
-
-
-def plot(rows: list[dict], floor: dict, path: Path) -> None:
-    plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
-    iterations = sorted({r["iteration"] for r in rows})
-    for ax, key, label in zip(axes, METRICS, ("interventions", "course RMSE [deg]"), strict=False):
-        values = np.array([[r[key] for r in rows if r["iteration"] == i] for i in iterations], np.float64)
-        for seed_curve in values.T:
-            ax.plot(iterations, seed_curve, color="tab:blue", alpha=0.25, lw=1)
-        ax.errorbar(iterations, values.mean(1), values.std(1), color="tab:blue", marker="o", capsize=3,
-                    label=f"DAgger, mean +- std over {values.shape[1]} seeds")
-        ax.axhline(floor[key], color="k", ls="--", lw=1, label="the expert on the same car")
-        ax.set_xlabel("DAgger iteration (0: behaviour cloning)")
-        ax.set_ylabel(label)
-        ax.set_xticks(iterations)
-    axes[0].legend(fontsize=8)
-    fig.suptitle("DAgger in the field, deployed on the real car in the reference town")
-    save_figure(fig, path)
 
 
 def main() -> None:
@@ -120,7 +101,8 @@ def main() -> None:
         values = {k: np.array([r[k] for r in rows if r["iteration"] == it], np.float64) for k in METRICS}
         print(json.dumps({"iteration": it, **{k: [round(v.mean(), 4), round(v.std(), 4)] for k, v in values.items()}}))
     if args.plot:
-        plot(rows, floor, args.plot)
+        curves = [[r for r in rows if r["seed"] == seed] for seed in range(args.seeds)]
+        dagger_figure(args.plot, {args.route: {f"DAgger ({args.policy})": curves}}, {args.route: floor})
     if args.out:
         write_artifact(args.out, "nerfgym.dagger_curve", 1, options, {"rows": rows, "expert_floor": floor})
     print(f"reproduce: python examples/dagger.py --route '{args.route}' --iterations {args.iterations} "

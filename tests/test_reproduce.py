@@ -31,6 +31,19 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
         cell = row[method]
         assert 0.0 < cell["position_rmse_m"] < 0.2 and 0.0 < cell["course_rmse_deg"] < 45, method
         assert cell["steps"] > 80, method  # 4.9 m at 0.05 m a step: about 100 steps
+    # the DAgger rows: the same views budget as the row each starts from, the drives in place of some views
+    dagger = results["protocol"]["driving"]["dagger"]
+    drives = round(dagger["share"] * views) // (dagger["iterations"] * dagger["episodes"])
+    for method, base in (("Ours+DAgger", "Ours"), ("Ours+GV+DAgger", "Ours+GV")):
+        assert row[method]["steps"] > 80, method
+        cut = drives * dagger["iterations"] * dagger["episodes"]  # the views left out; DAgger drove up to as many
+        assert row[base]["samples"] - cut < row[method]["samples"] <= row[base]["samples"], method
+        for run in results["runs"].values():
+            curve = run["dagger"]["0,0 1,0 1,1"][method]
+            assert [r["iteration"] for r in curve] == list(range(dagger["iterations"] + 1))
+            assert curve[-1]["samples"] == run["table_ii"]["1"][method]["samples"]
+            assert curve[-1]["interventions"] == run["table_ii"]["1"][method]["interventions"]
+    assert (out / "dagger.png").stat().st_size > 1000 and "DAgger improves Ours+GV" in (out / "report.md").read_text()
     for method in ("Baseline", "Ours", "Ours+IMU"):
         cell = results["table_i"]["1"][method]
         assert np.isfinite([cell["position_rmse_m"], cell["yaw_rmse_deg"]]).all()
@@ -104,7 +117,7 @@ def test_own_capture_without_a_reference_town(tmp_path):
                  "--route", "0,0 1,0 1,1", "--out", str(out), "--quiet"]) == 0
     results = json.loads((out / "results.json").read_text())
     assert results["deployed_in"] == "surface"
-    assert set(results["table_ii"]["1"]) == {"route", "Ours"}
+    assert set(results["table_ii"]["1"]) == {"route", "Ours", "Ours+DAgger"}  # the field-trained methods
     assert set(results["table_i"]["1"]) == {"Ours", "Ours+IMU", "IMU alone", "Ours+IMU (map)"}
     assert results["sanity"]["0,0 1,0 1,1"]["expert"]["interventions"] == 0
     assert "no reference town" in (out / "report.md").read_text()

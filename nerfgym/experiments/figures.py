@@ -1,5 +1,6 @@
 """The report's figures: every method's driven path on the map (``trajectories.png``), street views of the fields
-beside the reference town (``street_views.png``) and a GIF of one drive (``best_method.gif``).
+beside the reference town (``street_views.png``), a GIF of one drive (``best_method.gif``) and DAgger's rows after
+each iteration (``dagger.png``).
 
 Reads scene folders (``OUT/scenes/*``) and the driving experiment's paths (each (T, 3) [x [m], y [m], yaw [rad]]);
 writes the image files it is given.
@@ -72,3 +73,30 @@ def drive_gif(target: Path, scene: Path, path: list, route: str, renderer: str, 
     buf = io.BytesIO()
     frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=100 * every, loop=0)
     atomic_write_bytes(target, buf.getvalue())
+
+
+def dagger_figure(target: Path, curves: dict[str, dict[str, list[list[dict]]]], floors: dict[str, dict]) -> None:
+    """Interventions and course RMSE after each DAgger iteration (iteration 0: the first training), per route
+    (``curves``: route -> method -> one curve per seed, each :func:`~nerfgym.agents.dagger.dagger`'s rows with the
+    deployed metrics): every seed thin, the mean and standard deviation over seeds bold, and the expert's own drive
+    on the same car dashed (``floors``: route -> its metrics)."""
+    from nerfgym.plots import pyplot, save_figure
+
+    fig, axes = pyplot().subplots(2, len(curves), figsize=(4.2 * len(curves), 6), dpi=110, squeeze=False)
+    for j, (route, methods) in enumerate(curves.items()):
+        for k, (ax, key, label) in enumerate(zip(axes[:, j], ("interventions", "course_rmse_deg"),
+                                                 ("interventions", "course RMSE [deg]"), strict=True)):
+            for i, (method, seeds) in enumerate(methods.items()):
+                its = [row["iteration"] for row in seeds[0]]
+                values = np.array([[row[key] for row in curve] for curve in seeds], np.float64)
+                ax.plot(its, values.T, color=f"C{i}", alpha=0.25, lw=1)
+                ax.errorbar(its, values.mean(0), values.std(0), color=f"C{i}", marker="o", capsize=3,
+                            label=f"{method} ({len(seeds)} seeds)")
+                ax.set_xticks(its)
+            ax.axhline(floors[route][key], color="k", ls="--", lw=1, label="the expert, same car")
+            ax.set_ylabel(label)
+            ax.set_xlabel("DAgger iteration (0: the first training)" if k else "")
+        axes[0, j].set_title(route)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("DAgger in the aerial field, each iteration deployed on the real car in the reference town")
+    save_figure(fig, target)

@@ -14,7 +14,7 @@ import numpy as np
 from nerfgym.cars import car_profile
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments.driving import DATA, DATA_TEXT
-from nerfgym.experiments.driving import PAPER_METHODS as METHODS
+from nerfgym.experiments.driving import TABLE_II_METHODS as METHODS
 from nerfgym.experiments.localization import MAP_ROW, ODOMETRY_ROW
 from nerfgym.experiments.protocol import DrivingProtocol
 from nerfgym.experiments.tables import (
@@ -146,7 +146,21 @@ def table_ii_lines(results: dict) -> list[str]:
             for route in first["sanity"]),
         f"Best drive (seed {best['seed']}): trajectory {best['trajectory']} ({best['route']}), {best['method']}: "
         "`best_method.gif`.", "",
-        "![trajectories](trajectories.png)", ""]
+        "![trajectories](trajectories.png)", ""] + dagger_lines(results)
+
+
+def dagger_lines(results: dict) -> list[str]:
+    """The DAgger rows' note and their figure, where the run has them."""
+    if not results.get("dagger_figure"):
+        return []
+    d = results["protocol"]["driving"]["dagger"]
+    return ["Ours+DAgger and Ours+GV+DAgger are a stated deviation, not the paper's: they start from Ours' and "
+            f"Ours+GV's data with {d['share']:.0%} of the aerial field's perturbation views left out, and "
+            f"{d['iterations']} DAgger iterations of {d['episodes']} drives each in the aerial field on the real car "
+            "(from random points of the route, the expert driving a step with probability "
+            f"{d['beta']} ^ iteration) take their place, labelled by the expert: at most as many labelled views. "
+            "After each iteration the policy is retrained from scratch and deployed as the table's rows are:", "",
+            "![DAgger](dagger.png)", ""]
 
 
 def data_table(results: dict) -> list[str]:

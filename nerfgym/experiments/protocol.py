@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, replace
 
 from nerfgym.agents.augment import AugmentConfig
 from nerfgym.agents.bc_config import BCConfig, Photometric
+from nerfgym.agents.expert import ExpertConfig
 from nerfgym.capture import CaptureConfig
 from nerfgym.envs.config import BAKES, RENDERER_ALIASES
 from nerfgym.envs.realcar import RealCar
@@ -23,6 +24,32 @@ from nerfgym.scale import follows_scale
 from nerfgym.town.config import TownConfig
 
 TINY_ROUTE = "0,0 1,0 1,1"  # two streets and a left turn: 4.9 m, a third of the loop
+
+
+@dataclass(frozen=True)
+class DaggerProtocol:
+    """Table II's DAgger rows (Ours+DAgger, Ours+GV+DAgger): on-policy drives in the aerial field on the real car,
+    labelled by the expert, in the same budget of labelled views as the row each starts from."""
+
+    iterations: int = 4
+    """DAgger iterations after the first training; 0: no DAgger rows."""
+    episodes: int = 2
+    """Drives per iteration, each from a random point of the route."""
+    share: float = 0.5
+    """The share of the field's perturbation views (``augment.views``) that DAgger's drives take instead: the
+    first training has ``(1 - share) * views`` of them, the drives ``share * views`` frames in all, split evenly
+    over the iterations and their drives."""
+    beta: float = 0.5
+    """The expert drives a step with probability ``beta ** iteration``, the policy otherwise."""
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0 or self.episodes < 1 or not 0 < self.share < 1 or not 0 <= self.beta <= 1:
+            raise ConfigError(f"DaggerProtocol: iterations >= 0, episodes >= 1, 0 < share < 1 and 0 <= beta <= 1 "
+                              f"expected, got {self}")
+
+    def steps(self, views: int) -> int:
+        """Frames of one drive when the field's perturbation views are ``views``."""
+        return max(1, round(self.share * views) // (self.iterations * self.episodes))
 
 
 @dataclass(frozen=True)
@@ -58,6 +85,12 @@ class DrivingProtocol:
     lookahead: float | None = None
     """The pure-pursuit expert's lookahead [m] in every env of the experiment: its demos, its labels of the
     perturbation views and its own deployed row (``EnvConfig.lookahead``); None: the env's default."""
+    expert: ExpertConfig = ExpertConfig()
+    """The expert that drives the demos, labels DAgger's drives and drives its own deployed row (the perturbation
+    views' labels are pure pursuit at the env's lookahead); ``ExpertConfig.anticipating()`` steers for where the
+    real car will be."""
+    dagger: DaggerProtocol = DaggerProtocol()
+    """Table II's DAgger rows."""
 
     def env_options(self) -> dict:
         """Options of every env the experiment makes (``gym.make`` and ``deploy``)."""
@@ -196,7 +229,8 @@ class Protocol:
         return cls(seeds=2, capture=CaptureConfig(ground_images=100),
                    fit=FieldConfig(backend="voxel", max_steps=900, max_minutes=30.0, resolution=256, coarse_stages=1,
                                    upsample_steps=(150,), road_prior_street=1.0),
-                   driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15),
+                   driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15,
+                                           dagger=DaggerProtocol(iterations=3)),
                    localization=LocalizationProtocol(views=2000, epochs=15))
 
     @classmethod
@@ -206,7 +240,8 @@ class Protocol:
                                          ground_width=32, ground_height=24),
                    fit=FieldConfig(backend="voxel", max_steps=40, resolution=64, coarse_stages=0, upsample_steps=(),
                                    batch_rays=1024, eval_every=1000),
-                   driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=1, augment=AugmentConfig(views=64), epochs=2),
+                   driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=1, augment=AugmentConfig(views=64), epochs=2,
+                                           dagger=DaggerProtocol(iterations=1, episodes=1)),
                    localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2, particles=200))
 
     def experiment_seeds(self) -> list[int]:

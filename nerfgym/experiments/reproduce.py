@@ -192,7 +192,8 @@ def _results(protocol: Protocol, todo: Plan, world: dict[str, dict], runs: dict[
     per_seed = {str(seed): {"table_i": {str(k): v["table"] for k, v in r["localization"].items()},
                             "table_ii": {str(t): {"route": route, **r["driving"][route]["table"]}
                                          for t, route in enumerate(routes, 1)},
-                            "sanity": {route: r["driving"][route]["sanity"] for route in routes}}
+                            "sanity": {route: r["driving"][route]["sanity"] for route in routes},
+                            "dagger": {route: r["driving"][route].get("dagger", {}) for route in routes}}
                 for seed, r in runs.items()}
     metrics = {label: world[name]["metrics"] for label, name in todo.fields.items()}
     return {
@@ -217,6 +218,12 @@ def _write_report(out: Path, protocol: Protocol, todo: Plan, runs: dict[int, dic
     results["street_views"] = todo.noprior_scene is not None and todo.real == "reference"
     if todo.noprior_scene is not None and todo.real == "reference":
         figures.street_views(out / "street_views.png", scene, todo.noprior_scene, routes[0])
+    curves = {route: {m: [run["dagger"][route][m] for run in results["runs"].values()]
+                      for m in results["runs"][str(seed)]["dagger"][route]} for route in routes}
+    results["dagger_figure"] = any(curves.values())
+    if results["dagger_figure"]:
+        floors = {route: results["sanity"][route]["expert"] for route in routes}
+        figures.dagger_figure(out / "dagger.png", {r: c for r, c in curves.items() if c}, floors)
     best = best_drive(results["runs"][str(seed)]["table_ii"])
     figures.drive_gif(out / "best_method.gif", scene, driving[best[1]]["paths"][best[2]], best[1], todo.real)
     results["best"] = {"trajectory": best[0], "route": best[1], "method": best[2], "seed": seed}

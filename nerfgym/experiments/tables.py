@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nerfgym.experiments.driving import PAPER_METHODS as METHODS
+from nerfgym.experiments.driving import TABLE_II_METHODS as METHODS
 
 # the paper's Tables I and II (Murali et al.): (position RMSE [m], yaw RMSE [deg][, interventions]); Table I's yaw
 # is the body's, Table II's the direction of travel
@@ -28,6 +28,7 @@ PAPER_TABLE_II = {1: {"Imit": (0.39, 6.71, 10), "Imit+GV": (0.23, 3.89, 3), "Our
                   3: {"Imit": (0.34, 14.16, 8), "Imit+GV": (0.24, 10.60, 2), "Ours": (0.16, 10.75, 3),
                       "Ours+GV": (0.12, 3.57, 1)}}
 TABLE_II_METRICS = ("position_rmse_m", "course_rmse_deg", "interventions")  # the order of PAPER_TABLE_II's figures
+COURSE = TABLE_II_METRICS[1]
 
 
 def aggregate(tables: list[dict]) -> dict:
@@ -105,10 +106,10 @@ def runs_to_decide(k: int, n: int, alpha: float = 0.05, most: int = 200) -> int 
                  if binomtest(round(rate * m), m, 0.5, alternative=side).pvalue < alpha), None)
 
 
-def better_drive(a: dict, b: dict) -> bool:
-    """Drive ``a`` beats drive ``b`` (Table II cells): fewer interventions, or as many and a lower position RMSE (so
-    that two drives with no intervention are still told apart)."""
-    return (a["interventions"], a["position_rmse_m"]) < (b["interventions"], b["position_rmse_m"])
+def better_drive(a: dict, b: dict, by: str = "position_rmse_m") -> bool:
+    """Drive ``a`` beats drive ``b`` (Table II cells): fewer interventions, or as many and a lower ``by`` (the
+    position RMSE, or the course RMSE), so that two drives with no intervention are still told apart."""
+    return (a["interventions"], a[by]) < (b["interventions"], b[by])
 
 
 def _table_i_pairs(results: dict, a: str, b: str, factor: float = 1.0) -> list[bool]:
@@ -117,9 +118,9 @@ def _table_i_pairs(results: dict, a: str, b: str, factor: float = 1.0) -> list[b
             for run in results["runs"].values() for rows in run["table_i"].values() if a in rows and b in rows]
 
 
-def _table_ii_pairs(results: dict, a: str, *others: str) -> list[bool]:
-    """Per trajectory and seed: ``a``'s drive beats each of ``others``' (:func:`better_drive`)."""
-    return [all(better_drive(rows[a], rows[b]) for b in others)
+def _table_ii_pairs(results: dict, a: str, others: tuple[str, ...], by: str) -> list[bool]:
+    """Per trajectory and seed: ``a``'s drive beats each of ``others``' (:func:`better_drive` by ``by``)."""
+    return [all(better_drive(rows[a], rows[b], by) for b in others)
             for run in results["runs"].values() for rows in run["table_ii"].values()
             if a in rows and all(b in rows for b in others)]
 
@@ -134,20 +135,22 @@ def _street_pairs(results: dict) -> list[bool]:
 
 @dataclass(frozen=True)
 class Claim:
-    """A claim of the paper: ``method`` beats every one of ``others`` in the runs of ``table`` ("table_i": position
-    RMSE below ``factor`` times the other's; "table_ii": :func:`better_drive`; "fields": street PSNR per view)."""
+    """A claim of the paper (or of a stated deviation): ``method`` beats every one of ``others`` in the runs of
+    ``table`` ("table_i": position RMSE below ``factor`` times the other's; "table_ii": :func:`better_drive` by
+    ``by``; "fields": street PSNR per view)."""
 
     text: str
     table: str
     method: str = ""
     others: tuple[str, ...] = ()
     factor: float = 1.0
+    by: str = "position_rmse_m"
 
     def pairs(self, results: dict) -> list[bool]:
         if self.table == "table_i":
             return _table_i_pairs(results, self.method, self.others[0], self.factor)
         if self.table == "table_ii":
-            return _table_ii_pairs(results, self.method, *self.others)
+            return _table_ii_pairs(results, self.method, self.others, self.by)
         return _street_pairs(results)
 
     def figures(self, results: dict | None) -> str:
@@ -157,17 +160,17 @@ class Claim:
             return ("shown, not measured (the paper's figure of street views)" if results is None else
                     ", ".join(f"{f} {v['psnr']:.1f} dB" for f, v in results.get("fields", {}).items()
                               if "psnr" in v and (f.endswith("_noprior") or f"{f}_noprior" in results["fields"])))
-        index, digits = (0, 2) if self.table == "table_i" else (2, 1)
+        index, digits = (0, 2) if self.table == "table_i" else (1, 2) if self.by == COURSE else (2, 1)
         metric = ("position_rmse_m", "yaw_rmse_deg") if self.table == "table_i" else TABLE_II_METRICS
         paper: dict = PAPER_TABLE_I if self.table == "table_i" else PAPER_TABLE_II
 
         def one(m: str) -> str:
-            values = ([r[m][index] for r in paper.values()] if results is None else
+            values = ([r[m][index] if m in r else None for r in paper.values()] if results is None else
                       [(r.get(m) or {}).get(metric[index]) for r in results[self.table].values()])
             return f"{m} " + "/".join("n/a" if v is None else f"{v:g}" if results is None else f"{v:.{digits}f}"
                                       for v in values)
-        return ", ".join(map(one, (self.method, *self.others))) + (" m" if self.table == "table_i" else
-                                                                    " interventions")
+        unit = " m" if self.table == "table_i" else " deg course RMSE" if self.by == COURSE else " interventions"
+        return ", ".join(map(one, (self.method, *self.others))) + unit
 
 
 # The paper's claims, from its text and tables, each decided over paired runs (same seed, same scenario or
@@ -177,6 +180,8 @@ CLAIMS = (
     Claim("Ground-view augmentation helps Imit (Imit+GV beats Imit)", "table_ii", "Imit+GV", ("Imit",)),
     Claim("Ours+GV beats Imit+GV", "table_ii", "Ours+GV", ("Imit+GV",)),
     Claim("Ours+GV is the best method", "table_ii", "Ours+GV", ("Imit", "Imit+GV", "Ours")),
+    Claim("DAgger improves Ours+GV (a stated deviation: fewer interventions, or as many and a lower course RMSE)",
+          "table_ii", "Ours+GV+DAgger", ("Ours+GV",), by="course_rmse_deg"),
     Claim("Ours is comparable to Baseline (position RMSE within 1.5x Baseline's)", "table_i", "Ours", ("Baseline",),
           1.5),
     Claim("IMU fusion improves Ours (Ours+IMU's position RMSE below Ours')", "table_i", "Ours+IMU", ("Ours",)),
