@@ -3,6 +3,7 @@ training loop the pose network shares."""
 
 from __future__ import annotations
 
+import copy
 import io
 import os
 from dataclasses import asdict
@@ -91,8 +92,9 @@ def photometric(images: torch.Tensor, config: Photometric, rng: np.random.Genera
 
 
 def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss: str = "l1",
-                progress: bool = True, desc: str = "bc") -> tuple[DriveNet, list[dict]]:
-    """Fit the paper's network to (images (N, H, W, 3) uint8, targets (N, K)) with an L1 or L2 loss.
+                progress: bool = True, desc: str = "bc", init: DriveNet | None = None) -> tuple[DriveNet, list[dict]]:
+    """Fit the paper's network to (images (N, H, W, 3) uint8, targets (N, K)) with an L1 or L2 loss, from fresh
+    weights or from a copy of ``init``'s.
 
     A ``config.holdout`` share is kept out and reported per epoch as ``val_loss``. Returns the
     network (in eval mode) and one row per epoch.
@@ -108,7 +110,8 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
     n_val = int(round(config.holdout * len(images)))
     val, train = torch.from_numpy(order[:n_val]), order[n_val:]
     x, y = torch.from_numpy(images), torch.from_numpy(targets)
-    net = DriveNet(targets.shape[1], images.shape[1], images.shape[2], config.standardize, config.downsample)
+    net = (DriveNet(targets.shape[1], images.shape[1], images.shape[2], config.standardize, config.downsample)
+           if init is None else copy.deepcopy(init))
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     steps = config.epochs * max(1, -(-len(train) // config.batch))
     sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=config.lr_final)
@@ -145,9 +148,9 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
 
 
 def train_bc(images: np.ndarray, actions: np.ndarray, config: BCConfig = BCConfig(),
-             progress: bool = True) -> tuple[BCPolicy, list[dict]]:
-    """Fit the steering network to (images (N, H, W, 3) uint8, actions (N, 1)) with the paper's L1 loss;
-    returns the policy and per-epoch losses."""
-    net, history = fit_network(images, actions, config, "l1", progress, "bc")
+             progress: bool = True, init: BCPolicy | None = None) -> tuple[BCPolicy, list[dict]]:
+    """Fit the steering network to (images (N, H, W, 3) uint8, actions (N, 1)) with the paper's L1 loss, from
+    fresh weights or from ``init``'s (fine-tuning); returns the policy and per-epoch losses."""
+    net, history = fit_network(images, actions, config, "l1", progress, "bc", None if init is None else init.net)
     cfg = {**asdict(config), "image_shape": list(np.shape(images)[1:3]), "samples": len(images), "history": history}
     return BCPolicy(net, cfg), history

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from nerfgym.agents.bc import train_bc
+from nerfgym.agents.bc import BCPolicy, train_bc
 from nerfgym.agents.bc_config import BCConfig
 from nerfgym.agents.expert import Act, ExpertConfig, Rollout, rollout
 from nerfgym.errors import ConfigError
@@ -22,9 +22,17 @@ Train = Callable[[np.ndarray, np.ndarray], Any]
 """(images (N, H, W, 3) uint8, actions (N, A)) -> a policy with SB3's ``predict``."""
 
 
-def bc_trainer(config: BCConfig = BCConfig()) -> Train:
-    """The paper's steering network trained from scratch by behaviour cloning (:func:`train_bc`)."""
-    return lambda images, actions: train_bc(images, actions, config, progress=False)[0]
+def bc_trainer(config: BCConfig = BCConfig(), warm: bool = False) -> Train:
+    """The paper's steering network trained by behaviour cloning (:func:`train_bc`): from scratch each time, or,
+    ``warm``, each training after the first from the last one's weights (fine-tuned on the aggregate)."""
+    last: list[BCPolicy] = []
+
+    def train(images: np.ndarray, actions: np.ndarray) -> BCPolicy:
+        policy, _ = train_bc(images, actions, config, progress=False, init=last[-1] if warm and last else None)
+        last[:] = [policy]
+        return policy
+
+    return train
 
 
 def dagger(env, images: np.ndarray, actions: np.ndarray, train: Train | None = None, iterations: int = 4,

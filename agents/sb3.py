@@ -119,8 +119,16 @@ def clone_behaviour(policy: ActorCriticPolicy, images: np.ndarray, actions: np.n
     return policy
 
 
-def sb3_trainer(policy: ActorCriticPolicy, **options) -> Callable[[np.ndarray, np.ndarray], ActorCriticPolicy]:
+def sb3_trainer(policy: ActorCriticPolicy, warm: bool = False,
+                **options) -> Callable[[np.ndarray, np.ndarray], ActorCriticPolicy]:
     """DAgger's ``train`` for an SB3 policy: each call fine-tunes a copy of ``policy`` (as given: fresh, or
-    pretrained by PPO) on the aggregated data with :func:`clone_behaviour` (``options``: its epochs, batch size,
-    learning rate, seed)."""
-    return lambda images, actions: clone_behaviour(copy.deepcopy(policy), images, actions, **options)
+    pretrained by PPO), or, ``warm``, of the last call's, on the aggregated data with :func:`clone_behaviour`
+    (``options``: its epochs, batch size, learning rate, seed)."""
+    last = [policy]
+
+    def train(images: np.ndarray, actions: np.ndarray) -> ActorCriticPolicy:
+        out = clone_behaviour(copy.deepcopy(last[-1] if warm else policy), images, actions, **options)
+        last[:] = [out]
+        return out
+
+    return train

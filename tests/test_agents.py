@@ -306,6 +306,21 @@ def test_bad_dataset_files_name_the_problem(tmp_path):
         load_dataset(tmp_path / "none.npz")
 
 
+def test_bc_from_a_trained_policy_starts_where_it_left_off(views):
+    """train_bc(init=...) fine-tunes a copy (DAgger's warm start): its first epoch's loss is well below a fresh
+    network's, and the policy it started from is unchanged."""
+    from nerfgym.agents.bc import BCConfig, train_bc
+
+    images, actions, config = views["images"], views["actions"], BCConfig(epochs=3, batch=32)
+    first, _ = train_bc(images, actions, config, progress=False)
+    before = [t.clone() for t in first.net.state_dict().values()]
+    _, fresh = train_bc(images, actions, config, progress=False)
+    _, warm = train_bc(images, actions, config, progress=False, init=first)
+    assert warm[0]["train_loss"] < 0.8 * fresh[0]["train_loss"]
+    after = first.net.state_dict().values()
+    assert all(np.array_equal(a.numpy(), b.numpy()) for a, b in zip(before, after, strict=True))
+
+
 def test_dagger_aggregates_expert_labels(views):
     from nerfgym.agents.bc import BCConfig
     from nerfgym.agents.dagger import bc_trainer, dagger

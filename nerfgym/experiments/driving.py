@@ -180,7 +180,7 @@ def _dagger(p: DrivingProtocol, images: np.ndarray, actions: np.ndarray, scene: 
         last.update(deployed(policy))
         return {k: last[k] for k in ("interventions", "position_rmse_m", "course_rmse_deg")}
 
-    policy, curve = dagger(field, images, actions, bc_trainer(p.training(seeds["training"])),
+    policy, curve = dagger(field, images, actions, bc_trainer(p.training(seeds["training"]), p.dagger.warm),
                            iterations=p.dagger.iterations, episodes=p.dagger.episodes, beta=p.dagger.beta,
                            seed=seeds["dagger"], max_steps=p.dagger.steps(p.augment.views), evaluate=evaluate,
                            expert=p.expert)

@@ -41,6 +41,8 @@ class DaggerProtocol:
     over the iterations and their drives."""
     beta: float = 0.5
     """The expert drives a step with probability ``beta ** iteration``, the policy otherwise."""
+    warm: bool = False
+    """Each iteration fine-tunes the last policy on the aggregate instead of training a new one from scratch."""
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.episodes < 1 or not 0 < self.share < 1 or not 0 <= self.beta <= 1:
