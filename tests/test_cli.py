@@ -76,3 +76,19 @@ def test_default_town_command(tmp_path):
     assert len(aerial["frames"]) == 100 and (aerial["w"], aerial["h"]) == (256, 192)
     assert len(ground["frames"]) == 200
     assert len(list((tmp_path / "aerial" / "images").glob("*.png"))) == 100
+
+
+def test_reproduce_flags_reach_the_protocol():
+    from nerfgym.agents.expert import ExpertConfig
+    from nerfgym.cli import build_parser
+    from nerfgym.cli.experiments import reproduce_protocol
+    from nerfgym.envs.realcar import RealCar
+    from nerfgym.experiments import Protocol
+
+    parse = build_parser().parse_args
+    plain = reproduce_protocol(parse(["reproduce", "--quick", "--out", "o"]))
+    assert plain.driving == Protocol.quick().driving and plain.driving.dagger.iterations == 3
+    asked = reproduce_protocol(parse(["reproduce", "--quick", "--out", "o", "--dagger-iterations", "0", "--expert",
+                                      "anticipating", "--ideal-car", "--seeds", "4"]))
+    assert asked.driving.dagger.iterations == 0 and asked.driving.expert == ExpertConfig.anticipating()
+    assert asked.driving.car == RealCar.ideal() and asked.seeds == 4

@@ -46,7 +46,8 @@ OWN = {("fit", "--seed"): (int, 0), ("fit", "--tiles"): (int, 1), ("fit", "--til
        ("collect", "--noise"): (float, 0.0), ("collect", "--wander"): (float, 0.0),
        ("collect", "--perturbations"): (int, 0), ("collect", "--seed"): (int, 0), ("collect", "--traffic"): (int, 0),
        ("reproduce", "--seed"): (int, 0), ("reproduce", "--seeds"): (int, 1), ("reproduce", "--workers"): (int, 1),
-       ("reproduce", "--world-seed"): (int, 0), ("roads", "--corner-radius"): (float, 0.0),
+       ("reproduce", "--world-seed"): (int, 0), ("reproduce", "--dagger-iterations"): (int, 0),
+       ("roads", "--corner-radius"): (float, 0.0),
        ("roads", "--lane-width"): (float, 0.0), ("reproduce", "--scale"): (float, MIN_SCALE, MAX_SCALE)}
 """The command line's own numeric flags: (kind, the least value allowed[, the largest])."""
 

@@ -43,6 +43,13 @@ def add_reproduce(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--ideal-car", action="store_true", dest="ideal_car",
                         help="deploy the simulator's perfect car, without the real car's latency, steering and "
                              "speed errors and camera effects (nerfgym.envs.realcar.RealCar)")
+    parser.add_argument("--dagger-iterations", type=natural, default=None, dest="dagger_iterations",
+                        help="DAgger iterations of Table II's DAgger rows; 0: no DAgger rows (default: the "
+                             "protocol's, 4, 3 with --quick, 1 with --tiny)")
+    parser.add_argument("--expert", choices=("old", "anticipating"), default="old",
+                        help="the expert of the demos, the DAgger labels and its own row: pure pursuit from where "
+                             "the car is (old, the default), or from where it will be when its command lands "
+                             "(nerfgym.agents.expert.ExpertConfig.anticipating)")
     parser.add_argument("--world-seed", type=natural, default=0, dest="world_seed",
                         help="seed of the world: the towns' layouts and captures, and the fields' fits (default: 0)")
     parser.add_argument("--scale", type=scene_scale, default=None,
@@ -67,12 +74,13 @@ def add_reproduce(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run_reproduce)
 
 
-def run_reproduce(args: argparse.Namespace) -> None:
+def reproduce_protocol(args: argparse.Namespace):
+    """The ``Protocol`` that ``nerfgym reproduce``'s arguments ask for."""
     import dataclasses
-    import json
 
+    from nerfgym.agents.expert import ExpertConfig
     from nerfgym.envs.realcar import RealCar
-    from nerfgym.experiments import Protocol, reproduce
+    from nerfgym.experiments import Protocol
 
     protocol = {"quick": Protocol.quick, "full": Protocol.full, "tiny": Protocol.tiny}[args.mode]()
     if (args.scale is not None or args.car is not None) and args.aerial is not None:
@@ -84,8 +92,23 @@ def run_reproduce(args: argparse.Namespace) -> None:
         protocol = protocol.with_routes(tuple(args.route))
     if args.seeds is not None:
         protocol = dataclasses.replace(protocol, seeds=args.seeds)
+    driving = protocol.driving
     if args.ideal_car:
-        protocol = dataclasses.replace(protocol, driving=dataclasses.replace(protocol.driving, car=RealCar.ideal()))
+        driving = dataclasses.replace(driving, car=RealCar.ideal())
+    if args.dagger_iterations is not None:
+        driving = dataclasses.replace(driving, dagger=dataclasses.replace(driving.dagger,
+                                                                          iterations=args.dagger_iterations))
+    if args.expert == "anticipating":
+        driving = dataclasses.replace(driving, expert=ExpertConfig.anticipating())
+    return dataclasses.replace(protocol, driving=driving)
+
+
+def run_reproduce(args: argparse.Namespace) -> None:
+    import json
+
+    from nerfgym.experiments import reproduce
+
+    protocol = reproduce_protocol(args)
     command = "nerfgym " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else "nerfgym reproduce"
     results = reproduce(args.out, protocol, quiet=args.quiet, command=command, aerial=args.aerial, roads=args.roads,
                         only=args.only, workers=args.workers)

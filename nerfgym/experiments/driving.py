@@ -66,9 +66,10 @@ class RandomPolicy:
 
 def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car: RealCar | None = None,
                **options) -> dict:
-    """Deploy ``policy`` (None: the expert) along ``route`` in ``real`` ("reference" or "surface") of ``scene``, on
-    ``car`` (None: the ideal car), with the env's ``options``: interventions, position RMSE, course and body yaw
-    RMSE (see :mod:`nerfgym.agents.deploy`), steps and the driven path (T, 3) as a list."""
+    """Deploy ``policy`` (None: the expert; ``options["expert"]``, its config) along ``route`` in ``real``
+    ("reference" or "surface") of ``scene``, on ``car`` (None: the ideal car), with the env's ``options``:
+    interventions, position RMSE, course and body yaw RMSE (see :mod:`nerfgym.agents.deploy`), steps and the driven
+    path (T, 3) as a list."""
     from nerfgym.agents.deploy import deploy
 
     r = deploy(policy, route_arg(route), real, seed=seed, scene=None if scene is None else str(scene),
