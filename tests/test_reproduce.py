@@ -104,6 +104,7 @@ def test_the_same_seed_from_scratch_gives_the_same_tables(tiny_report, tmp_path)
     assert other["table_i"] == results["table_i"] and other["table_ii"] == results["table_ii"]
 
 
+@pytest.mark.slow  # 30 s: the default run stays within about 10 minutes
 def test_own_capture_without_a_reference_town(tmp_path):
     """A user's capture: an aerial transforms.json and a road network, no reference town beside it."""
     from nerfgym.capture import capture_town
