@@ -45,6 +45,10 @@ class ExpertConfig:
                                  self.anticipate)
 
 
+EXPERTS = {"old": ExpertConfig(), "anticipating": ExpertConfig.anticipating()}
+"""The experts by name, as command lines choose them (``nerfgym reproduce --expert``, the examples)."""
+
+
 class PurePursuitExpert:
     """Pure pursuit on the env's route, with a first-order low-pass filter on the steering; the speed the env's
     cruise control (IDM, with traffic) sets, or ``speed``.

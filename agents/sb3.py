@@ -97,7 +97,6 @@ class NerfCityVecEnv(VecEnv):
         return [False] * len(list(self._get_indices(indices)))
 
 
-
 def clone_behaviour(policy: ActorCriticPolicy, images: np.ndarray, actions: np.ndarray, epochs: int = 10,
                     batch_size: int = 64, lr: float = 1e-3, seed: int = 0) -> ActorCriticPolicy:
     """Fine-tune an SB3 actor-critic ``policy`` in place by behaviour cloning on (images (N, H, W, 3) uint8,

@@ -28,14 +28,13 @@ from nerfgym.agents.augment import AugmentConfig, augmentation_views
 from nerfgym.agents.bc_config import BCConfig
 from nerfgym.agents.dagger import bc_trainer, dagger
 from nerfgym.agents.demos import check_dataset_env, collect_demos, load_dataset
-from nerfgym.agents.expert import ExpertConfig
+from nerfgym.agents.expert import EXPERTS
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments import deploy_row
 from nerfgym.experiments.driving import route_arg
 from nerfgym.experiments.figures import dagger_figure
 from nerfgym.io import write_artifact
 
-EXPERTS = {"anticipating": ExpertConfig.anticipating(), "old": ExpertConfig()}
 METRICS = ("interventions", "course_rmse_deg", "position_rmse_m")
 
 

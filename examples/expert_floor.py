@@ -22,12 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from nerfgym.agents.deploy import deploy
-from nerfgym.agents.expert import ExpertConfig
+from nerfgym.agents.expert import EXPERTS
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments.driving import route_arg
 from nerfgym.io import write_artifact
-
-EXPERTS = {"old": ExpertConfig(), "anticipating": ExpertConfig.anticipating()}
 
 
 def main() -> None:

@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from nerfgym.agents.expert import EXPERTS
 from nerfgym.cli.args import natural, positive_int, scene_scale
 from nerfgym.errors import ConfigError
 
@@ -46,7 +47,7 @@ def add_reproduce(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--dagger-iterations", type=natural, default=None, dest="dagger_iterations",
                         help="DAgger iterations of Table II's DAgger rows; 0: no DAgger rows (default: the "
                              "protocol's, 4, 3 with --quick, 1 with --tiny)")
-    parser.add_argument("--expert", choices=("old", "anticipating"), default="old",
+    parser.add_argument("--expert", choices=sorted(EXPERTS), default="old",
                         help="the expert of the demos, the DAgger labels and its own row: pure pursuit from where "
                              "the car is (old, the default), or from where it will be when its command lands "
                              "(nerfgym.agents.expert.ExpertConfig.anticipating)")
@@ -78,7 +79,6 @@ def reproduce_protocol(args: argparse.Namespace):
     """The ``Protocol`` that ``nerfgym reproduce``'s arguments ask for."""
     import dataclasses
 
-    from nerfgym.agents.expert import ExpertConfig
     from nerfgym.envs.realcar import RealCar
     from nerfgym.experiments import Protocol
 
@@ -98,9 +98,7 @@ def reproduce_protocol(args: argparse.Namespace):
     if args.dagger_iterations is not None:
         driving = dataclasses.replace(driving, dagger=dataclasses.replace(driving.dagger,
                                                                           iterations=args.dagger_iterations))
-    if args.expert == "anticipating":
-        driving = dataclasses.replace(driving, expert=ExpertConfig.anticipating())
-    return dataclasses.replace(protocol, driving=driving)
+    return dataclasses.replace(protocol, driving=dataclasses.replace(driving, expert=EXPERTS[args.expert]))
 
 
 def run_reproduce(args: argparse.Namespace) -> None:

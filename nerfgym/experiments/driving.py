@@ -142,7 +142,7 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     for method in chosen:
         views = len(data["field_perturbations"]["images"]) if "field_perturbations" in DATA[method] else 0
         if method in DAGGER_METHODS:  # DAgger's drives take some of the field's perturbation views' place
-            views -= p.dagger.steps(p.augment.views) * p.dagger.iterations * p.dagger.episodes
+            views -= p.dagger.frames(p.augment.views)
         cut = {part: views if part == "field_perturbations" else None for part in DATA[method]}
         images = np.concatenate([data[part]["images"][:n] for part, n in cut.items() if part in data])
         actions = np.concatenate([data[part]["actions"][:n] for part, n in cut.items() if part in data])

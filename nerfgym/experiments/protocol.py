@@ -53,6 +53,10 @@ class DaggerProtocol:
         """Frames of one drive when the field's perturbation views are ``views``."""
         return max(1, round(self.share * views) // (self.iterations * self.episodes))
 
+    def frames(self, views: int) -> int:
+        """Frames of every drive together, the perturbation views they replace, when those are ``views``."""
+        return self.steps(views) * self.iterations * self.episodes
+
 
 @dataclass(frozen=True)
 class DrivingProtocol:
