@@ -8,6 +8,7 @@ writes the image files it is given.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -98,5 +99,6 @@ def dagger_figure(target: Path, curves: dict[str, dict[str, list[list[dict]]]], 
             ax.set_xlabel("DAgger iteration (0: the first training)" if k else "")
         axes[0, j].set_title(route)
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle("DAgger in the aerial field, each iteration deployed on the real car in the reference town")
+    title = "DAgger in the aerial field, each iteration deployed on the real car in the reference town"
+    fig.suptitle(textwrap.fill(title, int(11 * fig.get_figwidth())))  # about 11 characters an inch: one column wraps
     save_figure(fig, target)
