@@ -274,6 +274,18 @@ def test_demo_collection_is_seeded_and_round_trips(tmp_path):
     assert header["config"]["seed"] == 4 and all(np.array_equal(data[k], a[k]) for k in a)
 
 
+def test_noiseless_demos_from_the_route_start_repeat_the_first():
+    """Why Table II's DAgger rows replace the field's demos after the first: they are the first one again."""
+    from nerfgym.agents.demos import collect_demos
+
+    env = gym.make("NerfCity-v0", renderer="flat", start=0.0)
+    d = collect_demos(env, episodes=2, seed=3, max_steps=60)
+    first, second = (d["episodes"] == 0), (d["episodes"] == 1)
+    assert first.sum() == second.sum() == 60
+    assert np.array_equal(d["images"][first], d["images"][second])
+    assert np.array_equal(d["actions"][first], d["actions"][second])
+
+
 def test_a_dataset_from_another_route_or_camera_is_refused():
     from nerfgym.agents.demos import check_dataset_env
     from nerfgym.errors import ConfigError

@@ -31,12 +31,12 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
         cell = row[method]
         assert 0.0 < cell["position_rmse_m"] < 0.2 and 0.0 < cell["course_rmse_deg"] < 45, method
         assert cell["steps"] > 80, method  # 4.9 m at 0.05 m a step: about 100 steps
-    # the DAgger rows: the same views budget as the row each starts from, the drives in place of some views
-    dagger = results["protocol"]["driving"]["dagger"]
-    drives = round(dagger["share"] * views) // (dagger["iterations"] * dagger["episodes"])
+    # the DAgger rows: the same budget as the row each starts from, the drives in place of the second field demo
+    dagger, demos = results["protocol"]["driving"]["dagger"], results["protocol"]["driving"]["demos"]
+    assert demos == 2
+    cut = (row["Ours"]["samples"] - views) // demos  # the second demo's frames (the expert's drive is deterministic)
     for method, base in (("Ours+DAgger", "Ours"), ("Ours+GV+DAgger", "Ours+GV")):
         assert row[method]["steps"] > 80, method
-        cut = drives * dagger["iterations"] * dagger["episodes"]  # the views left out; DAgger drove up to as many
         assert row[base]["samples"] - cut < row[method]["samples"] <= row[base]["samples"], method
         for run in results["runs"].values():
             curve = run["dagger"]["0,0 1,0 1,1"][method]

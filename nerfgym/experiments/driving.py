@@ -5,9 +5,9 @@ Methods and their data (``DATA``, described by ``DATA_TEXT``): Imit, demos drive
 person drives (with a slow wander the driver corrects); Imit+GV, plus perturbation views rendered from a field
 fitted to the ground images; Ours, the expert's demos and perturbation views in the aerial field; Ours+GV, all of
 it. ``Ours-demos`` (the aerial field's demos alone) is an ablation outside the paper's table. Ours+DAgger and
-Ours+GV+DAgger (``DAGGER_METHODS``, a stated deviation) start from Ours' and Ours+GV's data with part of the
-field's perturbation views given to DAgger's drives instead (:class:`~nerfgym.experiments.protocol.DaggerProtocol`):
-the policy drives in the aerial field on the real car, mixed with the expert, and the expert labels every frame.
+Ours+GV+DAgger (``DAGGER_METHODS``, a stated deviation) start from Ours' and Ours+GV's data with the field's demos
+after the first given to DAgger's drives instead (:class:`~nerfgym.experiments.protocol.DaggerProtocol`): the
+policy drives in the aerial field on the real car, mixed with the expert, and the expert labels every frame.
 Every policy is deployed on the protocol's real car (``DrivingProtocol.car``) in the reference town.
 """
 
@@ -39,8 +39,7 @@ DATA_TEXT = {"reference_demos": "human-like demos in the reference town",
              "field_demos": "the expert's demos in the aerial field",
              "field_perturbations": "perturbation views of the aerial field",
              "dagger_drives": "DAgger's drives in the aerial field on the real car, labelled by the expert (in "
-                              "place of part of the field's perturbation views)"}
-
+                              "place of the expert's demos in the aerial field after the first)"}
 
 
 def route_arg(spec: str) -> str | list[str]:
@@ -138,16 +137,18 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
     def deployed(policy) -> dict:
         return deploy_row(policy, route, real, scene, seeds["deploy"], car, **opts)
 
+    first_demo = int(np.sum(data["field_demos"]["episodes"] == 0)) if "field_demos" in data else 0
     table, paths, curves = {}, {}, {}
     for method in chosen:
-        views = len(data["field_perturbations"]["images"]) if "field_perturbations" in DATA[method] else 0
-        if method in DAGGER_METHODS:  # DAgger's drives take some of the field's perturbation views' place
-            views -= p.dagger.frames(p.augment.views)
-        cut = {part: views if part == "field_perturbations" else None for part in DATA[method]}
+        # DAgger's drives take the place of the field's demos after the first (the stack's first_demo frames)
+        cut = {part: first_demo if part == "field_demos" and method in DAGGER_METHODS else None
+               for part in DATA[method]}
         images = np.concatenate([data[part]["images"][:n] for part, n in cut.items() if part in data])
         actions = np.concatenate([data[part]["actions"][:n] for part, n in cut.items() if part in data])
         if method in DAGGER_METHODS:
-            policy, curves[method], row = _dagger(p, images, actions, scene_arg, where, car, seeds, deployed, opts)
+            steps = p.dagger.steps(len(data["field_demos"]["images"]) - first_demo)
+            policy, curves[method], row = _dagger(p, images, actions, scene_arg, where, car, seeds, deployed, opts,
+                                                  steps)
         else:
             policy, _ = train_bc(images, actions, p.training(seeds["training"]), progress=False)
             row = {**deployed(policy), "samples": len(images)}
@@ -164,10 +165,10 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
 
 
 def _dagger(p: DrivingProtocol, images: np.ndarray, actions: np.ndarray, scene: str | None, route, car: RealCar,
-            seeds: dict[str, int], deployed, opts: dict) -> tuple[Any, list[dict], dict]:
-    """A DAgger row from (images, actions): ``p.dagger.iterations`` iterations of drives from random points of
-    ``route`` in the aerial field on ``car``, each iteration's policy deployed (``deployed``). Returns the last
-    policy, the rows after each iteration and the last policy's deployed row (with its samples)."""
+            seeds: dict[str, int], deployed, opts: dict, steps: int) -> tuple[Any, list[dict], dict]:
+    """A DAgger row from (images, actions): ``p.dagger.iterations`` iterations of drives of ``steps`` steps from
+    random points of ``route`` in the aerial field on ``car``, each iteration's policy deployed (``deployed``).
+    Returns the last policy, the rows after each iteration and the last policy's deployed row (with its samples)."""
     import gymnasium as gym
 
     from nerfgym.agents.dagger import bc_trainer, dagger
@@ -183,6 +184,6 @@ def _dagger(p: DrivingProtocol, images: np.ndarray, actions: np.ndarray, scene: 
 
     policy, curve = dagger(field, images, actions, bc_trainer(p.training(seeds["training"]), p.dagger.warm),
                            iterations=p.dagger.iterations, episodes=p.dagger.episodes, beta=p.dagger.beta,
-                           seed=seeds["dagger"], max_steps=p.dagger.steps(p.augment.views), evaluate=evaluate,
+                           seed=seeds["dagger"], max_steps=steps, evaluate=evaluate,
                            expert=p.expert)
     return policy, curve, {**last, "samples": curve[-1]["samples"]}

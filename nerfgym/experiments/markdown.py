@@ -156,10 +156,11 @@ def dagger_lines(results: dict) -> list[str]:
     d = results["protocol"]["driving"]["dagger"]
     retrain = "fine-tuned on the aggregate" if d.get("warm") else "retrained from scratch"
     return ["Ours+DAgger and Ours+GV+DAgger are a stated deviation, not the paper's: they start from Ours' and "
-            f"Ours+GV's data with {d['share']:.0%} of the aerial field's perturbation views left out, and "
-            f"{d['iterations']} DAgger iterations of {d['episodes']} drives each in the aerial field on the real car "
-            "(from random points of the route, the expert driving a step with probability "
-            f"{d['beta']} ^ iteration) take their place, labelled by the expert: at most as many labelled views. "
+            "Ours+GV's data with the aerial field's expert demos after the first left out (without demo noise, "
+            f"repeats of the first), and {d['iterations']} DAgger iterations of {d['episodes']} drives each in the "
+            "aerial field on the real car (from random points of the route, the expert driving a step with "
+            f"probability {d['beta']} ^ iteration) take their place, labelled by the expert: the same perturbation "
+            "views and at most as many driven frames. "
             f"After each iteration the policy is {retrain} and deployed as the table's rows are:", "",
             "![DAgger](dagger.png)", ""]
 

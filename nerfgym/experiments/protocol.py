@@ -29,33 +29,26 @@ TINY_ROUTE = "0,0 1,0 1,1"  # two streets and a left turn: 4.9 m, a third of the
 @dataclass(frozen=True)
 class DaggerProtocol:
     """Table II's DAgger rows (Ours+DAgger, Ours+GV+DAgger): on-policy drives in the aerial field on the real car,
-    labelled by the expert, in the same budget of labelled views as the row each starts from."""
+    labelled by the expert, in the place of the expert's field demos after the first (without demo noise they are
+    the first one's frames again: the expert's drive from the route's start is deterministic), so every row has
+    the same perturbation views and as many driven frames."""
 
     iterations: int = 4
     """DAgger iterations after the first training; 0: no DAgger rows."""
     episodes: int = 2
     """Drives per iteration, each from a random point of the route."""
-    share: float = 0.5
-    """The share of the field's perturbation views (``augment.views``) that DAgger's drives take instead: the
-    first training has ``(1 - share) * views`` of them, the drives ``share * views`` frames in all, split evenly
-    over the iterations and their drives."""
     beta: float = 0.5
     """The expert drives a step with probability ``beta ** iteration``, the policy otherwise."""
     warm: bool = False
     """Each iteration fine-tunes the last policy on the aggregate instead of training a new one from scratch."""
 
     def __post_init__(self) -> None:
-        if self.iterations < 0 or self.episodes < 1 or not 0 < self.share < 1 or not 0 <= self.beta <= 1:
-            raise ConfigError(f"DaggerProtocol: iterations >= 0, episodes >= 1, 0 < share < 1 and 0 <= beta <= 1 "
-                              f"expected, got {self}")
+        if self.iterations < 0 or self.episodes < 1 or not 0 <= self.beta <= 1:
+            raise ConfigError(f"DaggerProtocol: iterations >= 0, episodes >= 1 and 0 <= beta <= 1 expected, got {self}")
 
-    def steps(self, views: int) -> int:
-        """Frames of one drive when the field's perturbation views are ``views``."""
-        return max(1, round(self.share * views) // (self.iterations * self.episodes))
-
-    def frames(self, views: int) -> int:
-        """Frames of every drive together, the perturbation views they replace, when those are ``views``."""
-        return self.steps(views) * self.iterations * self.episodes
+    def steps(self, frames: int) -> int:
+        """Frames of one drive when the drives take the place of ``frames`` demo frames."""
+        return max(1, frames // (self.iterations * self.episodes))
 
 
 @dataclass(frozen=True)
@@ -109,6 +102,9 @@ class DrivingProtocol:
     def __post_init__(self) -> None:
         if RENDERER_ALIASES.get(self.renderer, self.renderer) not in BAKES:
             raise ConfigError(f"DrivingProtocol: renderer={self.renderer!r}, expected one of {BAKES}")
+        if self.dagger.iterations and self.demos < 2:
+            raise ConfigError(f"DrivingProtocol: demos >= 2 expected with DAgger rows (their drives take the place "
+                              f"of the demos after the first), got demos={self.demos}; or dagger.iterations=0")
         if (not self.routes or self.demos < 1 or self.epochs < 1 or self.noise < 0 or (self.wander or 0.0) < 0
                 or (self.lookahead is not None and self.lookahead <= 0)):
             raise ConfigError(f"DrivingProtocol: routes, demos >= 1, epochs >= 1, noise >= 0, wander >= 0 and "
@@ -246,7 +242,7 @@ class Protocol:
                                          ground_width=32, ground_height=24),
                    fit=FieldConfig(backend="voxel", max_steps=40, resolution=64, coarse_stages=0, upsample_steps=(),
                                    batch_rays=1024, eval_every=1000),
-                   driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=1, augment=AugmentConfig(views=64), epochs=2,
+                   driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=2, augment=AugmentConfig(views=64), epochs=2,
                                            dagger=DaggerProtocol(iterations=1, episodes=1)),
                    localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2, particles=200))
 
