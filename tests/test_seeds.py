@@ -56,3 +56,19 @@ def test_the_world_seed_reaches_the_capture(tmp_path, tiny_config):
         poses.setdefault(seed, []).append([f["transform_matrix"] for f in frames])
     assert poses[0][0] == poses[0][1]
     assert poses[0][0] != poses[1][0]
+
+
+def test_a_stream_seed_overrides_that_stream_alone():
+    """``driving_experiment(streams=...)`` (ablations/seed_spread.py): another training seed, the same data and
+    deployment."""
+    from nerfgym.experiments.driving import driving_experiment
+    from nerfgym.experiments.protocol import TINY_ROUTE, DaggerProtocol
+
+    p = dataclasses.replace(Protocol.tiny().driving, dagger=DaggerProtocol(iterations=0))
+    with pytest.raises(ConfigError, match=r"streams \['trainin'\] unknown, expected some of .*'training'"):
+        driving_experiment(p, TINY_ROUTE, methods=("Ours",), streams={"trainin": 1})
+    a = driving_experiment(p, TINY_ROUTE, methods=("Ours",))
+    b = driving_experiment(p, TINY_ROUTE, methods=("Ours",), streams={"training": derive(1, "training")})
+    assert a["sanity"] == b["sanity"] and a["paths"]["expert"] == b["paths"]["expert"]
+    assert a["table"]["Ours"]["samples"] == b["table"]["Ours"]["samples"]
+    assert a["paths"]["Ours"] != b["paths"]["Ours"]  # another network drives

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from nerfgym.envs.realcar import RealCar
+from nerfgym.errors import ConfigError
 from nerfgym.experiments.protocol import DrivingProtocol
 from nerfgym.experiments.seeds import experiment_seeds
 from nerfgym.scale import at_scale
@@ -81,14 +82,16 @@ def deploy_row(policy, route: str, real: str, scene: Path | None, seed: int, car
 def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None = None,
                        gv_scene: Path | None = None, real: str = "reference",
                        methods: tuple[str, ...] = TABLE_II_METHODS, policies: Path | None = None,
-                       seed: int = 0) -> dict:
+                       seed: int = 0, streams: dict[str, int] | None = None) -> dict:
     """Train every method of ``methods`` that the data allows on ``route`` and deploy each in ``real``, as the
     experiment run ``seed`` (each part seeded by its stream of :func:`nerfgym.experiments.seeds.experiment_seeds`).
 
     ``scene``: the aerial field's scene folder (None: the default town); ``gv_scene``: the ground-view
     field's (None: no GV methods). ``real``: "reference" (the reference town: every method, deployed
     there) or "surface" (a user's capture with no reference town: the field-trained methods only, driven
-    in the field). Policies are saved into ``policies`` when given.
+    in the field). Policies are saved into ``policies`` when given. ``streams``: seeds of some streams in place of
+    run ``seed``'s (an ablation of one stream's spread: ``{"training": derive(k, "training")}`` retrains the same
+    data with another seed).
 
     The DAgger rows run when ``protocol.dagger.iterations`` > 0 and their start row's data are there.
 
@@ -106,6 +109,10 @@ def driving_experiment(protocol: DrivingProtocol, route: str, scene: Path | None
 
     p, where = protocol, route_arg(route)
     seeds = experiment_seeds(seed)
+    if set(streams or {}) - set(seeds):
+        raise ConfigError(f"driving_experiment: streams {sorted(set(streams or {}) - set(seeds))} unknown, expected "
+                          f"some of {sorted(seeds)}")
+    seeds |= streams or {}
     scene_arg = None if scene is None else str(scene)
     opts = p.env_options()
 
