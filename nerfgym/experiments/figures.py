@@ -76,11 +76,13 @@ def drive_gif(target: Path, scene: Path, path: list, route: str, renderer: str, 
     atomic_write_bytes(target, buf.getvalue())
 
 
-def dagger_figure(target: Path, curves: dict[str, dict[str, list[list[dict]]]], floors: dict[str, dict]) -> None:
+def dagger_figure(target: Path, curves: dict[str, dict[str, list[list[dict]]]], floors: dict[str, dict],
+                  starts: dict[str, dict[str, tuple[str, list[dict]]]] | None = None) -> None:
     """Interventions and course RMSE after each DAgger iteration (iteration 0: the first training), per route
     (``curves``: route -> method -> one curve per seed, each :func:`~nerfgym.agents.dagger.dagger`'s rows with the
-    deployed metrics): every seed thin, the mean and standard deviation over seeds bold, and the expert's own drive
-    on the same car dashed (``floors``: route -> its metrics)."""
+    deployed metrics): every seed thin, the mean and standard deviation over seeds bold, the expert's own drive
+    on the same car dashed (``floors``: route -> its metrics), and the mean of the row each method starts from
+    dotted in its colour (``starts``: route -> method -> (that row's name, its deployed rows per seed))."""
     from nerfgym.plots import pyplot, save_figure
 
     fig, axes = pyplot().subplots(2, len(curves), figsize=(4.2 * len(curves), 6), dpi=110, squeeze=False)
@@ -93,6 +95,10 @@ def dagger_figure(target: Path, curves: dict[str, dict[str, list[list[dict]]]], 
                 ax.plot(its, values.T, color=f"C{i}", alpha=0.25, lw=1)
                 ax.errorbar(its, values.mean(0), values.std(0), color=f"C{i}", marker="o", capsize=3,
                             label=f"{method} ({len(seeds)} seeds)")
+                if starts and method in starts.get(route, {}):
+                    name, rows = starts[route][method]
+                    ax.axhline(np.mean([r[key] for r in rows]), color=f"C{i}", ls=":", lw=1.5,
+                               label=f"{name} (mean), the row it starts from")
                 ax.set_xticks(its)
             ax.axhline(floors[route][key], color="k", ls="--", lw=1, label="the expert, same car")
             ax.set_ylabel(label)

@@ -30,7 +30,7 @@ from typing import Any
 
 from nerfgym.errors import ConfigError
 from nerfgym.experiments import figures
-from nerfgym.experiments.driving import driving_experiment, route_tag
+from nerfgym.experiments.driving import DAGGER_METHODS, driving_experiment, route_tag
 from nerfgym.experiments.localization import localization_experiment
 from nerfgym.experiments.markdown import report_markdown
 from nerfgym.experiments.protocol import Protocol
@@ -223,7 +223,10 @@ def _write_report(out: Path, protocol: Protocol, todo: Plan, runs: dict[int, dic
     results["dagger_figure"] = any(curves.values())
     if results["dagger_figure"]:
         floors = {route: results["sanity"][route]["expert"] for route in routes}
-        figures.dagger_figure(out / "dagger.png", {r: c for r, c in curves.items() if c}, floors)
+        starts = {route: {m: (DAGGER_METHODS[m], [run["table_ii"][str(t)][DAGGER_METHODS[m]]
+                                                  for run in results["runs"].values()]) for m in curves[route]}
+                  for t, route in enumerate(routes, 1)}
+        figures.dagger_figure(out / "dagger.png", {r: c for r, c in curves.items() if c}, floors, starts)
     best = best_drive(results["runs"][str(seed)]["table_ii"])
     figures.drive_gif(out / "best_method.gif", scene, driving[best[1]]["paths"][best[2]], best[1], todo.real)
     results["best"] = {"trajectory": best[0], "route": best[1], "method": best[2], "seed": seed}
