@@ -41,3 +41,18 @@ def test_finds_the_car_in_the_reference_town_from_no_pose():
     err = np.linalg.norm(est[:, :2] - truth[:, :2], axis=1)
     assert err[0] > 0.5  # it did not know where it was
     assert converged[-20:].all() and err[-20:].max() < 0.15, err[-20:]  # 0.02-0.06 m measured
+
+
+def test_self_training_labels_are_the_localizers_never_the_truth():
+    """Ours+self's labels (``self_labelled``): the map-based localizer's estimates from frames and IMU readings,
+    close to the true poses and never equal to them; the frames before the cloud converged are not kept."""
+    from nerfgym.experiments.localization import self_labelled
+    from nerfgym.experiments.protocol import TINY_ROUTE
+
+    city = NerfCityEnv()
+    env = gym.make("NerfCity-v0", route=TINY_ROUTE.split(), renderer="reference", start=0.0)
+    localizer = MapLocalizer(city, MCLConfig(particles=1000, seed=0))
+    images, labels, truth = self_labelled(localizer, env, 60, wander=0.05, seed=0, imu=ImuConfig(seed=1))
+    assert len(images) == len(labels) == len(truth) == 60
+    error = np.linalg.norm(labels[:, :2] - truth[:, :2], axis=1)
+    assert error.min() > 0 and np.median(error) < 0.1, np.median(error)

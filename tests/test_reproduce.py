@@ -44,13 +44,15 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
             assert curve[-1]["samples"] == run["table_ii"]["1"][method]["samples"]
             assert curve[-1]["interventions"] == run["table_ii"]["1"][method]["interventions"]
     assert (out / "dagger.png").stat().st_size > 1000 and "DAgger improves Ours+GV" in (out / "report.md").read_text()
-    for method in ("Baseline", "Ours", "Ours+IMU"):
+    for method in ("Baseline", "Ours", "Ours+IMU", "Oracle", "Oracle+IMU", "Ours+self", "Ours+self+IMU"):
         cell = results["table_i"]["1"][method]
         assert np.isfinite([cell["position_rmse_m"], cell["yaw_rmse_deg"]]).all()
+    assert 0 < results["table_i"]["1"]["Ours+self"]["self_labels"] <= results["protocol"]["localization"]["self_views"]
     fused, alone = results["table_i"]["1"]["Ours+IMU"], results["table_i"]["1"]["IMU alone"]
     assert fused["position_rmse_m"] <= alone["position_rmse_m"] + 0.02  # the camera never makes it worse
     report = (out / "report.md").read_text()
     assert "Table I" in report and "Table II" in report and "Ours+GV" in report and "nan" not in report
+    assert "Where Ours' position error comes from" in report and "scenario 1: Ours " in report
     fields = results["fields"]  # the aerial fields' street views, per class and by retrieval
     assert set(fields) == {"aerial1", "aerial1_noprior"}
     assert {"sky", "road", "house"} <= set(fields["aerial1"]["classes"])

@@ -1,10 +1,16 @@
 """Table I, localization, as the paper ran it: Baseline (a pose network trained on frames of human-like drives of
 the route in the reference town, through the real car's camera), Ours (the same network trained on aerial-field
 views over every lane) and Ours+IMU (Ours fused with a simulated gyro and wheel odometry in an EKF), judged
-along the expert's drive of the route in the reference town, through the real car's camera."""
+along the expert's drive of the route in the reference town, through the real car's camera. ``Oracle`` (not the
+paper's) is the same network trained on the reference town's own renders at Ours' poses: the task's floor with
+perfect training views, so that Ours' error splits into the task's (Oracle's) and the field's (Ours - Oracle).
+``Ours+self`` (not the paper's) adds frames of unlabeled drives in the reference town, labelled by the map-based
+localizer on the field (self-training): aerial data plus unlabeled drives, no true pose."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -18,14 +24,17 @@ from nerfgym.scale import at_scale
 from nerfgym.town.routes import Route
 
 PAPER_METHODS = ("Baseline", "Ours")  # Ours+IMU comes with Ours
+ORACLE_ROW = "Oracle"  # Ours' network and poses, the reference town's renders: the task without the field's errors
+SELF_ROW = "Ours+self"  # Ours' field views and unlabeled drives labelled by the map-based localizer
+TABLE_I_METHODS = (*PAPER_METHODS, ORACLE_ROW, SELF_ROW)
 MAP_ROW = "Ours+IMU (map)"  # nerfgym's map-based localizer, not the paper's method
 ODOMETRY_ROW = "IMU alone"  # the peer of Ours+IMU: the same odometry from the same start, no camera
 
 
 def localization_experiment(protocol: LocalizationProtocol, scene: Path | None = None, real: str = "reference",
-                            methods: tuple[str, ...] = PAPER_METHODS, networks: Path | None = None,
+                            methods: tuple[str, ...] = TABLE_I_METHODS, networks: Path | None = None,
                             seed: int = 0) -> dict:
-    """Train the pose network of each of ``methods`` (Baseline needs ``real="reference"``) and localize every
+    """Train the pose network of each of ``methods`` (Baseline and Oracle need ``real="reference"``) and localize every
     frame of the expert's drive of ``protocol.route`` in ``real`` of ``scene`` (None: the default town), as the
     experiment run ``seed`` (each part seeded by its stream of :func:`nerfgym.experiments.seeds.experiment_seeds`).
 
@@ -47,6 +56,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     from nerfgym.agents.ekf import EKFConfig, PoseEKF, track
     from nerfgym.agents.expert import rollout
     from nerfgym.agents.imu import ImuConfig, dead_reckoning, simulate_imu
+    from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
     from nerfgym.agents.posenet import train_pose
     from nerfgym.agents.poses import pose_rmse
 
@@ -57,6 +67,10 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     car = (p.car or RealCar.for_car(city.config.car)) if real == "reference" else RealCar.ideal()
     # the real car's camera is the real town's
     n_val = max(64, p.views // 8)
+    dt = city.config.dt
+    imu = ImuConfig(seed=seeds["imu"], scale=city.scene.scale)
+    localizer = MapLocalizer(city, MCLConfig(particles=p.particles, seed=seeds["mcl"])) if p.particles else None
+    self_labels: dict = {}
 
     def reference(**options):
         return gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer="reference",
@@ -67,30 +81,41 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         if method == "Baseline":  # the paper's manually driven data: whole drives of the route in the real town
             return (*drive_frames(reference(start=0.0), p.views, p.wander, seeds["poses"]),
                     *drive_frames(reference(start=0.0), n_val, p.wander, seeds["val_poses"]))
-        return (*field_views(p.views, seeds["poses"]), *field_views(n_val, seeds["val_poses"]))
+        renderer = "reference" if method == ORACLE_ROW else p.renderer  # the same poses: the same streams' seeds
+        images, poses = field_views(p.views, seeds["poses"], renderer)
+        if method == SELF_ROW:  # the field's views and the unlabeled drives' frames, labelled by the localizer
+            found, labels, self_labels["truth"] = self_labelled(
+                localizer, reference(start=0.0), p.self_views, p.wander, seeds["self_drives"],
+                replace(imu, seed=seeds["self_drives"]))
+            images, poses = np.concatenate([images, found]), np.concatenate([poses, labels])
+            self_labels["labels"] = labels
+        return images, poses, *field_views(n_val, seeds["val_poses"], renderer)
 
-    def field_views(n: int, stream_seed: int) -> tuple[np.ndarray, np.ndarray]:
-        """Ours' (images, poses): ``n`` field renders, the cameras jittered by ``camera_jitter``."""
+    @cache
+    def field_views(n: int, stream_seed: int, renderer: str) -> tuple[np.ndarray, np.ndarray]:
+        """Ours' (images, poses): ``n`` renders by ``renderer``, the cameras jittered by ``camera_jitter``."""
         rng = np.random.default_rng(stream_seed)
         poses = sample_poses(city, p, n, rng)
         std = np.array(p.camera_jitter) * (1.0, np.pi / 180, np.pi / 180)
         offsets = rng.normal(0.0, 1.0, (n, 3)) * std if std.any() else None
-        return city.views(poses, p.renderer, offsets=offsets), poses
+        return city.views(poses, renderer, offsets=offsets), poses
 
     drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0,
                              **car.options()), seed=seeds["drive"])
     frames, truth = np.stack(drive.observations), drive.poses()
-    dt = city.config.dt
-    imu = ImuConfig(seed=seeds["imu"], scale=city.scene.scale)
     rate, speed = simulate_imu(truth, dt, imu)  # the odometry both Ours+IMU and the map-based row integrate
     table, paths, ekf = {}, {"truth": truth.tolist()}, {}
-    for method in [m for m in methods if real == "reference" or m == "Ours"]:
+    for method in [m for m in methods if (real == "reference" or m == "Ours")  # the others need the town
+                   and (m != SELF_ROW or (localizer is not None and p.self_views))]:
         images, poses, val_images, val = training_views(method)
         net, _ = train_pose(images, poses, city.scene.bounds, p.training(seeds["training"]), progress=False)
         if networks is not None:
             net.save(networks / f"pose_{'default' if scene is None else scene.name}_{method}.pt")
         estimates = net.predict(frames)
         table[method], paths[method] = pose_rmse(estimates, truth), estimates.tolist()
+        if method == SELF_ROW:  # how good its labels were (measured against the truth, after training)
+            error = np.linalg.norm(self_labels["labels"][:, :2] - self_labels["truth"][:, :2], axis=1)
+            table[method] |= {"self_labels": len(error), "self_label_rmse_m": float(np.sqrt(np.mean(error**2)))}
         meas_std = net.error_std(val_images, val)
         ekf_filter = PoseEKF(meas_std, imu, EKFConfig(reinit_after=None, scale=city.scene.scale))
         fused, stats = track(ekf_filter, estimates, rate, speed, dt, start=truth[0])
@@ -99,10 +124,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     if any(f"{m}+IMU" in table for m in methods):
         alone = dead_reckoning(truth[0], rate, speed, dt)
         table[ODOMETRY_ROW], paths[ODOMETRY_ROW] = pose_rmse(alone, truth), alone.tolist()
-    if p.particles > 0:  # the map-based localizer: the field as a map, started with no pose (not the paper's)
-        from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
-
-        localizer = MapLocalizer(city, MCLConfig(particles=p.particles, seed=seeds["mcl"]))
+    if localizer is not None:  # the map-based localizer: the field as a map, started with no pose (not the paper's)
         found, _ = localize_drive(localizer, frames, rate, speed, dt)
         k = converged_from(np.linalg.norm(found[:, :2] - truth[:, :2], axis=1), localizer.config.locked)
         after = 0 if k is None else k  # never converged: the whole drive
@@ -137,3 +159,34 @@ def drive_frames(env, n: int, wander: float, seed: int) -> tuple[np.ndarray, np.
         poses.append(data["poses"])
     pick = np.random.default_rng(seed).permutation(have)[:n]
     return np.concatenate(images)[pick], np.concatenate(poses)[pick]
+
+
+def self_labelled(localizer, env, n: int, wander: float, seed: int, imu) -> tuple[np.ndarray, ...]:
+    """``n`` frames (n, H, W, 3) of human-like drives of ``env``'s route, labelled (n, 3) by the map-based
+    ``localizer`` from the frames and the simulated IMU's readings (``imu``) alone, and their true poses (n, 3),
+    returned only to measure the labels. Each drive is localized from no pose; the frames kept are those from one
+    second after the cloud first converged on which it is converged (its own spread, not the truth), drawn at
+    random from as many drives as it takes (fewer frames when 4 n frames driven were not enough)."""
+    from nerfgym.agents.demos import collect_rollouts
+    from nerfgym.agents.imu import simulate_imu
+    from nerfgym.agents.mcl import localize_drive
+
+    dt = env.unwrapped.config.dt
+    settle = round(1.0 / dt)
+    images: list[np.ndarray] = []
+    labels: list[np.ndarray] = []
+    truths: list[np.ndarray] = []
+    driven, k = 0, 0
+    while sum(len(i) for i in images) < n and driven < 4 * n:
+        drive = collect_rollouts(env, 1, seed + k, wander=wander)[0]
+        frames, truth = np.stack(drive.observations), drive.poses()
+        rate, speed = simulate_imu(truth, dt, replace(imu, seed=imu.seed + k))  # the sensor, not a label
+        found, converged = localize_drive(localizer, frames, rate, speed, dt)
+        first = np.flatnonzero(converged)
+        keep = converged & (np.arange(len(frames)) >= (first[0] + settle if len(first) else len(frames)))
+        images.append(frames[keep])
+        labels.append(found[keep])
+        truths.append(truth[keep])
+        driven, k = driven + len(frames), k + 1
+    pick = np.random.default_rng(seed).permutation(sum(len(i) for i in images))[:n]
+    return tuple(np.concatenate(x)[pick] for x in (images, labels, truths))

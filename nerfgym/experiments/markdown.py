@@ -15,7 +15,7 @@ from nerfgym.cars import car_profile
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments.driving import DATA, DATA_TEXT
 from nerfgym.experiments.driving import TABLE_II_METHODS as METHODS
-from nerfgym.experiments.localization import MAP_ROW, ODOMETRY_ROW
+from nerfgym.experiments.localization import MAP_ROW, ODOMETRY_ROW, ORACLE_ROW, SELF_ROW
 from nerfgym.experiments.protocol import DrivingProtocol
 from nerfgym.experiments.tables import (
     PAPER_TABLE_I,
@@ -29,6 +29,11 @@ from nerfgym.scale import scale_defaults, scaled
 
 def _cell(v: float | None, digits: int = 2) -> str:
     return f"{v:.{digits}f}" if v is not None and np.isfinite(v) else "n/a"
+
+
+def _mean_sd(x: np.ndarray) -> str:
+    """Runs' values as "mean ± sample std" (the mean alone for one run)."""
+    return f"{x.mean():.2f}" + (f" ± {x.std(ddof=1):.2f}" if len(x) > 1 else "")
 
 
 def _spread(cell: dict, metric: str, digits: int = 2) -> str:
@@ -102,7 +107,11 @@ def table_i_lines(table_i: dict) -> list[str]:
                     "measures the network's error against that odometry over the first 10 s and uses an estimate "
                     "only while the network is informative and agrees with the motion: one that fails in the town "
                     f"leaves it at {ODOMETRY_ROW}. Baseline+IMU, not in the paper, is the same filter on Baseline's "
-                    "estimates."
+                    f"estimates. {ORACLE_ROW}, not in the paper, is Ours' network trained at Ours' poses on the "
+                    "reference town's own renders instead of the field's: what the task allows with perfect views. "
+                    f"{SELF_ROW}, not in the paper, adds frames of unlabeled human-like drives of the route in the "
+                    "reference town (not the test drive) labelled by the map-based localizer on the aerial field "
+                    "(self-training: no true pose reaches its training)."
                     + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the "
                        "aerial field, started with no pose; its RMSE is after it converged (per seed: "
                        f"{'; '.join(converged)})." if converged else ""), ""]
@@ -116,7 +125,25 @@ def claims_lines(results: dict) -> list[str]:
              "trajectory (Table II), or the same ground view (the road prior). A Table II drive beats another with "
              "fewer interventions, or as many and a lower position RMSE. Figures are per scenario or trajectory.", "",
              "| claim | paper | ours (mean over seeds) | verdict (one-sided sign test, 5%) |", "|---|---|---|---|"]
-            + [f"| {c['claim']} | {c['paper']} | {c['ours']} | {c['verdict']} |" for c in claims(results)] + [""])
+            + [f"| {c['claim']} | {c['paper']} | {c['ours']} | {c['verdict']} |" for c in claims(results)] + [""]
+            + decomposition_lines(results["table_i"]))
+
+
+def decomposition_lines(table_i: dict) -> list[str]:
+    """Where Ours' position error comes from, per scenario: the task's part (Oracle's error, the same network and
+    poses on the reference town's renders) and the field's (Ours - Oracle, per run), mean ± std over the runs."""
+    parts = []
+    for k, rows in table_i.items():
+        if ORACLE_ROW not in rows or "Ours" not in rows:
+            continue
+        ours, oracle = (np.array(rows[m]["runs"]["position_rmse_m"], float) for m in ("Ours", ORACLE_ROW))
+        parts.append(f"scenario {k}: Ours {_mean_sd(ours)} m = the task {_mean_sd(oracle)} m "
+                     f"({oracle.mean() / ours.mean():.0%}) + the field {_mean_sd(ours - oracle)} m")
+    if not parts:
+        return []
+    return ["Where Ours' position error comes from (the task: Oracle's error, the same network trained at the same "
+            "poses on the reference town's own renders; the field: the rest, per run): " + "; ".join(parts) + ".",
+            ""]
 
 
 def table_ii_lines(results: dict) -> list[str]:

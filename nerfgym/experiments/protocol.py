@@ -156,10 +156,15 @@ class LocalizationProtocol:
     Measured (``ablations/pose_levers.py``): it does not help Ours once the inputs are standardised."""
     particles: int = 3000
     """Particles of the map-based localizer while lost (``MCLConfig.particles``; 0: no map-based row)."""
+    self_views: int = 2000
+    """Frames of unlabeled drives (human-like drives of the route in the reference town, not the test drive) that
+    the map-based localizer labels for Ours+self, trained on them and Ours' field views (a stated deviation, as
+    DFNet's and MapNet+'s self-training on unlabeled images); 0, or ``particles`` 0: no Ours+self row."""
 
     def __post_init__(self) -> None:
-        if self.particles < 0:
-            raise ConfigError(f"LocalizationProtocol: particles >= 0 expected, got {self.particles}")
+        if self.particles < 0 or self.self_views < 0:
+            raise ConfigError(f"LocalizationProtocol: particles >= 0 and self_views >= 0 expected, got "
+                              f"particles={self.particles}, self_views={self.self_views}")
         if self.sampling not in ("route", "lanes"):
             raise ConfigError(f"LocalizationProtocol.sampling: 'route' or 'lanes' expected, got {self.sampling!r}")
         if RENDERER_ALIASES.get(self.renderer, self.renderer) not in BAKES:
@@ -233,7 +238,7 @@ class Protocol:
                                    upsample_steps=(150,), road_prior_street=1.0),
                    driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15,
                                            dagger=DaggerProtocol(iterations=3)),
-                   localization=LocalizationProtocol(views=2000, epochs=15))
+                   localization=LocalizationProtocol(views=2000, epochs=15, self_views=1000))
 
     @classmethod
     def tiny(cls) -> Protocol:
@@ -244,7 +249,8 @@ class Protocol:
                                    batch_rays=1024, eval_every=1000),
                    driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=2, augment=AugmentConfig(views=64), epochs=2,
                                            dagger=DaggerProtocol(iterations=1, episodes=1)),
-                   localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2, particles=200))
+                   localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2, particles=200,
+                                                             self_views=64))
 
     def experiment_seeds(self) -> list[int]:
         """The experiments' seeds, one per run: ``seed``, ``seed + 1``, ..."""

@@ -19,7 +19,7 @@ from nerfgym.errors import ConfigError
 WORLD_STREAMS = ("fit",)
 """What ``world_seed`` seeds besides the towns themselves."""
 EXPERIMENT_STREAMS = ("demos", "field_views", "gv_views", "training", "deploy", "random_policy",
-                      "poses", "val_poses", "drive", "imu", "mcl", "dagger")
+                      "poses", "val_poses", "drive", "imu", "mcl", "dagger", "self_drives")
 """What an experiment seed seeds. Every method of one run is deployed with the same ``deploy`` seed, so that the
 methods' runs are paired."""
 

@@ -186,6 +186,8 @@ CLAIMS = (
           1.5),
     Claim("IMU fusion improves Ours (Ours+IMU's position RMSE below Ours')", "table_i", "Ours+IMU", ("Ours",)),
     Claim("Ours+IMU beats Baseline (position RMSE below Baseline's)", "table_i", "Ours+IMU", ("Baseline",)),
+    Claim("Self-training on unlabeled drives makes the network localize: Ours+self+IMU beats Baseline (a stated "
+          "deviation)", "table_i", "Ours+self+IMU", ("Baseline",)),
     Claim("The road prior improves the street views (street PSNR above the field's without it)", "fields"),
 )
 
