@@ -100,10 +100,17 @@ class MapLocalizer:
         self._draw = lambda n: drivable_poses(city.scene.road, n, self.rng, heading_std=0.3)
         self.reset()
 
-    def reset(self) -> None:
-        """Forget the pose: particles anywhere on the drivable area."""
+    def reset(self, prior: np.ndarray | None = None, std: np.ndarray | None = None) -> None:
+        """Forget the pose: particles anywhere on the drivable area; or, given a ``prior`` pose (3,) and its
+        standard deviations ``std`` (3,) [m, m, rad] (a pose network's estimate), drawn around it."""
         self.rng = np.random.default_rng(self.config.seed)
-        self.particles = self._draw(self.config.particles)
+        if prior is None:
+            self.particles = self._draw(self.config.particles)
+        else:
+            if std is None or np.shape(prior) != (3,) or np.shape(std) != (3,):
+                raise ConfigError(f"MapLocalizer.reset: a prior (3,) needs its std (3,), got {prior!r}, {std!r}")
+            self.particles = prior + self.rng.normal(0.0, 1.0, (self.config.particles, 3)) * std
+            self.particles[:, 2] = wrap_angle(self.particles[:, 2])
         self.converged_once = self.converged = False
         self.unconverged = 0
         self.best_score, self.spread = -1.0, float("inf")
@@ -164,10 +171,12 @@ class MapLocalizer:
 
 
 def localize_drive(localizer: MapLocalizer, frames: np.ndarray, rate: np.ndarray, speed: np.ndarray,
-                   dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Run ``localizer`` (reset first) over a drive's frames (T, H, W, 3) and odometry (T-1,) each. Returns the
-    estimates (T, 3) and whether the cloud had converged at each frame (T,)."""
-    localizer.reset()
+                   dt: float, prior: np.ndarray | None = None,
+                   std: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``localizer`` (reset first, from no pose or around ``prior`` with ``std``: :meth:`MapLocalizer.reset`)
+    over a drive's frames (T, H, W, 3) and odometry (T-1,) each. Returns the estimates (T, 3) and whether the
+    cloud had converged at each frame (T,)."""
+    localizer.reset(prior, std)
     out, conv = [localizer.update(frames[0])], [localizer.converged]
     for k in range(1, len(frames)):
         out.append(localizer.step(frames[k], rate[k - 1], speed[k - 1], dt))

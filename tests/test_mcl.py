@@ -56,3 +56,12 @@ def test_self_training_labels_are_the_localizers_never_the_truth():
     assert len(images) == len(labels) == len(truth) == 60
     error = np.linalg.norm(labels[:, :2] - truth[:, :2], axis=1)
     assert error.min() > 0 and np.median(error) < 0.1, np.median(error)
+
+
+def test_a_prior_pose_starts_the_cloud_around_it():
+    loc = MapLocalizer(NerfCityEnv(renderer="flat"), MCLConfig(particles=400))
+    loc.reset(np.array([1.0, 2.0, 3.1]), np.array([0.1, 0.1, 0.05]))
+    assert np.allclose(loc.particles[:, :2].mean(0), [1.0, 2.0], atol=0.02)
+    assert np.abs(loc.particles[:, :2].std(0) - 0.1).max() < 0.02 and np.abs(loc.particles[:, 2]).max() <= np.pi
+    with pytest.raises(ConfigError, match="a prior \\(3,\\) needs its std"):
+        loc.reset(np.zeros(3))

@@ -44,7 +44,8 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
             assert curve[-1]["samples"] == run["table_ii"]["1"][method]["samples"]
             assert curve[-1]["interventions"] == run["table_ii"]["1"][method]["interventions"]
     assert (out / "dagger.png").stat().st_size > 1000 and "DAgger improves Ours+GV" in (out / "report.md").read_text()
-    for method in ("Baseline", "Ours", "Ours+IMU", "Oracle", "Oracle+IMU", "Ours+self", "Ours+self+IMU"):
+    for method in ("Baseline", "Ours", "Ours+IMU", "Oracle", "Oracle+IMU", "Ours+self", "Ours+self+IMU",
+                   "Ours+IMU (map)", "Ours+IMU (map, from Ours)"):
         cell = results["table_i"]["1"][method]
         assert np.isfinite([cell["position_rmse_m"], cell["yaw_rmse_deg"]]).all()
     assert 0 < results["table_i"]["1"]["Ours+self"]["self_labels"] <= results["protocol"]["localization"]["self_views"]

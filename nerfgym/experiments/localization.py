@@ -28,6 +28,7 @@ ORACLE_ROW = "Oracle"  # Ours' network and poses, the reference town's renders: 
 SELF_ROW = "Ours+self"  # Ours' field views and unlabeled drives labelled by the map-based localizer
 TABLE_I_METHODS = (*PAPER_METHODS, ORACLE_ROW, SELF_ROW)
 MAP_ROW = "Ours+IMU (map)"  # nerfgym's map-based localizer, not the paper's method
+MAP_FROM_NET_ROW = "Ours+IMU (map, from Ours)"  # the same, started around Ours' first estimate
 ODOMETRY_ROW = "IMU alone"  # the peer of Ours+IMU: the same odometry from the same start, no camera
 
 
@@ -104,7 +105,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
                              **car.options()), seed=seeds["drive"])
     frames, truth = np.stack(drive.observations), drive.poses()
     rate, speed = simulate_imu(truth, dt, imu)  # the odometry both Ours+IMU and the map-based row integrate
-    table, paths, ekf = {}, {"truth": truth.tolist()}, {}
+    table, paths, ekf, starts = {}, {"truth": truth.tolist()}, {}, {}
     for method in [m for m in methods if (real == "reference" or m == "Ours")  # the others need the town
                    and (m != SELF_ROW or (localizer is not None and p.self_views))]:
         images, poses, val_images, val = training_views(method)
@@ -117,6 +118,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
             error = np.linalg.norm(self_labels["labels"][:, :2] - self_labels["truth"][:, :2], axis=1)
             table[method] |= {"self_labels": len(error), "self_label_rmse_m": float(np.sqrt(np.mean(error**2)))}
         meas_std = net.error_std(val_images, val)
+        starts[method] = (estimates[0], meas_std)
         ekf_filter = PoseEKF(meas_std, imu, EKFConfig(reinit_after=None, scale=city.scene.scale))
         fused, stats = track(ekf_filter, estimates, rate, speed, dt, start=truth[0])
         table[f"{method}+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
@@ -124,13 +126,16 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     if any(f"{m}+IMU" in table for m in methods):
         alone = dead_reckoning(truth[0], rate, speed, dt)
         table[ODOMETRY_ROW], paths[ODOMETRY_ROW] = pose_rmse(alone, truth), alone.tolist()
-    if localizer is not None:  # the map-based localizer: the field as a map, started with no pose (not the paper's)
-        found, _ = localize_drive(localizer, frames, rate, speed, dt)
+    # the map-based localizer: the field as a map, started with no pose, and around Ours' estimate (not the paper's)
+    for row, start in ((MAP_ROW, None), (MAP_FROM_NET_ROW, starts.get("Ours"))):
+        if localizer is None or (row == MAP_FROM_NET_ROW and start is None):
+            continue
+        found, _ = localize_drive(localizer, frames, rate, speed, dt, *(start or (None, None)))
         k = converged_from(np.linalg.norm(found[:, :2] - truth[:, :2], axis=1), localizer.config.locked)
         after = 0 if k is None else k  # never converged: the whole drive
-        table[MAP_ROW] = {**pose_rmse(found[after:], truth[after:]),
-                          "converged_after_s": None if k is None else round(k * dt, 2)}
-        paths[MAP_ROW] = found.tolist()
+        table[row] = {**pose_rmse(found[after:], truth[after:]),
+                      "converged_after_s": None if k is None else round(k * dt, 2)}
+        paths[row] = found.tolist()
     return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real}
 
 

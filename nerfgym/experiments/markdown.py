@@ -15,7 +15,7 @@ from nerfgym.cars import car_profile
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments.driving import DATA, DATA_TEXT
 from nerfgym.experiments.driving import TABLE_II_METHODS as METHODS
-from nerfgym.experiments.localization import MAP_ROW, ODOMETRY_ROW, ORACLE_ROW, SELF_ROW
+from nerfgym.experiments.localization import MAP_FROM_NET_ROW, MAP_ROW, ODOMETRY_ROW, ORACLE_ROW, SELF_ROW
 from nerfgym.experiments.protocol import DrivingProtocol
 from nerfgym.experiments.tables import (
     PAPER_TABLE_I,
@@ -99,9 +99,12 @@ def table_i_lines(table_i: dict) -> list[str]:
                    for j, m in enumerate(("position_rmse_m", "yaw_rmse_deg"))]
             lines.append(f"| {k} | {method} | {_spread(r, 'position_rmse_m')}{ref[0]} | "
                          f"{_spread(r, 'yaw_rmse_deg')}{ref[1]} |")
-    converged = [f"scenario {k}: " + ", ".join("never" if v is None else f"{v:.1f} s"
-                                                 for v in rows[MAP_ROW]["runs"]["converged_after_s"])
-                 for k, rows in table_i.items() if MAP_ROW in rows]
+
+    def converged(row: str) -> str:  # when the map-based row converged, per scenario and seed
+        return "; ".join(f"scenario {k}: " + ", ".join("never" if v is None else f"{v:.1f} s"
+                                                       for v in rows[row]["runs"]["converged_after_s"])
+                         for k, rows in table_i.items() if row in rows)
+
     return lines + ["", "Baseline, Ours and Ours+IMU are the paper's methods (Ours+IMU starts from the known start "
                     f"pose). {ODOMETRY_ROW} is Ours+IMU's odometry from the same start, without the camera. Ours+IMU "
                     "measures the network's error against that odometry over the first 10 s and uses an estimate "
@@ -114,7 +117,10 @@ def table_i_lines(table_i: dict) -> list[str]:
                     "(self-training: no true pose reaches its training)."
                     + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the "
                        "aerial field, started with no pose; its RMSE is after it converged (per seed: "
-                       f"{'; '.join(converged)})." if converged else ""), ""]
+                       f"{converged(MAP_ROW)})." if converged(MAP_ROW) else "")
+                    + (f" {MAP_FROM_NET_ROW} is the same filter started around Ours' estimate of the first frame "
+                       f"(its held-out error as the spread): converged after {converged(MAP_FROM_NET_ROW)}."
+                       if converged(MAP_FROM_NET_ROW) else ""), ""]
 
 
 def claims_lines(results: dict) -> list[str]:
