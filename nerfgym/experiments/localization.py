@@ -169,9 +169,11 @@ def drive_frames(env, n: int, wander: float, seed: int) -> tuple[np.ndarray, np.
 def self_labelled(localizer, env, n: int, wander: float, seed: int, imu) -> tuple[np.ndarray, ...]:
     """``n`` frames (n, H, W, 3) of human-like drives of ``env``'s route, labelled (n, 3) by the map-based
     ``localizer`` from the frames and the simulated IMU's readings (``imu``) alone, and their true poses (n, 3),
-    returned only to measure the labels. Each drive is localized from no pose; the frames kept are those from one
-    second after the cloud first converged on which it is converged (its own spread, not the truth), drawn at
-    random from as many drives as it takes (fewer frames when 4 n frames driven were not enough)."""
+    returned only to measure the labels. Each drive is localized from no pose; the frames kept are those on which
+    the cloud is converged (its own spread, not the truth) from one second after it first converged and after its
+    last jump (an estimate that moved from the last by more than the localizer's ``locked`` distance beyond what
+    the odometry says: a cloud that locked on a look-alike place, then found the right one), drawn at random from
+    as many drives as it takes (fewer frames when 4 n frames driven were not enough)."""
     from nerfgym.agents.demos import collect_rollouts
     from nerfgym.agents.imu import simulate_imu
     from nerfgym.agents.mcl import localize_drive
@@ -187,8 +189,12 @@ def self_labelled(localizer, env, n: int, wander: float, seed: int, imu) -> tupl
         frames, truth = np.stack(drive.observations), drive.poses()
         rate, speed = simulate_imu(truth, dt, replace(imu, seed=imu.seed + k))  # the sensor, not a label
         found, converged = localize_drive(localizer, frames, rate, speed, dt)
+        step = speed * dt
+        moved = found[:-1, :2] + step[:, None] * np.stack([np.cos(found[:-1, 2]), np.sin(found[:-1, 2])], 1)
+        jumps = np.flatnonzero(np.linalg.norm(found[1:, :2] - moved, axis=1) > localizer.config.locked) + 1
         first = np.flatnonzero(converged)
-        keep = converged & (np.arange(len(frames)) >= (first[0] + settle if len(first) else len(frames)))
+        start = max(first[0] if len(first) else len(frames), jumps[-1] if len(jumps) else 0) + settle
+        keep = converged & (np.arange(len(frames)) >= start)
         images.append(frames[keep])
         labels.append(found[keep])
         truths.append(truth[keep])
