@@ -116,7 +116,8 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         table[method], paths[method] = pose_rmse(estimates, truth), estimates.tolist()
         if method == SELF_ROW:  # how good its labels were (measured against the truth, after training)
             error = np.linalg.norm(self_labels["labels"][:, :2] - self_labels["truth"][:, :2], axis=1)
-            table[method] |= {"self_labels": len(error), "self_label_rmse_m": float(np.sqrt(np.mean(error**2)))}
+            table[method] |= {"self_labels": len(error),
+                              "self_label_rmse_m": float(np.sqrt(np.mean(error**2))) if len(error) else None}
         meas_std = net.error_std(val_images, val)
         starts[method] = (estimates[0], meas_std)
         ekf_filter = PoseEKF(meas_std, imu, EKFConfig(reinit_after=None, scale=city.scene.scale))
