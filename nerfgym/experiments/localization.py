@@ -71,11 +71,17 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     dt = city.config.dt
     imu = ImuConfig(seed=seeds["imu"], scale=city.scene.scale)
     localizer = MapLocalizer(city, MCLConfig(particles=p.particles, seed=seeds["mcl"])) if p.particles else None
-    self_labels: dict = {}
+    chosen = [m for m in methods if (real == "reference" or m == "Ours")  # the others need the town
+              and (m != SELF_ROW or (localizer is not None and p.self_views))]
 
     def reference(**options):
         return gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer="reference",
                         **car.options(), **options)
+
+    if SELF_ROW in chosen:  # Ours+self's unlabeled drives' frames, labelled by the localizer (truth: to measure them)
+        self_frames, self_labels, self_truth = self_labelled(
+            localizer, reference(start=0.0), p.self_views, p.wander, seeds["self_drives"],
+            replace(imu, seed=seeds["self_drives"]))
 
     def training_views(method: str) -> tuple[np.ndarray, ...]:
         """(images, poses) to train on and (images, poses) held out, for ``method``."""
@@ -85,11 +91,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         renderer = "reference" if method == ORACLE_ROW else p.renderer  # the same poses: the same streams' seeds
         images, poses = field_views(p.views, seeds["poses"], renderer)
         if method == SELF_ROW:  # the field's views and the unlabeled drives' frames, labelled by the localizer
-            found, labels, self_labels["truth"] = self_labelled(
-                localizer, reference(start=0.0), p.self_views, p.wander, seeds["self_drives"],
-                replace(imu, seed=seeds["self_drives"]))
-            images, poses = np.concatenate([images, found]), np.concatenate([poses, labels])
-            self_labels["labels"] = labels
+            images, poses = np.concatenate([images, self_frames]), np.concatenate([poses, self_labels])
         return images, poses, *field_views(n_val, seeds["val_poses"], renderer)
 
     @cache
@@ -105,9 +107,8 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
                              **car.options()), seed=seeds["drive"])
     frames, truth = np.stack(drive.observations), drive.poses()
     rate, speed = simulate_imu(truth, dt, imu)  # the odometry both Ours+IMU and the map-based row integrate
-    table, paths, ekf, starts = {}, {"truth": truth.tolist()}, {}, {}
-    for method in [m for m in methods if (real == "reference" or m == "Ours")  # the others need the town
-                   and (m != SELF_ROW or (localizer is not None and p.self_views))]:
+    table, paths, ekf, ours_start = {}, {"truth": truth.tolist()}, {}, None
+    for method in chosen:
         images, poses, val_images, val = training_views(method)
         net, _ = train_pose(images, poses, city.scene.bounds, p.training(seeds["training"]), progress=False)
         if networks is not None:
@@ -115,11 +116,12 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         estimates = net.predict(frames)
         table[method], paths[method] = pose_rmse(estimates, truth), estimates.tolist()
         if method == SELF_ROW:  # how good its labels were (measured against the truth, after training)
-            error = np.linalg.norm(self_labels["labels"][:, :2] - self_labels["truth"][:, :2], axis=1)
+            error = np.linalg.norm(self_labels[:, :2] - self_truth[:, :2], axis=1)
             table[method] |= {"self_labels": len(error),
                               "self_label_rmse_m": float(np.sqrt(np.mean(error**2))) if len(error) else None}
         meas_std = net.error_std(val_images, val)
-        starts[method] = (estimates[0], meas_std)
+        if method == "Ours":
+            ours_start = (estimates[0], meas_std)  # the map-based localizer's start in MAP_FROM_NET_ROW
         ekf_filter = PoseEKF(meas_std, imu, EKFConfig(reinit_after=None, scale=city.scene.scale))
         fused, stats = track(ekf_filter, estimates, rate, speed, dt, start=truth[0])
         table[f"{method}+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
@@ -128,7 +130,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         alone = dead_reckoning(truth[0], rate, speed, dt)
         table[ODOMETRY_ROW], paths[ODOMETRY_ROW] = pose_rmse(alone, truth), alone.tolist()
     # the map-based localizer: the field as a map, started with no pose, and around Ours' estimate (not the paper's)
-    for row, start in ((MAP_ROW, None), (MAP_FROM_NET_ROW, starts.get("Ours"))):
+    for row, start in ((MAP_ROW, None), (MAP_FROM_NET_ROW, ours_start)):
         if localizer is None or (row == MAP_FROM_NET_ROW and start is None):
             continue
         found, _ = localize_drive(localizer, frames, rate, speed, dt, *(start or (None, None)))
