@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nerfgym.agents.imu import ImuConfig
+from nerfgym.agents.imu import ImuConfig, odometry_step
 from nerfgym.agents.poses import mean_pose
 from nerfgym.errors import ConfigError
 from nerfgym.scale import check_scale, fill_at_scale, follows_scale
@@ -30,8 +30,8 @@ class EKFConfig:
     """Largest squared Mahalanobis distance of an estimate from the prediction that passes the gate
     (chi-square with 3 dof, 99.9%) [dimensionless]."""
     calibrate: int = 100
-    """Frames [frames] driven on the odometry alone from a known start, over which the estimates' RMS error
-    against it is measured as their noise (0: the held-out floor alone)."""
+    """Frames [frames] from a known start over which the estimates' RMS error against the odometry alone is
+    measured as their noise (0: the held-out floor alone)."""
     window: int = 20
     """Last estimates [frames] over which the share that passed the gate is counted; a quarter of it at least
     must have been seen before any estimate is used."""
@@ -59,10 +59,13 @@ class PoseEKF:
     """The EKF: ``reset(pose, known)``, then ``step(estimate, rate, speed, dt)`` per frame.
 
     **Measurement noise.** ``meas_std`` (3,) [m, m, rad] is the network's error on held-out views of where it was
-    trained (the field): a floor. From a known start the filter first drives ``config.calibrate`` frames on the
-    odometry alone, which is still accurate then, and takes the estimates' root-mean-square error against it as
-    their noise where the car drives: an honest held-out error, with no ground truth. (A network trained on field
-    views can be ten times worse in the real town than on held-out field views.)
+    trained (the field): a floor. From a known start the filter keeps the odometry alone beside it for
+    ``config.calibrate`` frames (still accurate then) and takes the estimates' root-mean-square error against it
+    so far as their noise where the car drives: an honest held-out error, with no ground truth. (A network trained
+    on field views can be ten times worse in the real town than on held-out field views.) It fuses the estimates
+    meanwhile, at the noise measured so far, behind the gate and the trust below. (Driving those frames on the
+    odometry alone, as it did before, cost a good network its accuracy: the 10 s of drift, Baseline+IMU 3.1 deg
+    against Baseline's 2.2 at ``--quick``, benchmarks/RESULTS.md 2026-12-25.)
 
     **Which estimates it uses.** One that updates the filter must
 
@@ -102,7 +105,8 @@ class PoseEKF:
         self.P = np.diag([*(np.full(3, 1e-6) if known else np.diag(self.R)), self.imu.gyro_bias**2 + 1e-6,
                           self.imu.speed_scale**2 + 1e-6])
         self.to_calibrate = self.config.calibrate if known else 0
-        self.errors: list[np.ndarray] = []  # the estimates' errors against the odometry while it calibrates
+        self.odometry = self.x[:3].copy()  # the odometry alone from the known start, while it calibrates
+        self.errors: list[np.ndarray] = []  # the estimates' errors against it
         self.passed: list[bool] = []  # whether each of the last ``window`` estimates passed the gate
         self.streak: list[tuple[np.ndarray, np.ndarray]] = []  # rejected estimates in a row, with the pose then
         self.counts = {"used": 0, "rejected": 0, "distrusted": 0, "restarts": 0}
@@ -124,15 +128,16 @@ class PoseEKF:
         F[0, 4], F[1, 4] = speed * c * dt, speed * s * dt
         G = np.array([[x[4] * c * dt, 0.0], [x[4] * s * dt, 0.0], [0.0, dt], [0.0, 0.0], [0.0, 0.0]])
         self.x, self.P = x, F @ self.P @ F.T + G @ self.Q @ G.T
+        if len(self.errors) < self.to_calibrate:
+            self.odometry = odometry_step(self.odometry, rate, speed, dt)
 
     def update(self, estimate: np.ndarray) -> None:
-        """Take the network's ``estimate`` (3,) of the pose now: measure its error while calibrating, else fuse it
-        if it passes the gate and the network is trusted, or weigh a restart if it does not pass."""
-        innovation = estimate - self.x[:3]
-        innovation[2] = wrap_angle(innovation[2])
+        """Take the network's ``estimate`` (3,) of the pose now: measure its error against the odometry while
+        calibrating; fuse it if it passes the gate and the network is trusted, or weigh a restart if it does not
+        pass."""
         if len(self.errors) < self.to_calibrate:
-            self.calibrate(innovation)
-            return
+            self.calibrate(_difference(estimate, self.odometry))
+        innovation = _difference(estimate, self.x[:3])
         S = self.H @ self.P @ self.H.T + self.R
         if self.admit(innovation, S):
             self.streak = []
@@ -145,11 +150,13 @@ class PoseEKF:
             self.counts["rejected"] += 1
             self.reconsider(estimate)
 
-    def calibrate(self, innovation: np.ndarray) -> None:
-        """Count one more estimate's error (3,) against the odometry into the measurement noise, never below the
-        floor."""
-        self.errors.append(innovation)
-        self.R = np.diag(np.maximum(self.floor**2, np.mean(np.square(self.errors), axis=0)))
+    def calibrate(self, error: np.ndarray) -> None:
+        """Count one more estimate's error (3,) against the odometry into the measurement noise of x and y, never
+        below the floor. The yaw's stays the floor: against the odometry it would measure the gyro (its bias, 0.03
+        rad/s, and its random walk, 3 deg over 10 s), not a network good to 1 deg."""
+        self.errors.append(error)
+        xy = np.mean(np.square(self.errors)[:, :2], axis=0)
+        self.R = np.diag(np.maximum(self.floor**2, [*xy, 0.0]))
 
     def admit(self, innovation: np.ndarray, S: np.ndarray) -> bool:
         """Whether ``innovation`` (3,) passes the gate, by its covariance ``S`` (3, 3); kept in the window."""
@@ -160,8 +167,11 @@ class PoseEKF:
     def trusted(self) -> bool:
         """Whether the network is informative and has passed the gate often enough of late."""
         c = self.config
-        informative = np.sqrt(max(self.R[0, 0], self.R[1, 1])) <= c.max_std
-        return bool(informative and len(self.passed) >= max(1, c.window // 4) and np.mean(self.passed) >= c.trust)
+        return self.informative() and len(self.passed) >= max(1, c.window // 4) and np.mean(self.passed) >= c.trust
+
+    def informative(self) -> bool:
+        """Whether the estimates' noise in x and y is at most ``config.max_std``."""
+        return bool(np.sqrt(max(self.R[0, 0], self.R[1, 1])) <= self.config.max_std)
 
     def correct(self, innovation: np.ndarray, S: np.ndarray) -> None:
         """The Kalman update by ``innovation`` (3,) of covariance ``S`` (3, 3)."""
@@ -171,10 +181,11 @@ class PoseEKF:
         self.P = (np.eye(5) - K @ self.H) @ self.P
 
     def reconsider(self, estimate: np.ndarray) -> None:
-        """Add a rejected ``estimate`` (3,) to the streak; restart onto the streak if it is long and consistent."""
+        """Add a rejected ``estimate`` (3,) to the streak; restart onto the streak if it is long and consistent,
+        and the network informative."""
         n = self.config.reinit_after
         self.streak = (self.streak + [(estimate.copy(), self.pose)])[-(n or 1):]
-        if n is None or len(self.streak) < n:
+        if n is None or len(self.streak) < n or not self.informative():
             return
         story = np.array([_carried(e, then, self.x[:3]) for e, then in self.streak])
         centre = mean_pose(story)
@@ -209,6 +220,13 @@ def track(ekf: PoseEKF, measured: np.ndarray, rate: np.ndarray, speed: np.ndarra
     for k in range(len(rate)):
         out.append(ekf.step(measured[k + 1], rate[k], speed[k], dt))
     return np.array(out), ekf.stats()
+
+
+def _difference(pose: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """``pose - other`` (3,), the yaw wrapped."""
+    d = pose - other
+    d[2] = wrap_angle(d[2])
+    return d
 
 
 def _carried(estimate: np.ndarray, then: np.ndarray, now: np.ndarray) -> np.ndarray:

@@ -57,6 +57,11 @@ def dead_reckoning(start: np.ndarray, rate: np.ndarray, speed: np.ndarray, dt: f
     estimate is used: odometry alone, the peer every fused track is judged against."""
     out = [np.asarray(start, np.float64)]
     for w, v in zip(rate, speed, strict=True):
-        x, y, yaw = out[-1]
-        out.append(np.array([x + v * np.cos(yaw) * dt, y + v * np.sin(yaw) * dt, wrap_angle(yaw + w * dt)]))
+        out.append(odometry_step(out[-1], w, v, dt))
     return np.array(out)
+
+
+def odometry_step(pose: np.ndarray, rate: float, speed: float, dt: float) -> np.ndarray:
+    """``pose`` (3,) moved by one reading of the yaw rate [rad/s] and the wheel speed [m/s] over ``dt`` [s]."""
+    x, y, yaw = pose
+    return np.array([x + speed * np.cos(yaw) * dt, y + speed * np.sin(yaw) * dt, wrap_angle(yaw + rate * dt)])

@@ -164,6 +164,23 @@ def test_ekf_given_a_network_that_outputs_noise_is_never_worse_than_odometry(see
     assert pose_rmse(fused, truth)["yaw_rmse_deg"] <= alone["yaw_rmse_deg"] + 1e-9
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ekf_from_a_known_start_does_not_cost_a_good_network_its_accuracy(seed):
+    truth, dt = _route_poses()
+    rng = np.random.default_rng(seed)
+    imu = ImuConfig(seed=seed)
+    rate, speed = simulate_imu(truth, dt, imu)
+    error = np.zeros_like(truth)  # a network 0.07 m and 0.8 deg off, its errors slow to change as a place's are
+    for k in range(1, len(truth)):
+        error[k] = 0.9 * error[k - 1] + np.sqrt(1 - 0.9**2) * rng.normal(0, 1, 3) * [0.07, 0.07, np.radians(0.8)]
+    measured = truth + error
+    fused, stats = track(PoseEKF(np.array([0.05, 0.05, 0.01]), imu), measured, rate, speed, dt, start=truth[0])
+    alone, filtered = pose_rmse(measured, truth), pose_rmse(fused, truth)
+    assert stats["used"] > 0.9 * len(truth)
+    assert filtered["position_rmse_m"] <= alone["position_rmse_m"]
+    assert filtered["yaw_rmse_deg"] <= 1.02 * alone["yaw_rmse_deg"]  # slow errors: no filter averages them away
+
+
 def test_ekf_does_not_use_a_network_that_learnt_only_the_middle_of_the_town():
     truth, dt = _route_poses()
     imu = ImuConfig(seed=2)

@@ -41,8 +41,8 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
 
     Each network's estimates are also fused with the IMU from the drive's known start pose (tracking, not global
     localization) by :func:`~nerfgym.agents.ekf.track`: the network's error on held-out views where it
-    was trained is the noise's floor, raised to the estimates' error against the odometry over the drive's
-    first 10 s, and the network is used only while it agrees with the motion and is informative. Ours+IMU is
+    was trained is the noise's floor, raised in x and y to the estimates' error against the odometry over the
+    drive's first 10 s, and the network is used only while it agrees with the motion and is informative. Ours+IMU is
     the paper's row; Baseline+IMU is not, it shows the filter with a network that works in the town; ``IMU
     alone`` is their peer, the same odometry from the same start. With ``protocol.particles``, the row
     ``Ours+IMU (map)`` is the map-based localizer (:mod:`nerfgym.agents.mcl`, not the paper's method), started
