@@ -1,8 +1,10 @@
 """What each lever does to Ours, the pose network trained on field views, under Table I's protocol: one lever at a
-time, then together, over seeds.
+time, then together, over seeds. With ``--method Ours+self``, to Ours+self (Ours' field views and unlabeled drives
+labelled by the map-based localizer) instead, with its own levers; with ``--method Baseline``, to Baseline.
 
 Each lever is a change of ``LocalizationProtocol`` (the quick protocol's by default), applied to the scenes of a
-``nerfgym reproduce`` folder (``--scenarios``, default the first), with the map-based row off. Ours trains on
+``nerfgym reproduce`` folder (``--scenarios``, default the first), with the map-based row off (on for
+Ours+self, whose labels it makes). Ours trains on
 field views over every lane and is tested on the expert's drive of the route in the reference town through the
 real car's camera; Ours+IMU is the same network fused with the IMU in the EKF. The peer of every row is the
 first, ``protocol``, in the same run. Printed: position and yaw RMSE of Ours and Ours+IMU, the EKF's fused
@@ -12,6 +14,7 @@ lever. The jobs go side by side, one per core, each on one thread, as in ``nerfg
 OUT/pose_levers/stages).
 
 Run: python ablations/pose_levers.py --run OUT [--full] [--seeds 2] [--scenarios 1] [--levers NAME ...] [--baseline]
+     [--method Ours+self|Baseline]
 (OUT: a ``nerfgym reproduce --quick --out OUT`` folder, or one of ``--only field``.)
 """
 
@@ -27,15 +30,24 @@ import numpy as np
 from nerfgym.agents.bc_config import Photometric
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments import Protocol
-from nerfgym.experiments.localization import localization_experiment
+from nerfgym.experiments.localization import SELF_ROW, localization_experiment
 from nerfgym.experiments.stages import Stages
 
 COMMAND = "python ablations/pose_levers.py"
 PHOTOMETRIC = {"photometric": Photometric(brightness=0.3, contrast=0.2, colour=0.1, noise=4.0)}
 
 
-def levers(views: int) -> dict[str, dict]:
-    """Lever name -> the LocalizationProtocol fields it changes."""
+def levers(views: int, method: str = "Ours") -> dict[str, dict]:
+    """Lever name -> the LocalizationProtocol fields it changes, for ``method``."""
+    if method == SELF_ROW:
+        return {
+            "protocol": {},
+            f"self views = views ({views})": {"self_views": views},
+            f"self views x2 ({2 * views})": {"self_views": 2 * views},
+            "route sampling (field views along the route)": {"sampling": "route"},
+            "100 epochs": {"epochs": 100},
+            "self views = views, route sampling": {"self_views": views, "sampling": "route"},
+        }
     return {
         "protocol": {},
         "route sampling (easier)": {"sampling": "route"},
@@ -68,30 +80,39 @@ def main() -> None:
     parser.add_argument("--levers", nargs="+", help="lever names (default: every one)")
     parser.add_argument("--baseline", action="store_true", help="train and test Baseline too, with the same lever")
     parser.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    parser.add_argument("--method", choices=("Ours", SELF_ROW, "Baseline"), default="Ours",
+                        help="the row the levers act on")
     args = parser.parse_args()
+    if args.baseline and args.method == "Baseline":
+        parser.error("--baseline: Baseline is --method already")
 
-    base = replace((Protocol.full() if args.full else Protocol.quick()).localization, particles=0)
-    chosen = levers(base.views)
+    base = (Protocol.full() if args.full else Protocol.quick()).localization
+    base = base if args.method == SELF_ROW else replace(base, particles=0)  # Ours+self's labels need the localizer
+    chosen = levers(base.views, args.method)
     unknown = set(args.levers or ()) - set(chosen)
     if unknown:
         parser.error(f"--levers: unknown {sorted(unknown)}, expected some of {list(chosen)}")
     chosen = {k: v for k, v in chosen.items() if not args.levers or k in args.levers}
     run = Path(args.run)
-    methods = ("Baseline", "Ours") if args.baseline else ("Ours",)
+    ours = args.method
+    methods = ("Baseline", ours) if args.baseline else (ours,)
+    prefix = {"Ours": "", SELF_ROW: "self_", "Baseline": "baseline_"}[ours]  # the stages' names
     jobs = {}
     for name, change in chosen.items():
         p = replace(base, **change)
         for k in args.scenarios:
             scene = run / "scenes" / f"aerial{k}"
             for seed in range(args.seeds):
-                jobs[(name, k, seed)] = (f"{tag(name)}_s{k}_seed{seed}" + ("_baseline" if args.baseline else ""),
+                stage = prefix + f"{tag(name)}_s{k}_seed{seed}" + ("_baseline" if args.baseline else "")
+                jobs[(name, k, seed)] = (stage,
                                          {"localization": asdict(p), "seed": seed, "scene": str(scene),
                                           "methods": methods},
                                          partial(localization_experiment, p, scene, methods=methods, seed=seed))
     done = Stages(run / "pose_levers", quiet=True).run_many(list(jobs.values()), workers=args.workers)
-    print("| lever | Ours position [m] | Ours yaw [deg] | Ours+IMU position [m] | Ours+IMU yaw [deg] | estimates "
-          "fused | Ours on held-out field views, x / y [m] |" + (" Baseline position [m] |" * args.baseline))
-    print("|---|---|---|---|---|---|---|" + "---|" * args.baseline)
+    print(f"| lever | {ours} position [m] | {ours} yaw [deg] | {ours}+IMU position [m] | {ours}+IMU yaw [deg] | "
+          f"estimates fused | {ours} on held-out views of its own kind, x / y [m] |"
+          + (" Baseline position [m] |" * args.baseline) + (" its labels' RMSE [m] |" * (ours == SELF_ROW)))
+    print("|---|---|---|---|---|---|---|" + "---|" * (args.baseline + (ours == SELF_ROW)))
     for name in chosen:
         rows = [done[job[0]]["table"] for (n, _, _), job in jobs.items() if n == name]
 
@@ -99,16 +120,18 @@ def main() -> None:
             v = np.array([r[method][metric] for r in rows], float)
             return f"{v.mean():.{digits}f} ± {v.std(ddof=1) if len(v) > 1 else 0:.{digits}f}"
 
-        floor = np.array([done[job[0]]["ekf"]["Ours"]["meas_std_floor"][:2] for (n, _, _), job in jobs.items()
+        floor = np.array([done[job[0]]["ekf"][ours]["meas_std_floor"][:2] for (n, _, _), job in jobs.items()
                           if n == name])
-        print(f"| {name} | {cell('Ours', 'position_rmse_m', 2)} | {cell('Ours', 'yaw_rmse_deg', 1)} | "
-              f"{cell('Ours+IMU', 'position_rmse_m', 2)} | {cell('Ours+IMU', 'yaw_rmse_deg', 1)} | "
-              f"{cell('Ours+IMU', 'estimates_used', 0)} | {floor[:, 0].mean():.2f} / {floor[:, 1].mean():.2f} |"
-              + (f" {cell('Baseline', 'position_rmse_m', 2)} |" if args.baseline else ""), flush=True)
+        print(f"| {name} | {cell(ours, 'position_rmse_m', 2)} | {cell(ours, 'yaw_rmse_deg', 1)} | "
+              f"{cell(ours + '+IMU', 'position_rmse_m', 2)} | {cell(ours + '+IMU', 'yaw_rmse_deg', 1)} | "
+              f"{cell(ours + '+IMU', 'estimates_used', 0)} | {floor[:, 0].mean():.2f} / {floor[:, 1].mean():.2f} |"
+              + (f" {cell('Baseline', 'position_rmse_m', 2)} |" if args.baseline else "")
+              + (f" {cell(ours, 'self_label_rmse_m', 3)} |" if ours == SELF_ROW else ""), flush=True)
     print(f"mean ± standard deviation over seeds 0-{args.seeds - 1} and scenarios {args.scenarios}; protocol: "
           f"{'full' if args.full else 'quick'} ({base.views} views, {base.epochs} epochs)")
     print(f"reproduce: {COMMAND} --run {args.run}" + (" --full" if args.full else "") + f" --seeds {args.seeds} "
           f"--scenarios {' '.join(map(str, args.scenarios))}" + (" --baseline" if args.baseline else "")
+          + (f" --method {ours}" if ours != "Ours" else "")
           + ("" if not args.levers else " --levers " + " ".join(f"'{n}'" for n in args.levers)))
 
 

@@ -167,7 +167,8 @@ class PoseEKF:
     def trusted(self) -> bool:
         """Whether the network is informative and has passed the gate often enough of late."""
         c = self.config
-        return self.informative() and len(self.passed) >= max(1, c.window // 4) and np.mean(self.passed) >= c.trust
+        seen = len(self.passed) >= max(1, c.window // 4)
+        return bool(self.informative() and seen and np.mean(self.passed) >= c.trust)
 
     def informative(self) -> bool:
         """Whether the estimates' noise in x and y is at most ``config.max_std``."""

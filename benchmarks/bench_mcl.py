@@ -6,7 +6,8 @@ field of the same scene (its surface bake), once per descriptor metric. Reported
 (the first frame from which the position error stays under 0.3 m), the position and yaw RMSE after it, the
 kidnapped car (halfway, the car is put down a quarter of the drive back, unannounced: the time until the
 error is back under 0.3 m for good) and the frames per second of the filter on this machine. The peer is
-odometry alone from the true start (dead reckoning), in the same run.
+odometry alone from the true start (dead reckoning), in the same run. Its speed's peer is Table I's pose network
+(Ours, Ours+self: the same network), one frame at a time as on the car, in the same run.
 
 Run: python benchmarks/bench_mcl.py [--route outer] [--scene SCENE] [--seed 0] [--set FIELD=VALUE ...]
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -24,8 +26,10 @@ import nerfgym  # noqa: F401  (registers NerfCity-v0)
 from nerfgym.agents.expert import rollout
 from nerfgym.agents.imu import ImuConfig, dead_reckoning, simulate_imu
 from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
+from nerfgym.agents.posenet import train_pose
 from nerfgym.agents.poses import pose_rmse
 from nerfgym.envs.city import NerfCityEnv
+from nerfgym.experiments.protocol import LocalizationProtocol
 
 COMMAND = "python benchmarks/bench_mcl.py"
 
@@ -52,17 +56,28 @@ def main() -> None:
     print(f"peer, odometry alone from the true start: {odo['position_rmse_m']:.3f} m, {odo['yaw_rmse_deg']:.1f} deg")
     print("| metric | converged after [s] | position RMSE after [m] | yaw RMSE after [deg] | frames/s |")
     print("|---|---|---|---|---|")
+    rates = {}
     for metric in args.metrics.split(","):
         loc = MapLocalizer(city, MCLConfig(**{**options, "metric": metric, "seed": args.seed}))
         t0 = time.perf_counter()
         est, _ = localize_drive(loc, frames, rate, speed, dt)
-        fps = len(frames) / (time.perf_counter() - t0)
+        fps = rates[metric] = len(frames) / (time.perf_counter() - t0)
         err = np.linalg.norm(est[:, :2] - truth[:, :2], axis=1)
         k = converged_from(err, loc.config.locked)
         after = pose_rmse(est[k:], truth[k:]) if k is not None else {"position_rmse_m": np.nan, "yaw_rmse_deg": np.nan}
         when = "never" if k is None else f"{k * dt:.1f}"
         print(f"| {metric} | {when} | {after['position_rmse_m']:.3f} | {after['yaw_rmse_deg']:.1f} | {fps:.1f} |",
               flush=True)
+
+    # Table I's pose network, trained for one epoch on the drive itself: its speed, not its accuracy
+    training = replace(LocalizationProtocol().training(args.seed), epochs=1)
+    net, _ = train_pose(frames, truth, city.scene.bounds, training, progress=False)
+    t0 = time.perf_counter()
+    for frame in frames:
+        net.predict(frame)
+    net_fps = len(frames) / (time.perf_counter() - t0)
+    print(f"Table I's pose network, one frame at a time: {net_fps:.1f} frames/s, "
+          + ", ".join(f"{net_fps / r:.0f}x the map-based localizer ({m})" for m, r in rates.items()))
 
     # the kidnapped car: halfway, it is put down a quarter of the drive back and drives on from there; the
     # odometry goes on as the car feels it, saying nothing of the jump

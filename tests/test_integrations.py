@@ -44,6 +44,7 @@ def value_errors(model) -> tuple[float, float]:
     return float(np.mean((buffer.values.ravel() - returns) ** 2)), float(np.mean((now - returns) ** 2))
 
 
+@pytest.mark.slow  # 15 s, subprocesses: CI runs it after the default run (.ci/run)
 def test_sb3_subproc_vec_env_with_frame_stack():
     """PPO learns through SB3's subprocess and frame-stacking vector envs: after one update its policy has moved on
     fixed stacked views and its value function fits the rollout's returns better."""

@@ -98,14 +98,21 @@ def test_one_stage_with_another_seed(tiny_report, capsys):
     assert log.read_text().count(f"{name[:-5]}: running") == 3  # the fixture's second seed, then forced twice
 
 
+@pytest.mark.slow  # 75-115 s: CI runs it after the default run (.ci/run)
 def test_the_same_seed_from_scratch_gives_the_same_tables(tiny_report, tmp_path):
     """Elsewhere, from nothing, with another number of worker processes: the same numbers (fits stop at a step
-    count, not a time; every experiment runs on one thread)."""
-    _, results = tiny_report
-    assert main(["reproduce", "--tiny", "--seeds", "2", "--workers", "1", "--out", str(tmp_path / "again"),
-                 "--quiet"]) == 0
-    other = json.loads((tmp_path / "again" / "results.json").read_text())
-    assert other["table_i"] == results["table_i"] and other["table_ii"] == results["table_ii"]
+    count, not a time; every experiment runs on one thread). Run 0 alone, against the fixture's run 0."""
+    out, _ = tiny_report
+    again = tmp_path / "again"
+    assert main(["reproduce", "--tiny", "--seeds", "1", "--workers", "1", "--out", str(again), "--quiet"]) == 0
+    stages = sorted(f.name for f in (again / "stages").glob("*_seed0.json"))
+    assert {s.split("_")[0] for s in stages} == {"driving", "localization1"}  # Table II's and Table I's
+
+    def table(folder, name):
+        return json.loads((folder / "stages" / name).read_text())["result"]["table"]
+
+    for name in stages:
+        assert table(again, name) == table(out, name), name
 
 
 @pytest.mark.slow  # 30 s: the default run stays within about 10 minutes

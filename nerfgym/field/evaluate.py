@@ -94,7 +94,7 @@ def evaluate(run: str | os.PathLike, ground: str | os.PathLike | None = None, n_
     write_png(run / "aerial_side_by_side.png", _side_by_side(rows))
     metrics: dict = {"aerial_holdout": {"views": len(aerial), "psnr": float(np.mean([a[0] for a in aerial])),
                                         "ssim": float(np.mean([a[1] for a in aerial])),
-                                        "psnr_seen": float(np.mean([a[2] for a in aerial])),
+                                        "psnr_seen": _mean_seen([a[2] for a in aerial]),
                                         "seen_share": float(np.mean([a[3] for a in aerial]))},
                      "scale": tr.scale, "steps": tr.step, "seconds": tr.elapsed,
                      "stopped_by_clock": tr.stopped_by_clock}
@@ -147,3 +147,9 @@ def _street(tr: Trainer, ground_path: Path, n: int, run: Path) -> dict:
                                            spacing=scaled(RETRIEVAL_SPACING, tr.scale))
     out["dataset"] = str(ground_path)
     return out
+
+
+def _mean_seen(values: list[float]) -> float:
+    """The mean of the views' PSNR over pixels a training view saw, of the views with any (NaN: none had)."""
+    seen = [v for v in values if not np.isnan(v)]
+    return float(np.mean(seen)) if seen else float("nan")
