@@ -1,5 +1,7 @@
 """The map-based localizer: its parts, and global localization of a real drive in the reference town."""
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -43,19 +45,39 @@ def test_finds_the_car_in_the_reference_town_from_no_pose():
     assert converged[-20:].all() and err[-20:].max() < 0.15, err[-20:]  # 0.02-0.06 m measured
 
 
-def test_self_training_labels_are_the_localizers_never_the_truth():
-    """Ours+self's labels (``self_labelled``): the map-based localizer's estimates from frames and IMU readings,
-    close to the true poses and never equal to them; the frames before the cloud converged are not kept."""
-    from nerfgym.experiments.localization import self_labelled
-    from nerfgym.experiments.protocol import TINY_ROUTE
+def test_no_true_pose_of_the_town_reaches_ours_self_training(monkeypatch):
+    """Table I's Ours+self, run: what reaches its training is the field's sampled poses and the map-based
+    localizer's labels of the unlabeled drives' frames (``self_labelled``: close to their true poses, never equal to
+    them, the frames before the cloud converged left out); no true pose of a drive in the town, the test drive's
+    included. The real training and labelling run; the test only records what they are given and return."""
+    from nerfgym.agents import posenet
+    from nerfgym.experiments import localization
+    from nerfgym.experiments.protocol import Protocol
 
-    city = NerfCityEnv()
-    env = gym.make("NerfCity-v0", route=TINY_ROUTE.split(), renderer="reference", start=0.0)
-    localizer = MapLocalizer(city, MCLConfig(particles=1000, seed=0))
-    images, labels, truth = self_labelled(localizer, env, 60, wander=0.05, seed=0, imu=ImuConfig(seed=1))
-    assert len(images) == len(labels) == len(truth) == 60
+    trained, labelled = [], []
+    train_pose, self_labelled = posenet.train_pose, localization.self_labelled
+
+    def recorded_train(images, poses, *args, **kwargs):
+        trained.append(np.array(poses))
+        return train_pose(images, poses, *args, **kwargs)
+
+    def recorded_labels(*args, **kwargs):
+        labelled.append(self_labelled(*args, **kwargs))
+        return labelled[-1]
+
+    monkeypatch.setattr(posenet, "train_pose", recorded_train)
+    monkeypatch.setattr(localization, "self_labelled", recorded_labels)
+    protocol = replace(Protocol.tiny().localization, particles=1000, self_views=60)
+    result = localization.localization_experiment(protocol, methods=(localization.SELF_ROW,))
+    [(_, labels, truth)] = labelled
+    assert len(labels) == 60 and result["table"][localization.SELF_ROW]["self_labels"] == 60
     error = np.linalg.norm(labels[:, :2] - truth[:, :2], axis=1)
     assert error.min() > 0 and np.median(error) < 0.1, np.median(error)
+    [poses] = trained
+    assert len(poses) == protocol.views + 60 and np.isin(labels, poses).all()  # the labels are trained on
+    town = np.concatenate([truth, result["paths"]["truth"]])  # every true pose the experiment knows in the town
+    nearest = np.abs(poses[:, None, :] - town[None]).max(-1).min(1)
+    assert nearest.min() > 1e-6, nearest.min()
 
 
 def test_a_prior_pose_starts_the_cloud_around_it():
