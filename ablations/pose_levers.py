@@ -1,6 +1,7 @@
 """What each lever does to Ours, the pose network trained on field views, under Table I's protocol: one lever at a
 time, then together, over seeds. With ``--method Ours+self``, to Ours+self (Ours' field views and unlabeled drives
-labelled by the map-based localizer) instead, with its own levers; with ``--method Baseline``, to Baseline.
+labelled by the map-based localizer) instead, with its own levers; with ``--method Baseline`` or ``Oracle``, to
+that row (Oracle: Ours' network and poses on the reference town's renders).
 
 Each lever is a change of ``LocalizationProtocol`` (the quick protocol's by default), applied to the scenes of a
 ``nerfgym reproduce`` folder (``--scenarios``, default the first), with the map-based row off (on for
@@ -14,7 +15,7 @@ lever. The jobs go side by side, one per core, each on one thread, as in ``nerfg
 OUT/pose_levers/stages).
 
 Run: python ablations/pose_levers.py --run OUT [--full] [--seeds 2] [--scenarios 1] [--levers NAME ...] [--baseline]
-     [--method Ours+self|Baseline]
+     [--method Ours+self|Baseline|Oracle]
 (OUT: a ``nerfgym reproduce --quick --out OUT`` folder, or one of ``--only field``.)
 """
 
@@ -30,7 +31,7 @@ import numpy as np
 from nerfgym.agents.bc_config import Photometric
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments import Protocol
-from nerfgym.experiments.localization import SELF_ROW, localization_experiment
+from nerfgym.experiments.localization import ORACLE_ROW, SELF_ROW, localization_experiment
 from nerfgym.experiments.stages import Stages
 
 COMMAND = "python ablations/pose_levers.py"
@@ -64,6 +65,7 @@ def levers(views: int, method: str = "Ours") -> dict[str, dict]:
         "standardize + photometric": {"standardize": True, **PHOTOMETRIC},
         "all but views": {"standardize": True, "downsample": 4, **PHOTOMETRIC},
         "all": {"standardize": True, "downsample": 4, **PHOTOMETRIC, "views": 4 * views},
+        **{f"filters {n}": {"filters": n} for n in (16, 32, 64)},  # a larger encoder than the paper's 8
     }
 
 
@@ -80,7 +82,7 @@ def main() -> None:
     parser.add_argument("--levers", nargs="+", help="lever names (default: every one)")
     parser.add_argument("--baseline", action="store_true", help="train and test Baseline too, with the same lever")
     parser.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
-    parser.add_argument("--method", choices=("Ours", SELF_ROW, "Baseline"), default="Ours",
+    parser.add_argument("--method", choices=("Ours", SELF_ROW, "Baseline", ORACLE_ROW), default="Ours",
                         help="the row the levers act on")
     args = parser.parse_args()
     if args.baseline and args.method == "Baseline":
@@ -96,7 +98,7 @@ def main() -> None:
     run = Path(args.run)
     ours = args.method
     methods = ("Baseline", ours) if args.baseline else (ours,)
-    prefix = {"Ours": "", SELF_ROW: "self_", "Baseline": "baseline_"}[ours]  # the stages' names
+    prefix = {"Ours": "", SELF_ROW: "self_", "Baseline": "baseline_", ORACLE_ROW: "oracle_"}[ours]  # stage names
     jobs = {}
     for name, change in chosen.items():
         p = replace(base, **change)

@@ -65,7 +65,8 @@ def load_network(path: str | os.PathLike, fmt: str, version: int, what: str) -> 
     try:
         shape, weights = data["config"]["image_shape"], data["state_dict"]
         net = DriveNet(int(weights["head.4.bias"].shape[0]), shape[0], shape[1],
-                       bool(data["config"].get("standardize", False)), int(data["config"].get("downsample", 1)))
+                       bool(data["config"].get("standardize", False)), int(data["config"].get("downsample", 1)),
+                       int(data["config"].get("filters", 8)))
         net.load_state_dict(weights)
     except (KeyError, RuntimeError, TypeError) as e:
         raise ArtifactError(f"{path}: {what} checkpoint's config or weights do not fit the network ({e})") from None
@@ -110,8 +111,8 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
     n_val = int(round(config.holdout * len(images)))
     val, train = torch.from_numpy(order[:n_val]), order[n_val:]
     x, y = torch.from_numpy(images), torch.from_numpy(targets)
-    net = (DriveNet(targets.shape[1], images.shape[1], images.shape[2], config.standardize, config.downsample)
-           if init is None else copy.deepcopy(init))
+    net = (DriveNet(targets.shape[1], images.shape[1], images.shape[2], config.standardize, config.downsample,
+                    config.filters) if init is None else copy.deepcopy(init))
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     steps = config.epochs * max(1, -(-len(train) // config.batch))
     sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=config.lr_final)

@@ -53,12 +53,14 @@ class BCConfig:
     """The network standardises each image's channels before its trunk (:class:`~nerfgym.agents.models.DriveNet`)."""
     downsample: int = 1
     """The network area-averages its input by this factor first (1: the full image)."""
+    filters: int = 8
+    """Filters of each of the network's conv layers (8: the paper's; more: a larger encoder)."""
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if (self.epochs < 1 or self.batch < 1 or not 0 <= self.holdout < 1 or not self.lr > 0
-                or (self.lr_final is not None and not 0 <= self.lr_final <= self.lr) or self.downsample < 1):
-            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0, lr_final in [0, lr], holdout in [0, 1) and "
-                              f"downsample >= 1 expected, got {self}")
+        if (min(self.epochs, self.batch, self.downsample, self.filters) < 1 or not 0 <= self.holdout < 1
+                or not self.lr > 0 or (self.lr_final is not None and not 0 <= self.lr_final <= self.lr)):
+            raise ConfigError(f"BCConfig: epochs, batch >= 1, lr > 0, lr_final in [0, lr], holdout in [0, 1), "
+                              f"downsample >= 1 and filters >= 1 expected, got {self}")
         if not isinstance(self.photometric, Photometric):
             raise ConfigError(f"BCConfig.photometric: a Photometric expected, got {self.photometric!r}")

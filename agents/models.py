@@ -1,5 +1,6 @@
 """The paper's network: five 3x3 conv layers of 8 filters with BatchNorm and ReLU, then two fully
-connected layers of 64, then a head (steering: 1 output; pose: x, y, cos yaw, sin yaw)."""
+connected layers of 64, then a head (steering: 1 output; pose: x, y, cos yaw, sin yaw). ``filters`` widens the
+conv layers (a larger encoder, not the paper's)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,13 @@ import torch
 from torch import nn
 
 
-def conv_trunk(in_channels: int = 3) -> nn.Sequential:
-    """(B, C, H, W) float in [0, 1] -> (B, 8 * H/32 * W/32): five stride-2 conv + BN + ReLU blocks."""
+def conv_trunk(in_channels: int = 3, filters: int = 8) -> nn.Sequential:
+    """(B, C, H, W) float in [0, 1] -> (B, filters * H/32 * W/32): five stride-2 conv + BN + ReLU blocks of
+    ``filters`` filters (8: the paper's)."""
     layers: list[nn.Module] = []
     for i in range(5):
-        layers += [nn.Conv2d(in_channels if i == 0 else 8, 8, 3, stride=2, padding=1), nn.BatchNorm2d(8), nn.ReLU()]
+        layers += [nn.Conv2d(in_channels if i == 0 else filters, filters, 3, stride=2, padding=1),
+                   nn.BatchNorm2d(filters), nn.ReLU()]
     return nn.Sequential(*layers, nn.Flatten())
 
 
@@ -21,15 +24,16 @@ class DriveNet(nn.Module):
     ``standardize``: each image's channels are brought to zero mean and unit variance (its own statistics) before
     the trunk, so that the network sees the scene's structure rather than its exposure or colour balance.
     ``downsample``: the image is area-averaged by this factor first (the fine detail, where a field differs most
-    from the town, is gone); the trunk then sees (H / downsample, W / downsample).
+    from the town, is gone); the trunk then sees (H / downsample, W / downsample). ``filters``: filters of each
+    conv layer (8: the paper's).
     """
 
     def __init__(self, outputs: int, height: int = 64, width: int = 64, standardize: bool = False,
-                 downsample: int = 1) -> None:
+                 downsample: int = 1, filters: int = 8) -> None:
         super().__init__()
         self.standardize, self.downsample = standardize, downsample
-        self.trunk = conv_trunk()
-        n = 8 * -(-(height // downsample) // 32) * -(-(width // downsample) // 32)  # each stride-2 conv: ceil(n / 2)
+        self.trunk = conv_trunk(filters=filters)
+        n = filters * -(-(height // downsample) // 32) * -(-(width // downsample) // 32)  # stride-2 conv: ceil(n / 2)
         self.head = nn.Sequential(nn.Linear(n, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, outputs))
 
     def inputs(self, images: torch.Tensor) -> torch.Tensor:

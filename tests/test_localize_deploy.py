@@ -80,8 +80,9 @@ def test_pose_network_loss_falls_and_round_trips(tmp_path):
     city = gym.make("NerfCity-v0", renderer="flat").unwrapped
     poses = drivable_poses(city.scene.road, 256, np.random.default_rng(0))
     images = city.views(poses)
-    net, history = train_pose(images, poses, city.scene.bounds, BCConfig(epochs=4, batch=32, lr_final=1e-4),
-                              progress=False)
+    net, history = train_pose(images, poses, city.scene.bounds,
+                              BCConfig(epochs=4, batch=32, lr_final=1e-4, filters=16), progress=False)
+    assert net.net.trunk[0].out_channels == 16  # a larger encoder than the paper's 8 filters
     assert history[-1]["train_loss"] < history[0]["train_loss"]
     assert history[-1]["lr"] == pytest.approx(1e-4, rel=1e-6) and history[0]["lr"] < 1e-2  # cosine decay
     est = net.predict(images[:8])

@@ -148,6 +148,8 @@ class LocalizationProtocol:
     0.08 m at the full budget, Ours 3.49 -> 2.75 m at the quick one."""
     downsample: int = 1
     """Inputs area-averaged by this factor before the network (``BCConfig.downsample``)."""
+    filters: int = 8
+    """Filters of each conv layer of every pose network (``BCConfig.filters``; 8: the paper's)."""
     camera_jitter: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Standard deviations of Ours' field cameras' height [m], pitch and roll [deg] about the car's camera, drawn per
     view as a car's suspension moves it (:func:`~nerfgym.cameras.offset_c2w`); zeros: none."""
@@ -179,7 +181,7 @@ class LocalizationProtocol:
     def training(self, seed: int) -> BCConfig:
         """The pose networks' training config (both methods alike), seeded with ``seed``."""
         return BCConfig(epochs=self.epochs, lr_final=self.lr_final, standardize=self.standardize,
-                        downsample=self.downsample, photometric=self.photometric, seed=seed)
+                        downsample=self.downsample, filters=self.filters, photometric=self.photometric, seed=seed)
 
 
 @dataclass(frozen=True)
