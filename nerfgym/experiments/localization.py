@@ -175,8 +175,12 @@ def self_labelled(localizer, env, n: int, wander: float, seed: int, imu) -> tupl
     returned only to measure the labels. Each drive is localized from no pose; the frames kept are those on which
     the cloud is converged (its own spread, not the truth) from one second after it first converged and after its
     last jump (an estimate that moved from the last by more than the localizer's ``locked`` distance beyond what
-    the odometry says: a cloud that locked on a look-alike place, then found the right one), drawn at random from
-    as many drives as it takes (fewer frames when 4 n frames driven were not enough)."""
+    the odometry says: a cloud that locked on a look-alike place, then found the right one). The frames before
+    that are localized again backwards in time from there (the odometry reversed, the cloud started around that
+    frame's estimate, as a smoother's backward pass), and kept where that cloud is converged, but for the frames
+    from its first jump to one second after its last: otherwise no drive would label the route's first seconds,
+    where every drive starts. Drawn at random from as many drives as it takes (fewer frames when 4 n frames
+    driven were not enough)."""
     from nerfgym.agents.demos import collect_rollouts
     from nerfgym.agents.imu import simulate_imu
     from nerfgym.agents.mcl import localize_drive
@@ -192,15 +196,28 @@ def self_labelled(localizer, env, n: int, wander: float, seed: int, imu) -> tupl
         frames, truth = np.stack(drive.observations), drive.poses()
         rate, speed = simulate_imu(truth, dt, replace(imu, seed=imu.seed + k))  # the sensor, not a label
         found, converged = localize_drive(localizer, frames, rate, speed, dt)
-        step = speed * dt
-        moved = found[:-1, :2] + step[:, None] * np.stack([np.cos(found[:-1, 2]), np.sin(found[:-1, 2])], 1)
-        jumps = np.flatnonzero(np.linalg.norm(found[1:, :2] - moved, axis=1) > localizer.config.locked) + 1
-        first = np.flatnonzero(converged)
+        c = localizer.config
+        jumps, first = _jumps(found, speed, dt, c.locked), np.flatnonzero(converged)
         start = max(first[0] if len(first) else len(frames), jumps[-1] if len(jumps) else 0) + settle
         keep = converged & (np.arange(len(frames)) >= start)
+        if 0 < start < len(frames):  # the backward pass over the frames before it
+            back_speed = -speed[:start][::-1]
+            back, held = localize_drive(localizer, frames[start::-1], -rate[:start][::-1], back_speed, dt,
+                                        found[start], np.array([c.converged, c.converged, 0.1]))
+            back_jumps = _jumps(back, back_speed, dt, c.locked)
+            if len(back_jumps):
+                held[back_jumps[0]:back_jumps[-1] + settle] = False
+            found[:start], keep[:start] = back[:0:-1], held[:0:-1]
         images.append(frames[keep])
         labels.append(found[keep])
         truths.append(truth[keep])
         driven, k = driven + len(frames), k + 1
     pick = np.random.default_rng(seed).permutation(sum(len(i) for i in images))[:n]
     return tuple(np.concatenate(x)[pick] for x in (images, labels, truths))
+
+
+def _jumps(found: np.ndarray, speed: np.ndarray, dt: float, locked: float) -> np.ndarray:
+    """Frames at which estimates (T, 3) moved from the last by more than ``locked`` [m] beyond what the wheel speed
+    (T-1,) [m/s] over ``dt`` [s] says."""
+    moved = found[:-1, :2] + (speed * dt)[:, None] * np.stack([np.cos(found[:-1, 2]), np.sin(found[:-1, 2])], 1)
+    return np.flatnonzero(np.linalg.norm(found[1:, :2] - moved, axis=1) > locked) + 1
