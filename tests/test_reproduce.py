@@ -45,7 +45,7 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
             assert curve[-1]["interventions"] == run["table_ii"]["1"][method]["interventions"]
     assert (out / "dagger.png").stat().st_size > 1000 and "DAgger improves Ours+GV" in (out / "report.md").read_text()
     for method in ("Baseline", "Ours", "Ours+IMU", "Oracle", "Oracle+IMU", "Ours+self", "Ours+self+IMU",
-                   "Ours+IMU (map)", "Ours+IMU (map, from Ours)"):
+                   "Ours+IMU (map)", "Ours+IMU (map, from Ours)", "Oracle (wide)", "Ours (wide)"):
         cell = results["table_i"]["1"][method]
         assert np.isfinite([cell["position_rmse_m"], cell["yaw_rmse_deg"]]).all()
     # the tiny field's localizer may never settle (its labels' quality: tests/test_mcl.py)
@@ -55,6 +55,7 @@ def test_tiny_protocol_end_to_end_and_cached(tiny_report):
     report = (out / "report.md").read_text()
     assert "Table I" in report and "Table II" in report and "Ours+GV" in report and "nan" not in report
     assert "Where Ours' position error comes from" in report and "scenario 1: Ours " in report
+    assert "scenario 1: Ours (wide) " in report and "larger encoder" in report
     fields = results["fields"]  # the aerial fields' street views, per class and by retrieval
     assert set(fields) == {"aerial1", "aerial1_noprior"}
     assert {"sky", "road", "house"} <= set(fields["aerial1"]["classes"])

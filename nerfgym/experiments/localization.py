@@ -4,8 +4,11 @@ views over every lane) and Ours+IMU (Ours fused with a simulated gyro and wheel 
 along the expert's drive of the route in the reference town, through the real car's camera. ``Oracle`` (not the
 paper's) is the same network trained on the reference town's own renders at Ours' poses: the task's floor with
 perfect training views, so that Ours' error splits into the task's (Oracle's) and the field's (Ours - Oracle).
-``Ours+self`` (not the paper's) adds frames of unlabeled drives in the reference town, labelled by the map-based
-localizer on the field (self-training): aerial data plus unlabeled drives, no true pose."""
+``Ours+self`` (not the paper's) learns from frames of unlabeled drives in the reference town, labelled by the
+map-based localizer on the field (self-training), and field views along the route: aerial data plus unlabeled
+drives, no true pose. ``Oracle (wide)`` and
+``Ours (wide)`` (not the paper's) are Oracle and Ours with a larger encoder (``LocalizationProtocol.wide_filters``
+filters per conv layer instead of the paper's 8)."""
 
 from __future__ import annotations
 
@@ -26,7 +29,9 @@ from nerfgym.town.routes import Route
 PAPER_METHODS = ("Baseline", "Ours")  # Ours+IMU comes with Ours
 ORACLE_ROW = "Oracle"  # Ours' network and poses, the reference town's renders: the task without the field's errors
 SELF_ROW = "Ours+self"  # Ours' field views and unlabeled drives labelled by the map-based localizer
-TABLE_I_METHODS = (*PAPER_METHODS, ORACLE_ROW, SELF_ROW)
+WIDE = " (wide)"  # a row's method with the larger encoder (LocalizationProtocol.wide_filters)
+ORACLE_WIDE_ROW, OURS_WIDE_ROW = ORACLE_ROW + WIDE, "Ours" + WIDE
+TABLE_I_METHODS = (*PAPER_METHODS, ORACLE_ROW, SELF_ROW, ORACLE_WIDE_ROW, OURS_WIDE_ROW)
 MAP_ROW = "Ours+IMU (map)"  # nerfgym's map-based localizer, not the paper's method
 MAP_FROM_NET_ROW = "Ours+IMU (map, from Ours)"  # the same, started around Ours' first estimate
 ODOMETRY_ROW = "IMU alone"  # the peer of Ours+IMU: the same odometry from the same start, no camera
@@ -71,8 +76,9 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     dt = city.config.dt
     imu = ImuConfig(seed=seeds["imu"], scale=city.scene.scale)
     localizer = MapLocalizer(city, MCLConfig(particles=p.particles, seed=seeds["mcl"])) if p.particles else None
-    chosen = [m for m in methods if (real == "reference" or m == "Ours")  # the others need the town
-              and (m != SELF_ROW or (localizer is not None and p.self_views))]
+    chosen = [m for m in methods if (real == "reference" or m.removesuffix(WIDE) == "Ours")  # the others need the town
+              and (m != SELF_ROW or (localizer is not None and p.self_views))
+              and (not m.endswith(WIDE) or p.wide_filters)]
 
     def reference(**options):
         return gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer="reference",
@@ -85,20 +91,23 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
 
     def training_views(method: str) -> tuple[np.ndarray, ...]:
         """(images, poses) to train on and (images, poses) held out, for ``method``."""
+        method = method.removesuffix(WIDE)  # the same views, a larger encoder
         if method == "Baseline":  # the paper's manually driven data: whole drives of the route in the real town
             return (*drive_frames(reference(start=0.0), p.views, p.wander, seeds["poses"]),
                     *drive_frames(reference(start=0.0), n_val, p.wander, seeds["val_poses"]))
         renderer = "reference" if method == ORACLE_ROW else p.renderer  # the same poses: the same streams' seeds
-        images, poses = field_views(p.views, seeds["poses"], renderer)
+        sampling = p.self_sampling if method == SELF_ROW else p.sampling
+        images, poses = field_views(p.views, seeds["poses"], renderer, sampling)
         if method == SELF_ROW:  # the field's views and the unlabeled drives' frames, labelled by the localizer
             images, poses = np.concatenate([images, self_frames]), np.concatenate([poses, self_labels])
-        return images, poses, *field_views(n_val, seeds["val_poses"], renderer)
+        return images, poses, *field_views(n_val, seeds["val_poses"], renderer, sampling)
 
     @cache
-    def field_views(n: int, stream_seed: int, renderer: str) -> tuple[np.ndarray, np.ndarray]:
-        """Ours' (images, poses): ``n`` renders by ``renderer``, the cameras jittered by ``camera_jitter``."""
+    def field_views(n: int, stream_seed: int, renderer: str, sampling: str) -> tuple[np.ndarray, np.ndarray]:
+        """Ours' (images, poses): ``n`` renders by ``renderer`` at poses drawn by ``sampling``, the cameras jittered
+        by ``camera_jitter``."""
         rng = np.random.default_rng(stream_seed)
-        poses = sample_poses(city, p, n, rng)
+        poses = sample_poses(city, p, n, rng, sampling)
         std = np.array(p.camera_jitter) * (1.0, np.pi / 180, np.pi / 180)
         offsets = rng.normal(0.0, 1.0, (n, 3)) * std if std.any() else None
         return city.views(poses, renderer, offsets=offsets), poses
@@ -110,7 +119,9 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     table, paths, ekf, ours_start = {}, {"truth": truth.tolist()}, {}, None
     for method in chosen:
         images, poses, val_images, val = training_views(method)
-        net, _ = train_pose(images, poses, city.scene.bounds, p.training(seeds["training"]), progress=False)
+        training = p.training(seeds["training"])
+        training = replace(training, filters=p.wide_filters) if method.endswith(WIDE) else training
+        net, _ = train_pose(images, poses, city.scene.bounds, training, progress=False)
         if networks is not None:
             net.save(networks / f"pose_{'default' if scene is None else scene.name}_{method}.pt")
         estimates = net.predict(frames)
@@ -142,12 +153,14 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real}
 
 
-def sample_poses(city: NerfCityEnv, protocol: LocalizationProtocol, n: int, rng: np.random.Generator) -> np.ndarray:
-    """(n, 3) poses for Ours' field views: over every lane of ``city``'s town, or along the protocol's route."""
+def sample_poses(city: NerfCityEnv, protocol: LocalizationProtocol, n: int, rng: np.random.Generator,
+                 sampling: str) -> np.ndarray:
+    """(n, 3) poses for field views: over every lane of ``city``'s town ("lanes"), or along the protocol's route
+    ("route")."""
     from nerfgym.agents.poses import drivable_poses, route_poses
 
     road = city.scene.road
-    if protocol.sampling == "lanes":
+    if sampling == "lanes":
         return drivable_poses(road, n, rng)
     route = Route.build(road, route_arg(protocol.route))
     return route_poses(route, n, rng, float(road.get_lane(route.lanes[0]).width_at(0.0)))

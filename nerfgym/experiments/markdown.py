@@ -15,7 +15,16 @@ from nerfgym.cars import car_profile
 from nerfgym.envs.realcar import RealCar
 from nerfgym.experiments.driving import DATA, DATA_TEXT
 from nerfgym.experiments.driving import TABLE_II_METHODS as METHODS
-from nerfgym.experiments.localization import MAP_FROM_NET_ROW, MAP_ROW, ODOMETRY_ROW, ORACLE_ROW, SELF_ROW
+from nerfgym.experiments.localization import (
+    MAP_FROM_NET_ROW,
+    MAP_ROW,
+    ODOMETRY_ROW,
+    ORACLE_ROW,
+    ORACLE_WIDE_ROW,
+    OURS_WIDE_ROW,
+    SELF_ROW,
+    WIDE,
+)
 from nerfgym.experiments.protocol import DrivingProtocol
 from nerfgym.experiments.tables import (
     PAPER_TABLE_I,
@@ -107,14 +116,18 @@ def table_i_lines(table_i: dict) -> list[str]:
 
     return lines + ["", "Baseline, Ours and Ours+IMU are the paper's methods (Ours+IMU starts from the known start "
                     f"pose). {ODOMETRY_ROW} is Ours+IMU's odometry from the same start, without the camera. Ours+IMU "
-                    "measures the network's error against that odometry over the first 10 s and uses an estimate "
-                    "only while the network is informative and agrees with the motion: one that fails in the town "
+                    "measures the network's error in x and y against that odometry over the first 10 s (fusing it "
+                    "meanwhile) and uses an estimate only while the network is informative and agrees with the "
+                    "motion: one that fails in the town "
                     f"leaves it at {ODOMETRY_ROW}. Baseline+IMU, not in the paper, is the same filter on Baseline's "
                     f"estimates. {ORACLE_ROW}, not in the paper, is Ours' network trained at Ours' poses on the "
                     "reference town's own renders instead of the field's: what the task allows with perfect views. "
                     f"{SELF_ROW}, not in the paper, adds frames of unlabeled human-like drives of the route in the "
                     "reference town (not the test drive) labelled by the map-based localizer on the aerial field "
                     "(self-training: no true pose reaches its training)."
+                    + (f" The rows ending in{WIDE}, not in the paper, are the same with a larger encoder (more filters "
+                       "per conv layer than the paper's 8, `LocalizationProtocol.wide_filters`)."
+                       if any(OURS_WIDE_ROW in rows for rows in table_i.values()) else "")
                     + (f" {MAP_ROW} is nerfgym's map-based localizer, not in the paper: a particle filter on the "
                        "aerial field, started with no pose; its RMSE is after it converged (per seed: "
                        f"{converged(MAP_ROW)})." if converged(MAP_ROW) else "")
@@ -137,14 +150,16 @@ def claims_lines(results: dict) -> list[str]:
 
 def decomposition_lines(table_i: dict) -> list[str]:
     """Where Ours' position error comes from, per scenario: the task's part (Oracle's error, the same network and
-    poses on the reference town's renders) and the field's (Ours - Oracle, per run), mean ± std over the runs."""
+    poses on the reference town's renders) and the field's (Ours - Oracle, per run), mean ± std over the runs; the
+    same for the larger encoder's rows."""
     parts = []
     for k, rows in table_i.items():
-        if ORACLE_ROW not in rows or "Ours" not in rows:
-            continue
-        ours, oracle = (np.array(rows[m]["runs"]["position_rmse_m"], float) for m in ("Ours", ORACLE_ROW))
-        parts.append(f"scenario {k}: Ours {_mean_sd(ours)} m = the task {_mean_sd(oracle)} m "
-                     f"({oracle.mean() / ours.mean():.0%}) + the field {_mean_sd(ours - oracle)} m")
+        for row, oracle_row in (("Ours", ORACLE_ROW), (OURS_WIDE_ROW, ORACLE_WIDE_ROW)):
+            if oracle_row not in rows or row not in rows:
+                continue
+            ours, oracle = (np.array(rows[m]["runs"]["position_rmse_m"], float) for m in (row, oracle_row))
+            parts.append(f"scenario {k}: {row} {_mean_sd(ours)} m = the task {_mean_sd(oracle)} m "
+                         f"({oracle.mean() / ours.mean():.0%}) + the field {_mean_sd(ours - oracle)} m")
     if not parts:
         return []
     return ["Where Ours' position error comes from (the task: Oracle's error, the same network trained at the same "

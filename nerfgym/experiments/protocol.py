@@ -150,6 +150,10 @@ class LocalizationProtocol:
     """Inputs area-averaged by this factor before the network (``BCConfig.downsample``)."""
     filters: int = 8
     """Filters of each conv layer of every pose network (``BCConfig.filters``; 8: the paper's)."""
+    wide_filters: int = 32
+    """Filters of each conv layer of the larger encoder's rows, Oracle (wide) and Ours (wide), not the paper's (0: no
+    such rows). Measured at ``--quick`` (``ablations/pose_levers.py --method Oracle``, scenario 1, benchmarks/
+    RESULTS.md 2026-12-25): Oracle 1.96 / 1.17 / 0.91 / 0.88 m with 8 / 16 / 32 / 64 filters."""
     camera_jitter: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Standard deviations of Ours' field cameras' height [m], pitch and roll [deg] about the car's camera, drawn per
     view as a car's suspension moves it (:func:`~nerfgym.cameras.offset_c2w`); zeros: none."""
@@ -158,17 +162,25 @@ class LocalizationProtocol:
     Measured (``ablations/pose_levers.py``): it does not help Ours once the inputs are standardised."""
     particles: int = 3000
     """Particles of the map-based localizer while lost (``MCLConfig.particles``; 0: no map-based row)."""
-    self_views: int = 2000
+    self_views: int = 4000
     """Frames of unlabeled drives (human-like drives of the route in the reference town, not the test drive) that
-    the map-based localizer labels for Ours+self, trained on them and Ours' field views (a stated deviation, as
-    DFNet's and MapNet+'s self-training on unlabeled images); 0, or ``particles`` 0: no Ours+self row."""
+    the map-based localizer labels for Ours+self, trained on them and ``views`` field views drawn by
+    ``self_sampling`` (a stated deviation, as DFNet's and MapNet+'s self-training on unlabeled images); 0, or
+    ``particles`` 0: no Ours+self row."""
+    self_sampling: str = "route"
+    """Where Ours+self's field views are drawn ("route" or "lanes", as ``sampling``): along the route its drives
+    drive. Measured (``ablations/pose_levers.py --method Ours+self``, benchmarks/RESULTS.md 2026-12-25): at
+    ``--quick`` over every lane 0.56 m, along the route 0.31 m, both with as many drives' frames as views."""
 
     def __post_init__(self) -> None:
-        if self.particles < 0 or self.self_views < 0:
-            raise ConfigError(f"LocalizationProtocol: particles >= 0 and self_views >= 0 expected, got "
-                              f"particles={self.particles}, self_views={self.self_views}")
-        if self.sampling not in ("route", "lanes"):
-            raise ConfigError(f"LocalizationProtocol.sampling: 'route' or 'lanes' expected, got {self.sampling!r}")
+        if min(self.particles, self.self_views, self.wide_filters) < 0 or self.filters < 1:
+            raise ConfigError(f"LocalizationProtocol: particles, self_views, wide_filters >= 0 and filters >= 1 "
+                              f"expected, got particles={self.particles}, self_views={self.self_views}, "
+                              f"wide_filters={self.wide_filters}, filters={self.filters}")
+        for name in ("sampling", "self_sampling"):
+            if getattr(self, name) not in ("route", "lanes"):
+                raise ConfigError(f"LocalizationProtocol.{name}: 'route' or 'lanes' expected, got "
+                                  f"{getattr(self, name)!r}")
         if RENDERER_ALIASES.get(self.renderer, self.renderer) not in BAKES:
             raise ConfigError(f"LocalizationProtocol.renderer: one of {BAKES} or an alias {tuple(RENDERER_ALIASES)} "
                               f"expected, got {self.renderer!r}")
@@ -240,7 +252,7 @@ class Protocol:
                                    upsample_steps=(150,), road_prior_street=1.0),
                    driving=DrivingProtocol(demos=2, augment=AugmentConfig(views=800), epochs=15,
                                            dagger=DaggerProtocol(iterations=3)),
-                   localization=LocalizationProtocol(views=2000, epochs=15, self_views=1000))
+                   localization=LocalizationProtocol(views=2000, epochs=15, self_views=2000))
 
     @classmethod
     def tiny(cls) -> Protocol:
@@ -252,7 +264,7 @@ class Protocol:
                    driving=DrivingProtocol(routes=(TINY_ROUTE,), demos=2, augment=AugmentConfig(views=64), epochs=2,
                                            dagger=DaggerProtocol(iterations=1, episodes=1)),
                    localization=LocalizationProtocol(route=TINY_ROUTE, views=128, epochs=2, particles=200,
-                                                             self_views=64))
+                                                             self_views=64, wide_filters=16))
 
     def experiment_seeds(self) -> list[int]:
         """The experiments' seeds, one per run: ``seed``, ``seed + 1``, ..."""
