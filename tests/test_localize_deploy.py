@@ -165,7 +165,7 @@ def test_ekf_given_a_network_that_outputs_noise_is_never_worse_than_odometry(see
     assert pose_rmse(fused, truth)["yaw_rmse_deg"] <= alone["yaw_rmse_deg"] + 1e-9
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_ekf_from_a_known_start_does_not_cost_a_good_network_its_accuracy(seed):
     truth, dt = _route_poses()
     rng = np.random.default_rng(seed)
