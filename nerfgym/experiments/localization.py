@@ -6,9 +6,8 @@ paper's) is the same network trained on the reference town's own renders at Ours
 perfect training views, so that Ours' error splits into the task's (Oracle's) and the field's (Ours - Oracle).
 ``Ours+self`` (not the paper's) learns from frames of unlabeled drives in the reference town, labelled by the
 map-based localizer on the field (self-training), and field views along the route: aerial data plus unlabeled
-drives, no true pose. ``Oracle (wide)`` and
-``Ours (wide)`` (not the paper's) are Oracle and Ours with a larger encoder (``LocalizationProtocol.wide_filters``
-filters per conv layer instead of the paper's 8)."""
+drives, no true pose. ``Oracle (wide)`` and ``Ours (wide)`` (not the paper's) are Oracle and Ours with a larger
+encoder (``LocalizationProtocol.wide_filters`` filters per conv layer instead of the paper's 8)."""
 
 from __future__ import annotations
 
