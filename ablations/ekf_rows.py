@@ -14,6 +14,7 @@ Run: python ablations/ekf_rows.py --run OUT [--methods Baseline Ours Oracle Ours
 from __future__ import annotations
 
 import argparse
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +70,7 @@ def main() -> None:
               f"{got['today'][:, 1].max():.2f} | {worse[0]} / {worse[1]} of {len(runs)} | {worse_odo[0]} / "
               f"{worse_odo[1]} | {m['used']:.0f} |")
     print(f"odometry alone: {m['odometry'][0]:.3f} m / {m['odometry'][1]:.2f} deg (mean)")
-    print(f"reproduce: {COMMAND} --run {args.run} --methods {' '.join(args.methods)}")
+    print(f"reproduce: {COMMAND} --run {args.run} --methods {shlex.join(args.methods)}")
 
 
 if __name__ == "__main__":

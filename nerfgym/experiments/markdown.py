@@ -122,9 +122,9 @@ def table_i_lines(table_i: dict) -> list[str]:
                     f"leaves it at {ODOMETRY_ROW}. Baseline+IMU, not in the paper, is the same filter on Baseline's "
                     f"estimates. {ORACLE_ROW}, not in the paper, is Ours' network trained at Ours' poses on the "
                     "reference town's own renders instead of the field's: what the task allows with perfect views. "
-                    f"{SELF_ROW}, not in the paper, adds frames of unlabeled human-like drives of the route in the "
-                    "reference town (not the test drive) labelled by the map-based localizer on the aerial field "
-                    "(self-training: no true pose reaches its training)."
+                    f"{SELF_ROW}, not in the paper, learns from frames of unlabeled human-like drives of the route in "
+                    "the reference town (not the test drive) labelled by the map-based localizer on the aerial field "
+                    "(self-training: no true pose reaches its training), and from field views along the route."
                     + (f" The rows ending in{WIDE}, not in the paper, are the same with a larger encoder (more filters "
                        "per conv layer than the paper's 8, `LocalizationProtocol.wide_filters`)."
                        if any(OURS_WIDE_ROW in rows for rows in table_i.values()) else "")
