@@ -40,14 +40,14 @@ PHOTOMETRIC = {"photometric": Photometric(brightness=0.3, contrast=0.2, colour=0
 
 def levers(views: int, method: str = "Ours") -> dict[str, dict]:
     """Lever name -> the LocalizationProtocol fields it changes, for ``method``."""
-    if method == SELF_ROW:
+    if method == SELF_ROW:  # the protocol's row: as many drives' frames as views, field views along the route
         return {
             "protocol": {},
-            f"self views = views ({views})": {"self_views": views},
-            f"self views x2 ({2 * views})": {"self_views": 2 * views},
-            "route sampling (field views along the route)": {"sampling": "route"},
+            f"half the drives' frames ({views // 2})": {"self_views": views // 2},
+            f"twice the drives' frames ({2 * views})": {"self_views": 2 * views},
+            "field views over every lane": {"self_sampling": "lanes"},
             "100 epochs": {"epochs": 100},
-            "self views = views, route sampling": {"self_views": views, "sampling": "route"},
+            "filters 32": {"filters": 32},
         }
     return {
         "protocol": {},
