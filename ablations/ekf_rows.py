@@ -3,10 +3,10 @@ filter cost a good network its accuracy, and is it ever worse than the odometry 
 
 Each Table I stage (OUT/stages/localizationS_seedR.json) keeps every network's estimates along the test drive, the
 true path and the network's held-out noise floor; the IMU's readings are drawn again from the run's seed (the
-stream "imu"), so this reruns :func:`nerfgym.agents.ekf.track` exactly as the stage did, in seconds, with no
-network trained. Printed per method over every scenario and run: the network's RMSE, the fused RMSE of the stage
-(the code it ran on) and of today's code, mean and worst, how often the fused track is worse than the network
-alone and than the odometry alone, and the estimates used.
+stream "imu"), so this reruns :func:`nerfgym.experiments.localization.fused_track` exactly as the stage did, in
+seconds, with no network trained. Printed per method over every scenario and run: the network's RMSE, the fused
+RMSE of the stage (the code it ran on) and of today's code, mean and worst, how often the fused track is worse
+than the network alone and than the odometry alone, and the estimates used.
 
 Run: python ablations/ekf_rows.py --run OUT [--methods Baseline Ours Oracle Ours+self]
 """
@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from nerfgym.agents.ekf import EKFConfig, PoseEKF, track
 from nerfgym.agents.imu import ImuConfig, dead_reckoning, simulate_imu
 from nerfgym.agents.poses import pose_rmse
 from nerfgym.envs.config import CityConfig
+from nerfgym.experiments.localization import fused_track
 from nerfgym.experiments.seeds import experiment_seeds
 from nerfgym.experiments.stages import stage_records
 
@@ -38,8 +38,8 @@ def rerun(record: dict, seed: int, method: str) -> dict[str, np.ndarray]:
     dt = CityConfig().dt
     imu = ImuConfig(seed=experiment_seeds(seed)["imu"], scale=scale)
     rate, speed = simulate_imu(truth, dt, imu)
-    ekf = PoseEKF(np.array(result["ekf"][method]["meas_std_floor"]), imu, EKFConfig(reinit_after=None, scale=scale))
-    fused, stats = track(ekf, estimates, rate, speed, dt, start=truth[0])
+    fused, stats = fused_track(estimates, np.array(result["ekf"][method]["meas_std_floor"]), truth[0], rate, speed,
+                               dt, imu)
     rows = {"network": pose_rmse(estimates, truth), "stage": result["table"][f"{method}+IMU"],
             "today": pose_rmse(fused, truth), "odometry": pose_rmse(dead_reckoning(truth[0], rate, speed, dt), truth)}
     return {k: np.array([v[m] for m in RMSE]) for k, v in rows.items()} | {"used": np.array(stats["used"])}

@@ -58,7 +58,6 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     import gymnasium as gym
 
     import nerfgym  # noqa: F401  (registers NerfCity-v0)
-    from nerfgym.agents.ekf import EKFConfig, PoseEKF, track
     from nerfgym.agents.expert import rollout
     from nerfgym.agents.imu import ImuConfig, dead_reckoning, simulate_imu
     from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
@@ -132,8 +131,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         meas_std = net.error_std(val_images, val)
         if method == "Ours":
             ours_start = (estimates[0], meas_std)  # the map-based localizer's start in MAP_FROM_NET_ROW
-        ekf_filter = PoseEKF(meas_std, imu, EKFConfig(reinit_after=None, scale=city.scene.scale))
-        fused, stats = track(ekf_filter, estimates, rate, speed, dt, start=truth[0])
+        fused, stats = fused_track(estimates, meas_std, truth[0], rate, speed, dt, imu)
         table[f"{method}+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
         paths[f"{method}+IMU"], ekf[method] = fused.tolist(), {"meas_std_floor": meas_std.tolist(), **stats}
     if any(f"{m}+IMU" in table for m in methods):
@@ -150,6 +148,17 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
                       "converged_after_s": None if k is None else round(k * dt, 2)}
         paths[row] = found.tolist()
     return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real}
+
+
+def fused_track(estimates: np.ndarray, meas_std: np.ndarray, start: np.ndarray, rate: np.ndarray, speed: np.ndarray,
+                dt: float, imu) -> tuple[np.ndarray, dict]:
+    """A network's estimates (T, 3) fused with the odometry (T-1,) each from the known ``start`` (3,), as Table I's
+    "+IMU" rows are: :func:`~nerfgym.agents.ekf.track` with ``meas_std`` (3,) the held-out floor, ``imu`` the
+    sensor's :class:`~nerfgym.agents.imu.ImuConfig` (its scale the filter's), no restarts."""
+    from nerfgym.agents.ekf import EKFConfig, PoseEKF, track
+
+    ekf = PoseEKF(meas_std, imu, EKFConfig(reinit_after=None, scale=imu.scale))
+    return track(ekf, estimates, rate, speed, dt, start=start)
 
 
 def sample_poses(city: NerfCityEnv, protocol: LocalizationProtocol, n: int, rng: np.random.Generator,
@@ -197,7 +206,7 @@ def self_labelled(localizer, env, n: int, wander: float, seed: int, imu) -> tupl
     from nerfgym.agents.imu import simulate_imu
     from nerfgym.agents.mcl import localize_drive
 
-    dt = env.unwrapped.config.dt
+    dt, c = env.unwrapped.config.dt, localizer.config
     settle = round(1.0 / dt)
     images: list[np.ndarray] = []
     labels: list[np.ndarray] = []
@@ -208,7 +217,6 @@ def self_labelled(localizer, env, n: int, wander: float, seed: int, imu) -> tupl
         frames, truth = np.stack(drive.observations), drive.poses()
         rate, speed = simulate_imu(truth, dt, replace(imu, seed=imu.seed + k))  # the sensor, not a label
         found, converged = localize_drive(localizer, frames, rate, speed, dt)
-        c = localizer.config
         jumps, first = _jumps(found, speed, dt, c.locked), np.flatnonzero(converged)
         start = max(first[0] if len(first) else len(frames), jumps[-1] if len(jumps) else 0) + settle
         keep = converged & (np.arange(len(frames)) >= start)

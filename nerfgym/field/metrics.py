@@ -8,9 +8,9 @@ import numpy as np
 def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
     """Peak signal-to-noise ratio [dB] of images (..., 3) in [0, 1], optionally over mask (...) pixels (NaN over
     none)."""
-    diff = (np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2
     if mask is not None and not np.any(mask):
         return float("nan")
+    diff = (np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2
     mse = diff[mask].mean() if mask is not None else diff.mean()
     return float(10 * np.log10(1.0 / max(mse, 1e-12)))
 
