@@ -66,6 +66,7 @@ def levers(views: int, method: str = "Ours") -> dict[str, dict]:
         "all but views": {"standardize": True, "downsample": 4, **PHOTOMETRIC},
         "all": {"standardize": True, "downsample": 4, **PHOTOMETRIC, "views": 4 * views},
         **{f"filters {n}": {"filters": n} for n in (16, 32, 64)},  # a larger encoder than the paper's 8
+        "100 epochs": {"epochs": 100},  # the full protocol's training at the quick one's views
     }
 
 
