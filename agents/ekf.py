@@ -17,6 +17,7 @@ import numpy as np
 
 from nerfgym.agents.imu import ImuConfig, odometry_step
 from nerfgym.agents.poses import mean_pose
+from nerfgym.envs.car import slip_from_yaw_rate
 from nerfgym.errors import ConfigError
 from nerfgym.scale import check_scale, fill_at_scale, follows_scale
 from nerfgym.town.routes import wrap_angle
@@ -117,19 +118,39 @@ class PoseEKF:
         return self.x[:3].copy()
 
     def predict(self, rate: float, speed: float, dt: float) -> None:
-        """Move by the bias-corrected yaw rate [rad/s] and the scaled wheel speed [m/s] over ``dt`` [s]."""
-        x = self.x
-        c, s = np.cos(x[2]), np.sin(x[2])
-        v, w = x[4] * speed, rate - x[3]
-        x = x + np.array([v * c * dt, v * s * dt, w * dt, 0.0, 0.0])
-        x[2] = wrap_angle(x[2])
-        F = np.eye(5)
-        F[0, 2], F[1, 2], F[2, 3] = -v * s * dt, v * c * dt, -dt
-        F[0, 4], F[1, 4] = speed * c * dt, speed * s * dt
-        G = np.array([[x[4] * c * dt, 0.0], [x[4] * s * dt, 0.0], [0.0, dt], [0.0, 0.0], [0.0, 0.0]])
+        """Move by the bias-corrected yaw rate [rad/s] and the scaled wheel speed [m/s] over ``dt`` [s], as
+        :func:`~nerfgym.agents.imu.odometry_step` does (along the yaw plus the slip angle on ``imu.wheelbase``)."""
+        x, F, G = self.motion(self.x, rate, speed, dt)
         self.x, self.P = x, F @ self.P @ F.T + G @ self.Q @ G.T
         if len(self.errors) < self.to_calibrate:
-            self.odometry = odometry_step(self.odometry, rate, speed, dt)
+            self.odometry = odometry_step(self.odometry, rate, speed, dt, self.imu.wheelbase)
+
+    def motion(self, x: np.ndarray, rate: float, speed: float, dt: float) -> tuple[np.ndarray, ...]:
+        """The state (5,) after one odometry reading from state ``x`` (5,), and its Jacobians by the state (5, 5) and
+        by the readings (the wheel speed, the yaw rate; 5, 2)."""
+        v, w = x[4] * speed, rate - x[3]
+        beta, arm, tan = self._slip(w, v)
+        c, s = np.cos(x[2] + beta), np.sin(x[2] + beta)
+        out = x + np.array([v * c * dt, v * s * dt, w * dt, 0.0, 0.0])
+        out[2] = wrap_angle(out[2])
+        F = np.eye(5)  # the slip's share: d beta / d w = arm / v, d beta / d v = -tan / v
+        F[0, 2], F[1, 2], F[2, 3] = -v * s * dt, v * c * dt, -dt
+        F[0, 3], F[1, 3] = s * arm * dt, -c * arm * dt
+        F[0, 4], F[1, 4] = speed * (c + s * tan) * dt, speed * (s - c * tan) * dt
+        G = np.array([[x[4] * (c + s * tan) * dt, -s * arm * dt], [x[4] * (s - c * tan) * dt, c * arm * dt],
+                      [0.0, dt], [0.0, 0.0], [0.0, 0.0]])
+        return out, F, G
+
+    def _slip(self, w: float, v: float) -> tuple[float, float, float]:
+        """The slip angle beta [rad] that the yaw rate ``w`` [rad/s] at speed ``v`` [m/s] imply on ``imu.wheelbase``
+        (:func:`~nerfgym.envs.car.slip_from_yaw_rate`), with half the wheelbase over cos(beta) and tan(beta): zeros
+        without a wheelbase, and both zero where beta is clipped."""
+        if self.imu.wheelbase is None:
+            return 0.0, 0.0, 0.0
+        beta = float(slip_from_yaw_rate(w, v, self.imu.wheelbase))
+        if v == 0 or abs(w * self.imu.wheelbase / 2) >= abs(v):
+            return beta, 0.0, 0.0
+        return beta, self.imu.wheelbase / 2 / np.cos(beta), float(np.tan(beta))
 
     def update(self, estimate: np.ndarray) -> None:
         """Take the network's ``estimate`` (3,) of the pose now: measure its error against the odometry while

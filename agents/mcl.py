@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from nerfgym.agents.poses import drivable_poses, mean_pose
+from nerfgym.envs.car import slip_from_yaw_rate
 from nerfgym.errors import ConfigError
 from nerfgym.scale import at_scale, follows_scale
 from nerfgym.town.routes import wrap_angle
@@ -31,7 +32,10 @@ class MCLConfig:
     tracking_particles: int = 300
     """Particles once the cloud has converged."""
     size: int = 16
-    """Width and height [px] of the descriptor images (renders are taken at twice that and area-averaged)."""
+    """Width and height [px] of the descriptor images."""
+    supersample: int = 2
+    """The particles' views are rendered at ``supersample`` times ``size`` and area-averaged to it (1: at ``size``,
+    a quarter of the rays of 2)."""
     motion_xy: float = follows_scale(0.01)
     """Standard deviation of the position noise added per step [m; 0.01 at scale 1, the scene's scale times it when
     None], on top of 10% of the distance driven."""
@@ -63,9 +67,9 @@ class MCLConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if min(self.particles, self.tracking_particles, self.size) < 1 or self.temperature <= 0:
-            raise ConfigError(f"MCLConfig: particles, tracking_particles and size >= 1, temperature > 0 expected, "
-                              f"got {self}")
+        if min(self.particles, self.tracking_particles, self.size, self.supersample) < 1 or self.temperature <= 0:
+            raise ConfigError(f"MCLConfig: particles, tracking_particles, size and supersample >= 1, temperature > 0 "
+                              f"expected, got {self}")
         if self.metric not in ("gradient", "colour") or not 0 <= self.inject < 1 or not 0 <= self.relocalize <= 1:
             raise ConfigError(f"MCLConfig: metric 'gradient' or 'colour', inject in [0, 1) and relocalize in [0, 1] "
                               f"expected, got {self}")
@@ -73,7 +77,8 @@ class MCLConfig:
 
 def descriptors(images: np.ndarray, size: int, metric: str = "gradient") -> np.ndarray:
     """(N, D) float32 zero-mean unit-norm descriptors of images (N, H, W, 3) uint8, area-averaged to size x size."""
-    small = np.stack([cv2.resize(im, (size, size), interpolation=cv2.INTER_AREA) for im in images])
+    small = (images if images.shape[1:3] == (size, size) else
+             np.stack([cv2.resize(im, (size, size), interpolation=cv2.INTER_AREA) for im in images]))
     small = small.astype(np.float32) / 255.0
     if metric == "gradient":
         grey = small @ np.array([0.299, 0.587, 0.114], np.float32)
@@ -89,14 +94,16 @@ class MapLocalizer:
     """A particle filter on a NerfCity env's field: ``reset()``, then ``step(image, rate, speed, dt)`` per frame.
 
     ``city``: an unwrapped NerfCity env (``NerfCityEnv``) whose scene's ``"surface"`` renderer is the map and whose
-    road graph bounds the drivable area; its car camera (at 2 ``size`` px square) takes the particles' views.
+    road graph bounds the drivable area; its car camera (at ``supersample`` times ``size`` px square) takes the
+    particles' views.
     After each frame, ``estimate`` (3,), ``spread`` [m], ``converged`` and ``best_score`` describe the cloud.
     """
 
     def __init__(self, city, config: MCLConfig = MCLConfig()) -> None:
         config = at_scale(config, city.scene.scale)  # the lengths left None, at the scene's scale
         self.city, self.config = city, config
-        self.camera = city.config.car_camera.intrinsics(2 * config.size, 2 * config.size)
+        side = config.supersample * config.size
+        self.camera = city.config.car_camera.intrinsics(side, side)
         self._draw = lambda n: drivable_poses(city.scene.road, n, self.rng, heading_std=0.3)
         self.reset()
 
@@ -121,11 +128,12 @@ class MapLocalizer:
         """Move every particle by the odometry, with noise."""
         c, n = self.config, len(self.particles)
         dist = speed * dt
-        yaw = self.particles[:, 2] + rate * dt + self.rng.normal(0.0, c.motion_yaw, n)
+        yaw = self.particles[:, 2] + self.rng.normal(0.0, c.motion_yaw, n)
+        heading = yaw + slip_from_yaw_rate(rate, speed, self.city.config.wheelbase)  # as odometry_step
         step = dist + self.rng.normal(0.0, c.motion_xy + 0.1 * abs(dist), n)
-        self.particles[:, 0] += step * np.cos(yaw)
-        self.particles[:, 1] += step * np.sin(yaw)
-        self.particles[:, 2] = wrap_angle(yaw)
+        self.particles[:, 0] += step * np.cos(heading)
+        self.particles[:, 1] += step * np.sin(heading)
+        self.particles[:, 2] = wrap_angle(yaw + rate * dt)
 
     def scores(self, target: np.ndarray, poses: np.ndarray) -> np.ndarray:
         """(N,) correlation of the field's view at each pose (N, 3) with the target descriptor (D,)."""

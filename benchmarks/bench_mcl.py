@@ -52,7 +52,7 @@ def main() -> None:
     rate, speed = simulate_imu(truth, dt, ImuConfig(seed=args.seed))
     print(f"{len(frames)} frames ({len(frames) * dt:.0f} s) of the expert on {args.route!r} in the reference town, "
           f"{os.cpu_count()} cores")
-    odo = pose_rmse(dead_reckoning(truth[0], rate, speed, dt), truth)
+    odo = pose_rmse(dead_reckoning(truth[0], rate, speed, dt, city.config.wheelbase), truth)
     print(f"peer, odometry alone from the true start: {odo['position_rmse_m']:.3f} m, {odo['yaw_rmse_deg']:.1f} deg")
     print("| metric | converged after [s] | position RMSE after [m] | yaw RMSE after [deg] | frames/s |")
     print("|---|---|---|---|---|")

@@ -12,6 +12,14 @@ def slip_angle(steering: np.ndarray) -> np.ndarray:
     return np.arctan(0.5 * np.tan(steering))
 
 
+def slip_from_yaw_rate(rate, speed, wheelbase: float):
+    """The slip angle [rad] at mid-wheelbase that a yaw rate [rad/s] at a speed [m/s] implies: :func:`bicycle_step`'s
+    yaw rate, ``speed sin(beta) / (wheelbase / 2)``, solved for beta (clipped to +-90 deg; 0 at standstill)."""
+    rate, speed = np.asarray(rate, np.float64), np.asarray(speed, np.float64)
+    ratio = np.divide(rate * (wheelbase / 2), speed, out=np.zeros(np.broadcast(rate, speed).shape), where=speed != 0)
+    return np.arcsin(np.clip(ratio, -1.0, 1.0))
+
+
 def bicycle_step(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, speed: np.ndarray, steering: np.ndarray,
                  dt: float, wheelbase: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One step of highway-env's ``Vehicle.step`` (no acceleration), for arrays of cars.

@@ -53,6 +53,37 @@ def test_noise_free_imu_integrates_back_to_the_path():
     assert np.hypot(x - truth[-1, 0], y - truth[-1, 1]) < 0.05 and abs(wrap_angle(yaw - truth[-1, 2])) < 1e-6
 
 
+def test_odometry_of_a_noise_free_imu_retraces_the_car_through_its_turns():
+    """The car's poses are at mid-wheelbase, which slips sideways in a turn: the odometry integrates the car's own
+    kinematic model (the slip angle from the yaw rate and the speed) and retraces a real drive; along the yaw alone
+    it drifts off in the turns."""
+    from nerfgym.agents.expert import rollout
+
+    env = gym.make("NerfCity-v0", route="outer", renderer="flat", start=0.0)
+    truth, config = rollout(env, seed=0).poses(), env.unwrapped.config
+    rate, speed = simulate_imu(truth, config.dt, ImuConfig(gyro_noise=0, gyro_bias=0, speed_noise=0, speed_scale=0))
+
+    def error(wheelbase):
+        return np.linalg.norm(dead_reckoning(truth[0], rate, speed, config.dt, wheelbase)[:, :2] - truth[:, :2], axis=1)
+
+    assert error(config.wheelbase).max() < 1e-3 and error(None).max() > 0.1
+
+
+def test_ekf_motion_jacobians_match_finite_differences():
+    ekf = PoseEKF(np.array([0.1, 0.1, 0.05]), ImuConfig(wheelbase=0.33))
+    x, dt, h = np.array([1.0, 2.0, 0.3, 0.02, 1.03]), 0.1, 1e-6
+
+    def slope(rate, speed, dx=0.0, dr=0.0, dv=0.0):  # d state' / d (one input), central differences
+        ahead = ekf.motion(x + dx, rate + dr, speed + dv, dt)[0]
+        return (ahead - ekf.motion(x - dx, rate - dr, speed - dv, dt)[0]) / (2 * h)
+
+    for rate, speed in ((0.8, 0.5), (0.0, 0.5), (-1.2, 0.4), (0.5, -0.3)):
+        _, F, G = ekf.motion(x, rate, speed, dt)
+        by_state = np.stack([slope(rate, speed, dx=h * e) for e in np.eye(5)], 1)
+        by_readings = np.stack([slope(rate, speed, dv=h), slope(rate, speed, dr=h)], 1)
+        assert np.allclose(F, by_state, atol=1e-7) and np.allclose(G, by_readings, atol=1e-7), (rate, speed)
+
+
 def test_ekf_beats_noisy_estimates_and_finds_the_gyro_bias():
     truth, dt = _route_poses()
     rng = np.random.default_rng(0)

@@ -72,7 +72,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     # the real car's camera is the real town's
     n_val = max(64, p.views // 8)
     dt = city.config.dt
-    imu = ImuConfig(seed=seeds["imu"], scale=city.scene.scale)
+    imu = ImuConfig(seed=seeds["imu"], scale=city.scene.scale, wheelbase=city.config.wheelbase)
     localizer = MapLocalizer(city, MCLConfig(particles=p.particles, seed=seeds["mcl"])) if p.particles else None
     chosen = [m for m in methods if (real == "reference" or m.removesuffix(WIDE) == "Ours")  # the others need the town
               and (m != SELF_ROW or (localizer is not None and p.self_views))
@@ -135,7 +135,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         table[f"{method}+IMU"] = {**pose_rmse(fused, truth), "estimates_used": stats["used"]}
         paths[f"{method}+IMU"], ekf[method] = fused.tolist(), {"meas_std_floor": meas_std.tolist(), **stats}
     if any(f"{m}+IMU" in table for m in methods):
-        alone = dead_reckoning(truth[0], rate, speed, dt)
+        alone = dead_reckoning(truth[0], rate, speed, dt, imu.wheelbase)
         table[ODOMETRY_ROW], paths[ODOMETRY_ROW] = pose_rmse(alone, truth), alone.tolist()
     # the map-based localizer: the field as a map, started with no pose, and around Ours' estimate (not the paper's)
     for row, start in ((MAP_ROW, None), (MAP_FROM_NET_ROW, ours_start)):
