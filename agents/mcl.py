@@ -33,9 +33,10 @@ class MCLConfig:
     """Particles once the cloud has converged."""
     size: int = 16
     """Width and height [px] of the descriptor images."""
-    supersample: int = 2
-    """The particles' views are rendered at ``supersample`` times ``size`` and area-averaged to it (1: at ``size``,
-    a quarter of the rays of 2)."""
+    supersample: int = 1
+    """The particles' views are rendered at ``supersample`` times ``size`` and area-averaged to it (1: at ``size``).
+    Measured (``benchmarks/bench_mcl.py --set supersample=2``, benchmarks/RESULTS.md 2026-12-25 (session 20)): 2
+    takes 3-6x the time for the same accuracy (0.029-0.045 m against 0.034-0.042 m with 1, on four fields)."""
     motion_xy: float = follows_scale(0.01)
     """Standard deviation of the position noise added per step [m; 0.01 at scale 1, the scene's scale times it when
     None], on top of 10% of the distance driven."""
