@@ -35,13 +35,14 @@ COMMAND = "python ablations/ekf_rows.py"
 RMSE = ("position_rmse_m", "yaw_rmse_deg")
 
 
-def rerun(record: dict, method: str) -> dict[str, np.ndarray]:
+def rerun(record: dict, method: str, world: dict) -> dict[str, np.ndarray]:
     """(position [m], yaw [deg]) RMSE of ``method``'s network alone, of the stage's fused track, of today's fused
-    track and of the odometry alone, and today's estimates used, on one Table I stage ``record``."""
-    config, result = record["config"], record["result"]
+    track and of the odometry alone, and today's estimates used, on one Table I stage ``record`` of a run whose
+    towns' ``scale`` and ``car`` are ``world``'s (a pose_levers record names neither)."""
+    config, result = {**world, **record["config"]}, record["result"]
     truth, estimates = np.array(result["paths"]["truth"]), np.array(result["paths"][method])
-    dt, scale = CityConfig().dt, config.get("scale", 1.0)  # a lever's stage: the default town's
-    wheelbase = car_profile(config.get("car"), scale).wheelbase
+    dt, scale = CityConfig().dt, config["scale"]
+    wheelbase = car_profile(config["car"], scale).wheelbase
     imu = ImuConfig(seed=experiment_seeds(config["seed"])["imu"], scale=scale, wheelbase=wheelbase)
     rate, speed = simulate_imu(truth, dt, imu)
     fused, stats = fused_track(estimates, np.array(result["ekf"][method]["meas_std_floor"]), truth[0], rate, speed,
@@ -63,11 +64,15 @@ def main() -> None:
     if not records:
         where = "stages/localizationS_seedR.json" if args.levers is None else f"pose_levers/stages/{args.levers}.json"
         raise SystemExit(f"{args.run}: no Table I stage ({where}) found")
+    towns = stage_records(args.run, "town")
+    if not towns:
+        raise SystemExit(f"{args.run}/stages: no town stage (townS.json) found, for the towns' scale and car")
+    world = {k: next(iter(towns.values()))["config"][k] for k in ("scale", "car")}
     print("| method | network [m / deg] | fused, stage's code | fused, today's | worst today | today worse than "
           "network (pos / yaw) | worse than odometry (pos / yaw) | used |")
     print("|---|---|---|---|---|---|---|---|")
     for method in args.methods:
-        runs = [rerun(r, method) for r in records.values() if method in r["result"]["paths"]]
+        runs = [rerun(r, method, world) for r in records.values() if method in r["result"]["paths"]]
         if not runs:
             continue
         got = {k: np.array([r[k] for r in runs]) for k in runs[0]}
