@@ -38,7 +38,7 @@ class ImuConfig:
     wheelbase: float | None = None
     """The car's wheelbase [m] (``CityConfig.wheelbase``), for the odometry: the poses are at mid-wheelbase
     (:func:`nerfgym.envs.car.bicycle_step`), which moves along the yaw plus the slip angle that the yaw rate and the
-    speed imply (up to 16 deg in the racecar's turns). None: along the yaw, a point that does not slip."""
+    speed imply (up to 19 deg at the racecar's full lock). None: along the yaw, a point that does not slip."""
 
     def __post_init__(self) -> None:
         fill_at_scale(self, check_scale(self.scale, "ImuConfig.scale"))
