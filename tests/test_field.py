@@ -16,7 +16,8 @@ from conftest import TINY_FIT
 
 from nerfgym.cameras import Camera, look_at, project
 from nerfgym.capture import CaptureConfig, capture_town
-from nerfgym.errors import ArtifactError, ConfigError
+from nerfgym.errors import ArtifactError, ConfigError, NerfgymError
+from nerfgym.experiments.world import fit_and_bake
 from nerfgym.field.backend import CHECKPOINT, read_checkpoint
 from nerfgym.field.config import FieldConfig
 from nerfgym.field.evaluate import evaluate
@@ -361,10 +362,20 @@ def test_the_budget_is_steps_and_the_clock_only_a_safety_limit_that_says_when_it
     done = Trainer(tiny_aerial / "aerial", tmp_path / "steps", replace(TINY_FIT, max_steps=20))
     done.run(progress=False, save=False)
     assert done.step == 20 and not done.stopped_by_clock
-    clocked = Trainer(tiny_aerial / "aerial", tmp_path / "clock", replace(TINY_FIT, max_steps=10**6, max_minutes=1e-3))
+    config = replace(TINY_FIT, max_steps=10**6, max_minutes=1e-3)
+    clocked = Trainer(tiny_aerial / "aerial", tmp_path / "clock", config)
     with pytest.warns(UserWarning, match="stopped by FieldConfig.max_minutes .* at step"):
-        clocked.run(progress=False, save=False)
+        clocked.run(progress=False)
     assert 0 < clocked.step < 10**6 and clocked.stopped_by_clock
+    resumed = Trainer(tiny_aerial / "aerial", tmp_path / "clock", config)
+    assert resumed.resume() and resumed.step == clocked.step and resumed.stopped_by_clock  # the checkpoint says so
+    with pytest.warns(UserWarning, match="stopped by FieldConfig.max_minutes"):
+        resumed.run(progress=False, save=False)
+    assert resumed.step > clocked.step  # the clock counts each run, so a stopped fit goes on where it was
+    # nerfgym reproduce caches no field the clock cut short (it would depend on the machine): it says how to resume
+    with pytest.warns(UserWarning), pytest.raises(NerfgymError, match="rerun the same command to resume"):
+        fit_and_bake(tiny_aerial / "aerial", tmp_path / "stage", tmp_path / "scene", config, 0)
+    assert not (tmp_path / "scene").exists()
 
 
 def test_a_fit_without_a_road_network_runs_without_the_prior_and_says_so(tiny_aerial, tmp_path, capsys):

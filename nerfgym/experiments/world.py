@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from nerfgym.capture import CaptureConfig
+from nerfgym.errors import NerfgymError
 from nerfgym.field.config import FieldConfig
 
 
@@ -34,6 +35,10 @@ def fit_and_bake(dataset: Path, run: Path, scene: Path, fit: FieldConfig, seed: 
         (Path(run) / CHECKPOINT).unlink(missing_ok=True)
     trainer.resume()
     trainer.run(progress=not quiet)
+    if trainer.stopped_by_clock:  # its field would depend on this machine's speed: not a result to cache
+        raise NerfgymError(f"fit {run}: stopped by FieldConfig.max_minutes ({fit.max_minutes:g} min) at step "
+                           f"{trainer.step} of {fit.max_steps}; rerun the same command to resume it from its "
+                           "checkpoint")
     metrics = evaluate(run, trainer=trainer, n_street=10)
     bake_run(run, scene)
     return {"run": str(run), "scene": str(scene), "steps": trainer.step, "metrics": metrics}

@@ -34,8 +34,9 @@ class FieldConfig:
     max_steps: int = 4000
     """Training steps: the fit's budget, so that two machines fit the same field."""
     max_minutes: float = 30.0
-    """A safety limit on wall time [min]. A fit it stops short of max_steps says so (``Trainer.stopped_by_clock``,
-    a warning, metrics.json's ``stopped_by_clock``): its field then depends on the machine."""
+    """A safety limit on one run's wall time [min]. A fit it stops short of max_steps says so
+    (``Trainer.stopped_by_clock``, a warning, metrics.json's ``stopped_by_clock``): its field then depends on the
+    machine. A resumed fit gets the limit afresh; ``nerfgym reproduce`` refuses such a field and resumes it."""
     batch_rays: int = 4096
     """Image rays per step (road-prior rays come on top)."""
     resolution: int = 512

@@ -71,6 +71,7 @@ class Trainer:
         n = len(self.data.ds)
         self.poses = PoseAdam(np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
+        self.clocked = False  # the last run() was ended by the clock (max_minutes), not by its steps
         self.history: list[dict] = []
         self.profile: StepProfile | None = None  # set to time each part of a step (benchmarks/bench_field.py)
 
@@ -98,7 +99,7 @@ class Trainer:
         return {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "config": self.config.to_dict(),
                 "scale": self.scale, "seed": self.seed, "dataset": str(self.dataset_path),
                 "roads": str(self.roads_path), "step": self.step, "elapsed": self.elapsed,
-                "eval_seconds": self.eval_seconds,
+                "eval_seconds": self.eval_seconds, "stopped_by_clock": self.stopped_by_clock,
                 "backend": type(self.field.backend).__name__, "box": self.data.box.tolist(),
                 "background": [c.tolist() for c in self.field.background],
                 "road_colour": None if self.data.road_colour is None else self.data.road_colour.tolist(),
@@ -129,7 +130,7 @@ class Trainer:
         self.field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})
         self.poses = PoseAdam(arrays["poses/x"], arrays["poses/m"], arrays["poses/v"], header["pose_t"])
         self.step, self.elapsed, self.history = header["step"], header["elapsed"], header["history"]
-        self.eval_seconds = header["eval_seconds"]
+        self.eval_seconds, self.clocked = header["eval_seconds"], header.get("stopped_by_clock", False)
         self.rng.bit_generator.state = header["rng"]
         return True
 
@@ -182,7 +183,8 @@ class Trainer:
 
     def run(self, progress: bool = True, stop_after: int | None = None, save: bool = True,
             desc: str = "fit") -> list[dict]:
-        """Train until max_steps or max_minutes (or ``stop_after`` more steps); returns the history.
+        """Train until max_steps, or for at most max_minutes (or ``stop_after`` more steps); returns the history.
+        The clock counts this call only: a fit it stopped resumes (:meth:`resume`) where it was.
 
         Each history entry has the wall time ``seconds`` and ``train_seconds``, which leaves out the
         held-out evaluations themselves.
@@ -193,8 +195,12 @@ class Trainer:
         if self.profile is not None:
             self.field.profile = self.profile  # the field times its own parts
         t_start = time.perf_counter() - self.elapsed
-        steps_here = 0
-        while self.step < cfg.max_steps and self.elapsed < cfg.max_minutes * 60:
+        deadline = time.perf_counter() + cfg.max_minutes * 60
+        steps_here, self.clocked = 0, False
+        while self.step < cfg.max_steps:
+            if time.perf_counter() >= deadline:
+                self.clocked = True
+                break
             if stop_after is not None and steps_here >= stop_after:
                 break
             lr_scale = cfg.lr_final ** (self.step / cfg.max_steps)
@@ -239,5 +245,5 @@ class Trainer:
 
     @property
     def stopped_by_clock(self) -> bool:
-        """The safety clock (``max_minutes``) ended the fit before its step budget."""
-        return self.step < self.config.max_steps and self.elapsed >= self.config.max_minutes * 60
+        """The safety clock (``max_minutes``) ended the fit's last run before its step budget."""
+        return self.clocked and self.step < self.config.max_steps
