@@ -122,6 +122,17 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
         d = pred - truth
         return d.abs().mean() if loss == "l1" else d.square().sum(1).mean()
 
+    # without per-batch augmentation the trunk's inputs are the same every epoch: standardised once, not per batch
+    fixed = None
+    if not config.photometric.on:
+        with torch.no_grad():
+            fixed = torch.cat([net.inputs(x[a:a + 1024]) for a in range(0, len(x), 1024)])
+
+    def outputs(idx: torch.Tensor, augment: bool = True) -> torch.Tensor:
+        if fixed is not None:
+            return net.from_inputs(fixed[idx])
+        return net(photometric(x[idx], config.photometric, rng) if augment else x[idx])
+
     history = []
     for epoch in tqdm(range(config.epochs), desc=desc, unit="epoch", disable=not progress):
         net.train()
@@ -131,8 +142,7 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
             idx = torch.from_numpy(perm[a:a + config.batch])
             if len(idx) < 2:  # BatchNorm needs two values per channel, and a small input leaves one per image
                 continue
-            xb = photometric(x[idx], config.photometric, rng) if config.photometric.on else x[idx]
-            batch_loss = error(net(xb), y[idx])
+            batch_loss = error(outputs(idx), y[idx])
             opt.zero_grad()
             batch_loss.backward()
             opt.step()
@@ -143,7 +153,7 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
         if n_val:
             net.eval()
             with torch.no_grad():
-                entry["val_loss"] = float(error(net(x[val]), y[val]))
+                entry["val_loss"] = float(error(outputs(val, augment=False), y[val]))
         history.append(entry)
     return net.eval(), history
 

@@ -45,6 +45,10 @@ class DriveNet(nn.Module):
             x = (x - x.mean((2, 3), keepdim=True)) / (x.std((2, 3), keepdim=True) + 1e-3)
         return x
 
+    def from_inputs(self, x: torch.Tensor) -> torch.Tensor:
+        """The outputs from what the trunk sees (:meth:`inputs`)."""
+        return self.head(self.trunk(x))
+
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return self.head(self.trunk(self.inputs(images)))
+        return self.from_inputs(self.inputs(images))
 

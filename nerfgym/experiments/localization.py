@@ -53,7 +53,7 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     with no pose: its RMSE is over the frames after it converged (``converged_after_s``; the whole drive and
     None if it never did). Networks are saved into ``networks`` when given. Returns ``table`` (a row per
     method: position and yaw RMSE), ``frames``, ``paths`` (the true path and each method's estimates, (T, 3)
-    lists), ``ekf`` (per network: its noise and counts) and ``deployed_in``.
+    lists), ``ekf`` (per network: its noise and counts), ``seconds`` (the wall time of each part) and ``deployed_in``.
     """
     import gymnasium as gym
 
@@ -63,8 +63,9 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     from nerfgym.agents.mcl import MapLocalizer, MCLConfig, converged_from, localize_drive
     from nerfgym.agents.posenet import train_pose
     from nerfgym.agents.poses import pose_rmse
+    from nerfgym.field.profile import StepProfile
 
-    p, seeds = protocol, experiment_seeds(seed)
+    p, seeds, clock = protocol, experiment_seeds(seed), StepProfile()
     scene_arg = None if scene is None else str(scene)
     city = NerfCityEnv(scene=scene_arg, route=route_arg(p.route))  # the field, the camera and the road graph
     p = at_scale(p, city.scene.scale)  # the lengths left None, at the scene's scale
@@ -83,16 +84,18 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
                         **car.options(), **options)
 
     if SELF_ROW in chosen:  # Ours+self's unlabeled drives' frames, labelled by the localizer (truth: to measure them)
-        self_frames, self_labels, self_truth = self_labelled(
-            localizer, reference(start=0.0), p.self_views, p.wander, seeds["self_drives"],
-            replace(imu, seed=seeds["self_drives"]))
+        with clock.part("self labels"):
+            self_frames, self_labels, self_truth = self_labelled(
+                localizer, reference(start=0.0), p.self_views, p.wander, seeds["self_drives"],
+                replace(imu, seed=seeds["self_drives"]))
 
     def training_views(method: str) -> tuple[np.ndarray, ...]:
         """(images, poses) to train on and (images, poses) held out, for ``method``."""
         method = method.removesuffix(WIDE)  # the same views, a larger encoder
         if method == "Baseline":  # the paper's manually driven data: whole drives of the route in the real town
-            return (*drive_frames(reference(start=0.0), p.views, p.wander, seeds["poses"]),
-                    *drive_frames(reference(start=0.0), n_val, p.wander, seeds["val_poses"]))
+            with clock.part("views"):
+                return (*drive_frames(reference(start=0.0), p.views, p.wander, seeds["poses"]),
+                        *drive_frames(reference(start=0.0), n_val, p.wander, seeds["val_poses"]))
         renderer = "reference" if method == ORACLE_ROW else p.renderer  # the same poses: the same streams' seeds
         sampling = p.self_sampling if method == SELF_ROW else p.sampling
         images, poses = field_views(p.views, seeds["poses"], renderer, sampling)
@@ -108,10 +111,12 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         poses = sample_poses(city, p, n, rng, sampling)
         std = np.array(p.camera_jitter) * (1.0, np.pi / 180, np.pi / 180)
         offsets = rng.normal(0.0, 1.0, (n, 3)) * std if std.any() else None
-        return city.views(poses, renderer, offsets=offsets), poses
+        with clock.part("views"):
+            return city.views(poses, renderer, offsets=offsets), poses
 
-    drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0,
-                             **car.options()), seed=seeds["drive"])
+    with clock.part("test drive"):
+        drive = rollout(gym.make("NerfCity-v0", scene=scene_arg, route=route_arg(p.route), renderer=real, start=0.0,
+                                 **car.options()), seed=seeds["drive"])
     frames, truth = np.stack(drive.observations), drive.poses()
     rate, speed = simulate_imu(truth, dt, imu)  # the odometry both Ours+IMU and the map-based row integrate
     table, paths, ekf, ours_start = {}, {"truth": truth.tolist()}, {}, None
@@ -119,7 +124,8 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
         images, poses, val_images, val = training_views(method)
         training = p.training(seeds["training"])
         training = replace(training, filters=p.wide_filters) if method.endswith(WIDE) else training
-        net, _ = train_pose(images, poses, city.scene.bounds, training, progress=False)
+        with clock.part(f"train {method}"):
+            net, _ = train_pose(images, poses, city.scene.bounds, training, progress=False)
         if networks is not None:
             net.save(networks / f"pose_{'default' if scene is None else scene.name}_{method}.pt")
         estimates = net.predict(frames)
@@ -141,13 +147,15 @@ def localization_experiment(protocol: LocalizationProtocol, scene: Path | None =
     for row, start in ((MAP_ROW, None), (MAP_FROM_NET_ROW, ours_start)):
         if localizer is None or (row == MAP_FROM_NET_ROW and start is None):
             continue
-        found, _ = localize_drive(localizer, frames, rate, speed, dt, *(start or (None, None)))
+        with clock.part(row):
+            found, _ = localize_drive(localizer, frames, rate, speed, dt, *(start or (None, None)))
         k = converged_from(np.linalg.norm(found[:, :2] - truth[:, :2], axis=1), localizer.config.locked)
         after = 0 if k is None else k  # never converged: the whole drive
         table[row] = {**pose_rmse(found[after:], truth[after:]),
                       "converged_after_s": None if k is None else round(k * dt, 2)}
         paths[row] = found.tolist()
-    return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real}
+    return {"table": table, "frames": len(frames), "paths": paths, "ekf": ekf, "deployed_in": real,
+            "seconds": {part: round(t, 1) for part, t in clock.seconds[""].items()}}
 
 
 def fused_track(estimates: np.ndarray, meas_std: np.ndarray, start: np.ndarray, rate: np.ndarray, speed: np.ndarray,
