@@ -202,6 +202,7 @@ def project(points: np.ndarray, c2w: np.ndarray, camera: Camera) -> tuple[np.nda
     w2c = np.linalg.inv(np.asarray(c2w, dtype=np.float64))
     p = np.asarray(points, dtype=np.float64) @ w2c[:3, :3].T + w2c[:3, 3]
     depth = -p[:, 2]
-    u = camera.fx * p[:, 0] / depth + camera.cx
-    v = -camera.fy * p[:, 1] / depth + camera.cy
+    with np.errstate(divide="ignore", invalid="ignore"):  # a point in the camera's plane: infinite (u, v), depth 0
+        u = camera.fx * p[:, 0] / depth + camera.cx
+        v = -camera.fy * p[:, 1] / depth + camera.cy
     return np.stack([u, v], axis=-1), depth

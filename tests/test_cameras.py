@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 
@@ -28,6 +30,10 @@ def test_rays_and_projection_are_inverse():
     px, depth = project(point[None], c2w, cam)
     assert np.allclose(px[0], [u + 0.5, v + 0.5])
     assert depth[0] == pytest.approx(2.5)  # unit viewing-axis directions: t is depth
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # points in the camera's plane project quietly, at depth 0
+        _, depth = project(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]), np.eye(4), cam)
+    assert np.all(depth == 0.0)
 
 
 def test_image_v_grows_downwards():
