@@ -1,4 +1,5 @@
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -53,6 +54,16 @@ def test_table_over_seeds(capsys):
     out = capsys.readouterr().out
     assert all(f"({route}) | Ours+GV |" in out for route in ("loop", "outer", "zigzag"))
     assert "seeds [0, 1, 2]" in out
+
+
+def test_table_i_from_the_localization_stages_alone(tmp_path, capsys):
+    (tmp_path / "stages").mkdir()  # a nerfgym reproduce --only localization folder: no report, no driving stages
+    for record in Path(FULL, "stages").glob("localization*_seed*.json"):
+        shutil.copy(record, tmp_path / "stages")
+    assert main(["table", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert all(f"| {k} | Ours+IMU |" in out for k in (1, 2, 3)) and "| trajectory |" not in out
+    assert "seeds [0, 1, 2]" in out and "- Ours+IMU beats Baseline (position RMSE below Baseline's): " in out
 
 
 def test_table_yaw_split(capsys):

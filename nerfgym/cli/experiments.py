@@ -142,11 +142,12 @@ def run_compare(args: argparse.Namespace) -> int:
 
 def add_table(sub: argparse._SubParsersAction) -> None:
     """The ``table`` subcommand's parser."""
-    parser = sub.add_parser("table", help="Table II over seeds from a run folder's stage records",
-                            description="Print Table II from RUN's driving stage records (RUN/stages/), every "
-                                        "seed's rows aggregated as the report does, with the paper's order of "
-                                        "methods checked per route; works on a nerfgym reproduce --only driving "
-                                        "folder, which has no report.")
+    parser = sub.add_parser("table", help="Tables I and II over seeds from a run folder's stage records",
+                            description="Print Table I from RUN's localization stage records and Table II from its "
+                                        "driving stage records (RUN/stages/), every seed's rows aggregated as the "
+                                        "report does, with the paper's claims decided over the paired runs; works "
+                                        "on a nerfgym reproduce --only driving or --only localization folder, "
+                                        "which has no report.")
     parser.add_argument("run", metavar="RUN", type=Path, help="a nerfgym reproduce folder")
     parser.add_argument("--yaw-split", action="store_true", dest="yaw_split",
                         help="add where the yaw error comes from: the in-lane steps against the excursions the "
@@ -155,6 +156,13 @@ def add_table(sub: argparse._SubParsersAction) -> None:
 
 
 def run_table(args: argparse.Namespace) -> None:
+    from nerfgym.experiments.stages import driving_records
+    from nerfgym.experiments.table_i import print_table_i
     from nerfgym.experiments.table_ii import print_table
 
+    if print_table_i(args.run):
+        if not driving_records(args.run):
+            print(f"reproduce: nerfgym table {args.run}")
+            return
+        print()
     print_table(args.run, yaw_split=args.yaw_split)

@@ -36,8 +36,8 @@ def print_table(run: Path, yaw_split: bool = False) -> None:
     ``yaw_split``, then the yaw split of every method's (and the expert's) driven paths."""
     runs = driving_tables(Path(run))
     if not runs:
-        raise ArtifactError(f"{run}: no driving stage records (stages/driving_ROUTE_seedS.json); expected the folder "
-                            "of a nerfgym reproduce run")
+        raise ArtifactError(f"{run}: no driving stage records (stages/driving_ROUTE_seedS.json) nor localization "
+                            "ones (stages/localizationK_seedS.json); expected the folder of a nerfgym reproduce run")
     print("| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |")
     print("|---|---|---|---|---|")
     for route in sorted(runs, key=lambda r: TRAJECTORY.get(r, 9)):
