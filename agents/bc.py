@@ -97,8 +97,9 @@ def fit_network(images: np.ndarray, targets: np.ndarray, config: BCConfig, loss:
     """Fit the paper's network to (images (N, H, W, 3) uint8, targets (N, K)) with an L1 or L2 loss, from fresh
     weights or from a copy of ``init``'s.
 
-    A ``config.holdout`` share is kept out and reported per epoch as ``val_loss``. Returns the
-    network (in eval mode) and one row per epoch.
+    A ``config.holdout`` share is kept out and reported per epoch as ``val_loss``. Without per-batch augmentation
+    (``config.photometric`` off) the trunk's inputs are computed once and held as float32, four times the images'
+    memory. Returns the network (in eval mode) and one row per epoch.
     """
     images, targets = np.asarray(images), np.asarray(targets, np.float32).reshape(len(images), -1)
     if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
