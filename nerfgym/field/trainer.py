@@ -71,7 +71,7 @@ class Trainer:
         n = len(self.data.ds)
         self.poses = PoseAdam(np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)))
         self.step, self.elapsed, self.eval_seconds = 0, 0.0, 0.0
-        self.clocked = False  # the last run() was ended by the clock (max_minutes), not by its steps
+        self.stopped_by_clock = False  # the clock (max_minutes) ended the last run() before max_steps
         self.history: list[dict] = []
         self.profile: StepProfile | None = None  # set to time each part of a step (benchmarks/bench_field.py)
 
@@ -130,7 +130,7 @@ class Trainer:
         self.field.load_state({k[6:]: v for k, v in arrays.items() if k.startswith("field/")})
         self.poses = PoseAdam(arrays["poses/x"], arrays["poses/m"], arrays["poses/v"], header["pose_t"])
         self.step, self.elapsed, self.history = header["step"], header["elapsed"], header["history"]
-        self.eval_seconds, self.clocked = header["eval_seconds"], header.get("stopped_by_clock", False)
+        self.eval_seconds, self.stopped_by_clock = header["eval_seconds"], header.get("stopped_by_clock", False)
         self.rng.bit_generator.state = header["rng"]
         return True
 
@@ -196,10 +196,10 @@ class Trainer:
             self.field.profile = self.profile  # the field times its own parts
         t_start = time.perf_counter() - self.elapsed
         deadline = time.perf_counter() + cfg.max_minutes * 60
-        steps_here, self.clocked = 0, False
+        steps_here, self.stopped_by_clock = 0, False
         while self.step < cfg.max_steps:
             if time.perf_counter() >= deadline:
-                self.clocked = True
+                self.stopped_by_clock = True
                 break
             if stop_after is not None and steps_here >= stop_after:
                 break
@@ -242,8 +242,3 @@ class Trainer:
         if save:
             self.save()
         return self.history
-
-    @property
-    def stopped_by_clock(self) -> bool:
-        """The safety clock (``max_minutes``) ended the fit's last run before its step budget."""
-        return self.clocked and self.step < self.config.max_steps
