@@ -156,13 +156,11 @@ def add_table(sub: argparse._SubParsersAction) -> None:
 
 
 def run_table(args: argparse.Namespace) -> None:
-    from nerfgym.experiments.stages import driving_records
     from nerfgym.experiments.table_i import print_table_i
     from nerfgym.experiments.table_ii import print_table
 
-    if print_table_i(args.run):
-        if not driving_records(args.run):
-            print(f"reproduce: nerfgym table {args.run}")
-            return
+    table_i = print_table_i(args.run)
+    if table_i:
         print()
-    print_table(args.run, yaw_split=args.yaw_split)
+    if not print_table(args.run, yaw_split=args.yaw_split, missing_ok=table_i):
+        print(f"reproduce: nerfgym table {args.run}")

@@ -107,14 +107,19 @@ def stage_records(out: Path, prefix: str = "") -> dict[str, dict]:
     return {f.stem: json.loads(f.read_text()) for f in sorted((Path(out) / "stages").glob(f"{prefix}*.json"))}
 
 
-def driving_records(out: Path) -> dict[str, dict[int, dict]]:
-    """Route tag -> seed -> record of every Table II stage, ``out/stages/driving_ROUTE_seedS.json``."""
+def seeded_records(out: Path, prefix: str) -> dict[str, dict[int, dict]]:
+    """Tag -> seed -> record of every ``out/stages/PREFIXTAG_seedS.json``."""
     runs: dict[str, dict[int, dict]] = {}
-    for name, record in stage_records(out, "driving_").items():
-        match = re.fullmatch(r"driving_(.+)_seed(\d+)", name)
+    for name, record in stage_records(out, prefix).items():
+        match = re.fullmatch(rf"{re.escape(prefix)}(.+)_seed(\d+)", name)
         if match:
             runs.setdefault(match[1], {})[int(match[2])] = record
     return runs
+
+
+def driving_records(out: Path) -> dict[str, dict[int, dict]]:
+    """Route tag -> seed -> record of every Table II stage, ``out/stages/driving_ROUTE_seedS.json``."""
+    return seeded_records(out, "driving_")
 
 
 def _timed(fn: Callable[[], dict]) -> tuple[dict, float]:

@@ -6,25 +6,19 @@ writes nothing."""
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 
 from nerfgym.experiments.localization import SELF_ROW
 from nerfgym.experiments.markdown import decomposition_lines, table_i_lines
-from nerfgym.experiments.stages import stage_records
+from nerfgym.experiments.stages import seeded_records
 from nerfgym.experiments.tables import CLAIMS, aggregate, paired_verdict
 
 
 def localization_records(out: Path) -> dict[int, dict[int, dict]]:
     """Scenario -> seed -> record of every Table I stage, ``out/stages/localizationK_seedS.json``."""
-    runs: dict[int, dict[int, dict]] = {}
-    for name, record in stage_records(out, "localization").items():
-        match = re.fullmatch(r"localization(\d+)_seed(\d+)", name)
-        if match:
-            runs.setdefault(int(match[1]), {})[int(match[2])] = record
-    return runs
+    return {int(k): seeds for k, seeds in seeded_records(out, "localization").items() if k.isdigit()}
 
 
 def print_table_i(run: Path) -> bool:

@@ -31,11 +31,14 @@ from nerfgym.experiments.tables import CLAIMS, PAPER_TABLE_II, TABLE_II_METRICS,
 TRAJECTORY = {"loop": 1, "outer": 2, "zigzag": 3}  # the report's numbering of the paper's trajectories
 
 
-def print_table(run: Path, yaw_split: bool = False) -> None:
+def print_table(run: Path, yaw_split: bool = False, missing_ok: bool = False) -> bool:
     """Print Table II over the seeds of ``run``'s driving stages and the verdicts of the paper's claims on it; with
-    ``yaw_split``, then the yaw split of every method's (and the expert's) driven paths."""
+    ``yaw_split``, then the yaw split of every method's (and the expert's) driven paths. Returns whether it had
+    any driving stage (without one: False with ``missing_ok``, else an error)."""
     runs = driving_tables(Path(run))
     if not runs:
+        if missing_ok:
+            return False
         raise ArtifactError(f"{run}: no driving stage records (stages/driving_ROUTE_seedS.json) nor localization "
                             "ones (stages/localizationK_seedS.json); expected the folder of a nerfgym reproduce run")
     print("| trajectory | method | position RMSE [m] | yaw RMSE [deg] | interventions |")
@@ -59,6 +62,7 @@ def print_table(run: Path, yaw_split: bool = False) -> None:
         print()
         print_yaw_split(Path(run))
     print(f"reproduce: nerfgym table {run}" + (" --yaw-split" if yaw_split else ""))
+    return True
 
 
 def print_yaw_split(run: Path) -> None:
