@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from nerfgym.cli import main
+from nerfgym.experiments.driving import TABLE_II_METHODS
 
 
 @pytest.fixture(scope="module")
@@ -88,15 +89,18 @@ def test_one_stage_with_another_seed(tiny_report, capsys):
     assert "field1: cached" in ran and "gv1: cached" in ran and "driving_loop_seed1: running" in ran
     assert "localization" not in ran and "noprior" not in ran and "report" not in ran
     loop = json.loads((out / "stages" / "driving_loop_seed1.json").read_text())["result"]["table"]
-    assert set(loop) == {"Imit", "Imit+GV", "Ours", "Ours+GV"} and "Ours+GV" in capsys.readouterr().out
-    # the tiny route with seed 1: other demos and views than seed 0's; forced again, the same rows
+    assert set(loop) == set(TABLE_II_METHODS) and "Ours+GV+DAgger" in capsys.readouterr().out
+    # the tiny route with seed 1: other demos and views than seed 0's; read from the cache, then forced twice
     tiny = results["runs"]["0"]["table_ii"]["1"]
-    for _ in range(2):
-        assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--only", "driving", "--seed", "1"]) == 0
-        name = f"driving_{tiny['route'].replace(' ', '_').replace(',', '-')}_seed1.json"
-        seed1 = json.loads((out / "stages" / name).read_text())["result"]["table"]
+    name = f"driving_{tiny['route'].replace(' ', '_').replace(',', '-')}_seed1"
+    for rerun in ([], ["--rerun"], ["--rerun"]):
+        assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--only", "driving", "--seed", "1",
+                     *rerun]) == 0
+        seed1 = json.loads((out / "stages" / f"{name}.json").read_text())["result"]["table"]
         assert seed1 != {m: r for m, r in tiny.items() if m != "route"}
-    assert log.read_text().count(f"{name[:-5]}: running") == 3  # the fixture's second seed, then forced twice
+    assert log.read_text().count(f"{name}: running") == 3  # the fixture's second seed, then forced twice
+    assert main(["reproduce", "--tiny", "--out", str(out), "--quiet", "--rerun"]) == 2  # no --only: which stages?
+    assert "needs only=" in capsys.readouterr().err
 
 
 @pytest.mark.slow  # 75-115 s: CI runs it after the default run (.ci/run)

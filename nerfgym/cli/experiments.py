@@ -61,8 +61,11 @@ def add_reproduce(sub: argparse._SubParsersAction) -> None:
                         help="the towns' car: racecar, passenger, or NAME@K (K times larger), e.g. racecar@10 at "
                              "--scale 10 (default: the scale's, the passenger car from scale 3)")
     parser.add_argument("--only", choices=("town", "field", "driving", "localization"), default=None,
-                        help="rerun these stages even if cached, run what they need (cached stages are read), skip "
-                             "the rest and the report; e.g. --only driving --route loop --seed 1")
+                        help="run these stages and what they need (cached stages are read, so a killed run "
+                             "resumes), skip the rest and the report; e.g. --only driving --route loop --seed 1")
+    parser.add_argument("--rerun", action="store_true",
+                        help="with --only: run its stages even if cached (fields fitted afresh), e.g. after a change "
+                             "of code (a stage is cached by its protocol fields, not the code)")
     parser.add_argument("--aerial", default=None,
                         help="your own capture: the aerial transforms.json (or its folder) instead of the generated "
                              "towns")
@@ -109,7 +112,7 @@ def run_reproduce(args: argparse.Namespace) -> None:
     protocol = reproduce_protocol(args)
     command = "nerfgym " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["reproduce"] else "nerfgym reproduce"
     results = reproduce(args.out, protocol, quiet=args.quiet, command=command, aerial=args.aerial, roads=args.roads,
-                        only=args.only, workers=args.workers)
+                        only=args.only, workers=args.workers, rerun=args.rerun)
     if args.only:
         for name, result in results["stages"].items():  # a table's rows, a field's metrics, a town's timings
             print(f"{name}: " + json.dumps(result.get("table", result.get("metrics", result.get("seconds")))))

@@ -13,9 +13,10 @@ Stages, each cached in ``OUT/stages/NAME.json`` with the key it was computed for
    with every number: ``table_i`` and ``table_ii`` the means (with ``std`` and ``runs``), ``runs`` each seed's
    tables (:mod:`.tables`, :mod:`.figures`, :mod:`.markdown`).
 
-``only`` reruns one kind of stage ("town", "field", "driving" or "localization") even if it is cached
-(fields are fitted afresh), runs what it needs as usual (cached stages are read), and skips the rest and
-the report.
+``only`` runs one kind of stage ("town", "field", "driving" or "localization") and what it needs, and skips
+the rest and the report; cached stages are read, so a killed run resumes. With ``rerun`` that kind's stages run
+even if cached (fields are fitted afresh), for instance after a change of code: a stage's key is its protocol
+fields, not the code.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ class Job:
     key: dict
     fn: Callable[[], dict]
     rerun: bool = False
-    """Run even if cached (``only`` names its kind)."""
+    """Run even if cached (``only`` names its kind, and ``rerun`` is set)."""
 
 
 @dataclass
@@ -81,11 +82,13 @@ class Plan:
 
 
 def plan(out: Path, protocol: Protocol, quiet: bool = False, aerial: str | Path | None = None,
-         roads: str | Path | None = None, only: str | None = None) -> Plan:
+         roads: str | Path | None = None, only: str | None = None, rerun: bool = False) -> Plan:
     """The stages :func:`reproduce` runs for these arguments (see its docstring), in order."""
     if only is not None and only not in ONLY:
         raise ConfigError(f"reproduce: only={only!r}, expected one of {ONLY}")
-    p, fit, refit = protocol.to_dict(), protocol.fit, only == "field"
+    if rerun and only is None:
+        raise ConfigError("reproduce: rerun=True needs only= (the kind of stage to rerun), e.g. --only driving --rerun")
+    p, fit, refit = protocol.to_dict(), protocol.fit, rerun and only == "field"
     fit_seed = derive(protocol.world_seed, "fit")
     world_key = {"world_seed": protocol.world_seed, "scale": protocol.scale, "car": protocol.car,
                  "capture": p["capture"], "fit": p["fit"]}
@@ -103,7 +106,7 @@ def plan(out: Path, protocol: Protocol, quiet: bool = False, aerial: str | Path 
                                    "scale": protocol.scale, "car": protocol.car},
                       partial(make_town, towns[k], k, protocol.world_seed, protocol.capture, protocol.scale,
                               protocol.car, quiet),
-                      rerun=only == "town") for k in scenarios]
+                      rerun=rerun and only == "town") for k in scenarios]
         first = scenarios[0]
         gv_scene = out / "scenes" / f"ground{first}"
         noprior_scene = out / "scenes" / f"aerial{first}_noprior"
@@ -140,18 +143,18 @@ def plan(out: Path, protocol: Protocol, quiet: bool = False, aerial: str | Path 
             experiments += [(seed, "driving", route, Job(
                 f"driving_{route_tag(route)}_seed{seed}", {**base, "driving": drive_key, "route": route, "seed": seed},
                 partial(driving_experiment, protocol.driving, route, scenes[scenarios[0]], gv_scene, real,
-                        policies=policies, seed=seed), rerun=only is not None)) for route in protocol.driving.routes]
+                        policies=policies, seed=seed), rerun=rerun)) for route in protocol.driving.routes]
         if only in (None, "localization"):
             experiments += [(seed, "localization", k, Job(
                 f"localization{k}_seed{seed}", {**base, "localization": p["localization"], "scenario": k, "seed": seed},
                 partial(localization_experiment, protocol.localization, scenes[k], real, networks=policies, seed=seed),
-                rerun=only is not None)) for k in scenarios]
+                rerun=rerun)) for k in scenarios]
     return Plan(world, experiments, scenes, gv_scene, noprior_scene, fields, real, source)
 
 
 def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command: str = "",
               aerial: str | Path | None = None, roads: str | Path | None = None, only: str | None = None,
-              workers: int | None = None) -> dict:
+              workers: int | None = None, rerun: bool = False) -> dict:
     """Run every stage of ``protocol`` into folder ``out``; returns results.json's content (with ``only``:
     ``{"stages": {name: result}}`` of the stages it ran, and no report).
 
@@ -167,12 +170,12 @@ def reproduce(out: str | Path, protocol: Protocol, quiet: bool = False, command:
     """
     out = Path(out)
     t_start = time.perf_counter()
-    todo = plan(out, protocol, quiet, aerial, roads, only)
+    todo = plan(out, protocol, quiet, aerial, roads, only, rerun)
     stages = Stages(out, quiet)
     world = {job.name: stages.run(job.name, job.key, job.fn, rerun=job.rerun) for job in todo.world}
     if only in ("town", "field"):
         return {"stages": stages.ran}
-    done = stages.run_many([(j.name, j.key, j.fn) for *_, j in todo.experiments], rerun=only is not None,
+    done = stages.run_many([(j.name, j.key, j.fn) for *_, j in todo.experiments], rerun=rerun,
                            workers=workers)
     if only is not None:
         return {"stages": stages.ran}
