@@ -55,7 +55,8 @@ class Job:
     key: dict
     fn: Callable[[], dict]
     rerun: bool = False
-    """Run even if cached (``only`` names its kind, and ``rerun`` is set)."""
+    """Run even if cached (``only`` names its kind, and ``rerun`` is set). A world stage's; the experiments run
+    side by side, forced or not together (:meth:`Stages.run_many`'s ``rerun``)."""
 
 
 @dataclass
@@ -143,12 +144,12 @@ def plan(out: Path, protocol: Protocol, quiet: bool = False, aerial: str | Path 
             experiments += [(seed, "driving", route, Job(
                 f"driving_{route_tag(route)}_seed{seed}", {**base, "driving": drive_key, "route": route, "seed": seed},
                 partial(driving_experiment, protocol.driving, route, scenes[scenarios[0]], gv_scene, real,
-                        policies=policies, seed=seed), rerun=rerun)) for route in protocol.driving.routes]
+                        policies=policies, seed=seed))) for route in protocol.driving.routes]
         if only in (None, "localization"):
             experiments += [(seed, "localization", k, Job(
                 f"localization{k}_seed{seed}", {**base, "localization": p["localization"], "scenario": k, "seed": seed},
-                partial(localization_experiment, protocol.localization, scenes[k], real, networks=policies, seed=seed),
-                rerun=rerun)) for k in scenarios]
+                partial(localization_experiment, protocol.localization, scenes[k], real, networks=policies,
+                        seed=seed))) for k in scenarios]
     return Plan(world, experiments, scenes, gv_scene, noprior_scene, fields, real, source)
 
 
