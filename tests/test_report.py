@@ -95,9 +95,6 @@ def test_report_markdown_gives_the_committed_tables():
     rows = [line for line in text.splitlines() if line.startswith(("| 1 ", "| 2 ", "| 3 "))]
     assert len(rows) > 12 and all(row in committed for row in rows)
     assert "`course_rmse_deg` in results.json" in text and "nan" not in text
-    assert "stopped by the clock" not in text
-    results = {**load_results(QUICK), "stopped_by_clock": {"gv1": 896}}  # a fit the clock cut short is named
-    assert "machine: gv1 at step 896." in report_markdown(results)
 
 
 def test_a_verdict_needs_a_sign_test_to_say_holds_or_fails():

@@ -58,10 +58,6 @@ def report_markdown(results: dict) -> str:
     lines = header_lines(results) + table_i_lines(results["table_i"]) + table_ii_lines(results) + claims_lines(results)
     lines += data_table(results)
     lines += street_table(results.get("fields", {}))
-    clocked = results.get("stopped_by_clock", {})
-    if clocked:
-        lines += ["**Fits stopped by the clock** (max_minutes) before their max_steps, so these fields depend on the "
-                  "machine: " + ", ".join(f"{name} at step {steps}" for name, steps in clocked.items()) + ".", ""]
     if results["street_views"]:
         lines += ["Street views along trajectory 1: the aerial field with the road prior | without it | the reference.",
                   "", "![street views](street_views.png)", ""]

@@ -209,9 +209,7 @@ def _results(protocol: Protocol, todo: Plan, world: dict[str, dict], runs: dict[
         "sanity": aggregate([r["sanity"] for r in per_seed.values()]),
         "runs": per_seed,
         "fields": {label: {"aerial_psnr": m["aerial_holdout"]["psnr"], **m.get("street", {})}
-                   for label, m in metrics.items()},
-        "stopped_by_clock": {name: w["steps"] for name, w in sorted(world.items())
-                             if isinstance(w, dict) and w.get("metrics", {}).get("stopped_by_clock")}}
+                   for label, m in metrics.items()}}
 
 
 def _write_report(out: Path, protocol: Protocol, todo: Plan, runs: dict[int, dict], results: dict) -> None:
