@@ -40,10 +40,11 @@ PHOTOMETRIC = {"photometric": Photometric(brightness=0.3, contrast=0.2, colour=0
 
 def levers(views: int, method: str = "Ours") -> dict[str, dict]:
     """Lever name -> the LocalizationProtocol fields it changes, for ``method``."""
-    if method == SELF_ROW:  # the protocol's row: as many drives' frames as views, field views along the route
+    if method == SELF_ROW:  # the protocol's row: self_views drives' frames, field views along the route
         return {
             "protocol": {},
             f"half the drives' frames ({views // 2})": {"self_views": views // 2},
+            f"as many drives' frames as views ({views})": {"self_views": views},
             f"twice the drives' frames ({2 * views})": {"self_views": 2 * views},
             "field views over every lane": {"self_sampling": "lanes"},
             "100 epochs": {"epochs": 100},

@@ -162,11 +162,14 @@ class LocalizationProtocol:
     Measured (``ablations/pose_levers.py``): it does not help Ours once the inputs are standardised."""
     particles: int = 3000
     """Particles of the map-based localizer while lost (``MCLConfig.particles``; 0: no map-based row)."""
-    self_views: int = 4000
+    self_views: int = 8000
     """Frames of unlabeled drives (human-like drives of the route in the reference town, not the test drive) that
     the map-based localizer labels for Ours+self, trained on them and ``views`` field views drawn by
     ``self_sampling`` (a stated deviation, as DFNet's and MapNet+'s self-training on unlabeled images); 0, or
-    ``particles`` 0: no Ours+self row."""
+    ``particles`` 0: no Ours+self row. Twice the full protocol's ``views``: measured (``ablations/pose_levers.py
+    --full --method Ours+self``, benchmarks/RESULTS.md 2026-12-25, session 23), Ours+self is 0.063-0.069 m with
+    8000 against 0.083-0.090 m with 4000, below Baseline's 0.068-0.082 m on 6 of 6 runs (0 of 6 with 4000), at
+    about an eighth more of a stage's time."""
     self_sampling: str = "route"
     """Where Ours+self's field views are drawn ("route" or "lanes", as ``sampling``): along the route its drives
     drive. Measured (``ablations/pose_levers.py --method Ours+self``, benchmarks/RESULTS.md 2026-12-25): at
