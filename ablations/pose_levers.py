@@ -102,17 +102,20 @@ def main() -> None:
     methods = ("Baseline", ours) if args.baseline else (ours,)
     prefix = {"Ours": "", SELF_ROW: "self_", "Baseline": "baseline_", ORACLE_ROW: "oracle_"}[ours]  # stage names
     jobs = {}
+    first: dict = {}  # protocol -> the first lever that makes it: levers that change nothing share its stages
     for name, change in chosen.items():
         p = replace(base, **change)
+        lever = first.setdefault(p, name)
         for k in args.scenarios:
             scene = run / "scenes" / f"aerial{k}"
             for seed in range(args.seeds):
-                stage = prefix + f"{tag(name)}_s{k}_seed{seed}" + ("_baseline" if args.baseline else "")
+                stage = prefix + f"{tag(lever)}_s{k}_seed{seed}" + ("_baseline" if args.baseline else "")
                 jobs[(name, k, seed)] = (stage,
                                          {"localization": asdict(p), "seed": seed, "scene": str(scene),
                                           "methods": methods},
                                          partial(localization_experiment, p, scene, methods=methods, seed=seed))
-    done = Stages(run / "pose_levers", quiet=True).run_many(list(jobs.values()), workers=args.workers)
+    unique = list({job[0]: job for job in jobs.values()}.values())
+    done = Stages(run / "pose_levers", quiet=True).run_many(unique, workers=args.workers)
     print(f"| lever | {ours} position [m] | {ours} yaw [deg] | {ours}+IMU position [m] | {ours}+IMU yaw [deg] | "
           f"estimates fused | {ours} on held-out views of its own kind, x / y [m] |"
           + (" Baseline position [m] |" * args.baseline) + (" its labels' RMSE [m] |" * (ours == SELF_ROW)))
